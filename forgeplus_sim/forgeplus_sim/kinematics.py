@@ -29,7 +29,8 @@ def levelling_rotvec(up: np.ndarray, max_rad: float) -> np.ndarray:
 
 def rotation_error(r_goal: np.ndarray, r_now: np.ndarray) -> np.ndarray:
     """Rotation vector (world frame) [rad] that turns ``r_now`` into ``r_goal``."""
-    r_err = r_goal @ r_now.T
+    r_err = np.empty((3, 3))
+    mujoco.mju_mulMatMatT(r_err, np.ascontiguousarray(r_goal), np.ascontiguousarray(r_now))
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, r_err.reshape(-1))
     v = np.empty(3)

@@ -1,11 +1,13 @@
 """The world: one compiled scene, stepped per 120 Hz control tick over physics substeps.
 
-The world knows physics and sensing only. Controllers hand it an arm torque law that it
-evaluates at every physics substep (so impedance and joint drives run at 960 Hz over a
-120 Hz command), and a grip command. It never reads breaking forces.
+The world knows physics and sensing only. Controllers hand it an arm torque law and a
+grip command; the world evaluates the law at every physics substep (joint drives of
+staging, 960 Hz) or once per tick with its torques held (the 120 Hz impedance
+controller). It never reads breaking forces.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -31,7 +33,7 @@ from .sensing import (
 
 __all__ = ["ArmTorqueLaw", "Observation", "Truth", "World", "quat_tilt_rad"]
 
-# Called at every physics substep with the world; returns 7 joint torques [N m].
+# Called with the world (per substep, or once per tick with hold); returns 7 joint torques [N m].
 ArmTorqueLaw = Callable[["World"], np.ndarray]
 
 
@@ -144,6 +146,9 @@ class World:
         cat[self.pad_geom_ids] = GEOM_PAD
         self._geom_cat = cat
         self._torque_limits = np.array(TORQUE_LIMITS_NM)
+        ids = self.arm_act_ids
+        contiguous = bool(np.all(np.diff(ids) == 1))
+        self._arm_ctrl = slice(int(ids[0]), int(ids[-1]) + 1) if contiguous else ids  # a slice is cheaper
         self._open_qpos = [
             (int(m.jnt_qposadr[mujoco.mj_name2id(m, obj.mjOBJ_JOINT, j)]), v) for j, v in self.gripper.open_qpos
         ]
@@ -209,22 +214,40 @@ class World:
         self._ft.clear_tare()
 
     # ---- stepping ------------------------------------------------------------------
-    def step(self, torque_law: ArmTorqueLaw) -> Observation:
-        """Advance one control tick: ``torque_law`` is evaluated at every physics substep."""
+    def step(self, torque_law: ArmTorqueLaw, *, hold: bool = False) -> Observation:
+        """Advance one control tick over the physics substeps.
+
+        By default ``torque_law`` is evaluated at every substep (the joint drives of
+        staging). With ``hold=True`` it is evaluated once, on the kinematics of the
+        current state, and its torques are held over the tick (zero-order hold): a
+        120 Hz torque controller, whose Python cost does not grow with the substeps.
+        """
         m, d = self.model, self.data
         self._contacts.reset()
         d.ctrl[self.grip_act_id] = self._grip_ctrl
-        for _ in range(self.config.substeps):
-            tau = np.asarray(torque_law(self), dtype=float)
-            if tau.shape != (7,) or not np.all(np.isfinite(tau)):
-                raise ConfigError(f"arm torque law returned {tau!r}; expected 7 finite values [N m]")
-            d.ctrl[self.arm_act_ids] = np.clip(tau, -self._torque_limits, self._torque_limits)
-            mujoco.mj_step(m, d)
+        if hold:
+            mujoco.mj_step1(m, d)  # positions, velocities and contacts of the current state
+            self._apply_torque(torque_law)
+            mujoco.mj_step2(m, d)
             self._contacts.add_substep(d)
+            for _ in range(self.config.substeps - 1):
+                mujoco.mj_step(m, d)
+                self._contacts.add_substep(d)
+        else:
+            for _ in range(self.config.substeps):
+                self._apply_torque(torque_law)
+                mujoco.mj_step(m, d)
+                self._contacts.add_substep(d)
         self.last_contact = self._contacts.report()
         for observer in self.tick_observers:
             observer(self)
         return self.observe()
+
+    def _apply_torque(self, torque_law: ArmTorqueLaw) -> None:
+        tau = np.asarray(torque_law(self), dtype=float)
+        if tau.shape != (7,) or not np.all(np.isfinite(tau)):
+            raise ConfigError(f"arm torque law returned {tau!r}; expected 7 finite values [N m]")
+        self.data.ctrl[self._arm_ctrl] = np.clip(tau, -self._torque_limits, self._torque_limits)
 
     # ---- sensing -------------------------------------------------------------------
     def arm_q(self) -> np.ndarray:
@@ -240,7 +263,7 @@ class World:
 
     def gripper_opening_m(self) -> float:
         a, b = self.pad_site_ids
-        return float(np.linalg.norm(self.data.site_xpos[a] - self.data.site_xpos[b]))
+        return math.dist(self.data.site_xpos[a].tolist(), self.data.site_xpos[b].tolist())
 
     def ft_external(self) -> tuple[np.ndarray, np.ndarray]:
         """Compensated external wrench on the tool (noise-free), world frame."""
@@ -274,32 +297,35 @@ class World:
     def observe(self) -> Observation:
         """The noisy observation of the fast loop at the current state."""
         cfg, d, rng = self.config, self.data, self.rng
-        truth = self.truth()
-        f, t = self.ft_external()
+        f, t = self._ft.external(d)
+        # noise in a fixed order (F/T, part position, part rotation, target): reproducible
         f = f + rng.normal(0.0, cfg.ft_force_noise_n, 3) if cfg.ft_force_noise_n > 0 else f
         t = t + rng.normal(0.0, cfg.ft_torque_noise_nm, 3) if cfg.ft_torque_noise_nm > 0 else t
-        part_pos = truth.part_pos_m + rng.normal(0.0, cfg.part_pos_noise_m, 3)
-        part_quat = _perturb_quat(truth.part_quat, rng.normal(0.0, cfg.part_rot_noise_rad, 3))
-        part_up = np.empty(9)
-        mujoco.mju_quat2Mat(part_up, part_quat)
-        target = truth.target_pos_m + self._target_offset + rng.normal(0.0, cfg.target_pos_noise_m, 3)
+        part_pos = d.xpos[self.part_body_id] + rng.normal(0.0, cfg.part_pos_noise_m, 3)
+        part_quat = _perturb_quat(d.xquat[self.part_body_id], rng.normal(0.0, cfg.part_rot_noise_rad, 3))
+        part_up = np.empty(3)
+        mujoco.mju_rotVecQuat(part_up, _Z_AXIS, part_quat)
+        target = d.site_xpos[self.target_site_id] + self._target_offset + rng.normal(0.0, cfg.target_pos_noise_m, 3)
         tcp_quat = np.empty(4)
-        mujoco.mju_mat2Quat(tcp_quat, truth.tcp_rot.reshape(-1))
+        mujoco.mju_mat2Quat(tcp_quat, d.site_xmat[self.tcp_site_id])
         return Observation(
             time_s=float(d.time),
-            q_rad=self.arm_q(),
-            qd_rad_s=self.arm_qd(),
-            ee_pos_m=truth.tcp_pos_m,
+            q_rad=d.qpos[self.arm_qpos_adr],  # fancy indexing: copies
+            qd_rad_s=d.qvel[self.arm_dof_adr],
+            ee_pos_m=d.site_xpos[self.tcp_site_id].copy(),
             ee_quat=tcp_quat,
             ft_force_n=f,
             ft_torque_nm=t,
             part_pos_m=part_pos,
             part_quat=part_quat,
-            part_up=part_up.reshape(3, 3)[:, 2].copy(),
+            part_up=part_up,
             target_pos_m=target,
             target_quat=np.array([1.0, 0.0, 0.0, 0.0]),
             gripper_opening_m=self.gripper_opening_m(),
         )
+
+
+_Z_AXIS = np.array([0.0, 0.0, 1.0])
 
 
 def _perturb_quat(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
