@@ -23,7 +23,7 @@ def _context(disturbance: str = "none", gripper: str = "franka_hand") -> tuple[P
     commands: list[float] = []
 
     def tick() -> bool:
-        world.step(ctrl.law)
+        ctrl.tick()
         commands.append(float(np.linalg.norm(ctrl.last_force_n)))
         return True
 

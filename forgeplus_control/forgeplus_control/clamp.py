@@ -41,7 +41,7 @@ class ForceClamp:
     read-only afterwards.
     """
 
-    __slots__ = ("_f_max", "_per_axis", "stats", "_tick", "_log_limit")
+    __slots__ = ("_f_max", "_per_axis", "_per_axis_f", "stats", "_tick", "_log_limit")
 
     def __init__(self, f_max_n: float, per_axis_n: np.ndarray | None = None, *, log_limit: int = 1000) -> None:
         if not isinstance(f_max_n, (int, float)) or not math.isfinite(f_max_n) or f_max_n <= 0:
@@ -53,8 +53,10 @@ class ForceClamp:
                 raise ControlError(f"per-axis F_max must be 3 finite positive forces in N, got {per_axis_n!r}")
             self._per_axis: np.ndarray | None = np.minimum(axes, self._f_max)
             self._per_axis.setflags(write=False)
+            self._per_axis_f: tuple[float, ...] = tuple(float(v) for v in self._per_axis)
         else:
             self._per_axis = None
+            self._per_axis_f = ()
         self.stats = ClampStats()
         self._tick = 0
         self._log_limit = log_limit
@@ -69,36 +71,41 @@ class ForceClamp:
         return self._per_axis
 
     def __setattr__(self, name: str, value: object) -> None:
-        if name in ("_f_max", "_per_axis") and hasattr(self, name):
+        if name in ("_f_max", "_per_axis", "_per_axis_f") and hasattr(self, name):
             raise ControlError("F_max is immutable for the episode; build a new clamp for a new episode")
         object.__setattr__(self, name, value)
 
     def clamp(self, force_n: np.ndarray) -> np.ndarray:
         """The force (3,) [N] that may be applied: finite, within F_max per axis and in norm."""
+        # Plain floats: this runs every control tick, and three numbers do not need numpy.
         self._tick += 1
         s = self.stats
         s.commands += 1
-        f = np.asarray(force_n, dtype=float).reshape(3).copy()
-        if not np.all(np.isfinite(f)):
-            s.non_finite += 1
-            f = np.where(np.isfinite(f), f, 0.0)  # an undefined component adds no force
-        biggest = float(np.max(np.abs(f)))
-        asked = biggest * float(np.linalg.norm(f / biggest)) if biggest > 0.0 else 0.0  # no overflow
+        fx, fy, fz = np.asarray(force_n, dtype=float).reshape(3).tolist()
+        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
+            s.non_finite += 1  # an undefined component adds no force
+            fx, fy, fz = (v if math.isfinite(v) else 0.0 for v in (fx, fy, fz))
+        biggest = max(abs(fx), abs(fy), abs(fz))
+        asked = biggest * math.hypot(fx / biggest, fy / biggest, fz / biggest) if biggest > 0.0 else 0.0  # no overflow
         if biggest > GLOBAL_CAP_N:
-            f *= GLOBAL_CAP_N / biggest  # same direction, now safe to take norms of
+            k = GLOBAL_CAP_N / biggest  # same direction, now safe to take norms of
+            fx, fy, fz = fx * k, fy * k, fz * k
         if self._per_axis is not None:
-            f = np.clip(f, -self._per_axis, self._per_axis)
-        norm = float(np.linalg.norm(f))
-        limit = min(self._f_max, GLOBAL_CAP_N)
+            ax, ay, az = self._per_axis_f
+            fx, fy, fz = min(max(fx, -ax), ax), min(max(fy, -ay), ay), min(max(fz, -az), az)
+        norm = math.hypot(fx, fy, fz)
+        limit = self._f_max  # already at most the global cap
         if norm > limit:
-            f *= limit / norm
-        applied = float(np.linalg.norm(f))
-        if applied < asked - 1e-12:
+            k = limit / norm
+            fx, fy, fz = fx * k, fy * k, fz * k
+            norm = math.hypot(fx, fy, fz)
+        if norm < asked - 1e-12:
             s.saturations += 1
             if len(s.saturation_log) < self._log_limit:
-                s.saturation_log.append((self._tick, asked, applied))
-        s.peak_command_n = max(s.peak_command_n, applied)
-        return f
+                s.saturation_log.append((self._tick, asked, norm))
+        if norm > s.peak_command_n:
+            s.peak_command_n = norm
+        return np.array((fx, fy, fz))
 
     def record_contact(self, contact_n: float) -> float:
         """Record a measured contact force [N]; returns its overshoot above F_max (>= 0)."""

@@ -1,8 +1,8 @@
-"""Task-space impedance control of the TCP at every physics substep, behind the ForceClamp.
+"""Task-space impedance control of the TCP at 120 Hz, behind the ForceClamp.
 
 The commanded Cartesian force is the spring-damper toward the target plus the skill's
 force command ``F_cmd``; the clamp saturates that whole force to ``F_max`` (and 120 N)
-before every physics step. Diagonal Cartesian stiffness (about 300/300/1500 N/m and
+and the resulting torques are held over the tick's physics steps. Diagonal Cartesian stiffness (about 300/300/1500 N/m and
 30 N m/rad inserted the held gear cleanly on these machines, DESIGN.md); a
 mass-matrix-weighted law coupled the push sideways, so this law is J^T-based with
 gravity and Coriolis compensation from the model and a null-space posture term.
@@ -10,13 +10,14 @@ The skill moves the target by bounded deltas per control tick.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from forgeplus_sim.kinematics import rotation_error
-from forgeplus_sim.world import World
+from forgeplus_sim.world import Observation, World
 
 from .clamp import ForceClamp
 from .errors import ControlError
@@ -49,8 +50,14 @@ def default_gains() -> ImpedanceGains:
     return ImpedanceGains()
 
 
+def _finite3(v: np.ndarray) -> tuple[float, float, float]:
+    """The three components of ``v`` as floats, NaN and inf replaced by 0 (no motion from undefined input)."""
+    x, y, z = np.asarray(v, dtype=float).reshape(3).tolist()
+    return (x if math.isfinite(x) else 0.0, y if math.isfinite(y) else 0.0, z if math.isfinite(z) else 0.0)
+
+
 class ImpedanceController:
-    """TCP impedance around a target pose; evaluate :meth:`law` at every substep."""
+    """TCP impedance around a target pose; :meth:`tick` steps the world one control tick."""
 
     def __init__(self, world: World, clamp: ForceClamp, gains: ImpedanceGains | None = None) -> None:
         self.world = world
@@ -59,21 +66,23 @@ class ImpedanceController:
         g = self.gains
         self._kp = np.array(g.kp_pos)
         self._kd = 2.0 * np.sqrt(self._kp * g.damping_mass_kg)
+        self._kp_f = tuple(self._kp.tolist())
+        self._kd_f = tuple(self._kd.tolist())
         self._kr = g.kp_rot
         self._dr = 2.0 * np.sqrt(g.kp_rot * g.damping_inertia_kgm2)
-        nv = world.model.nv
-        self._jacp = np.zeros((3, nv))
-        self._jacr = np.zeros((3, nv))
+        self._jac6 = np.zeros((6, world.model.nv))  # TCP Jacobian; rows: translational, rotational
+        self._jft6 = np.zeros((6, world.model.nv))  # at the F/T site (payload compensation)
+        self._y6 = np.zeros(6)
+        self._w6 = np.zeros(6)
+        self._p6 = np.zeros(6)
         self._dofs = world.arm_dof_adr
         self.target_pos_m, self.target_rot = world.tcp_pose()
         self.posture_q = world.arm_q()
         self.f_cmd_n = np.zeros(3)
-        self.last_force_n = np.zeros(3)  # the clamped force of the last substep
-        self._cached_tick = -1
-        self._jp = np.zeros((3, 7))
-        self._jr = np.zeros((3, 7))
-        self._null_t = np.eye(7)
-        self._tau_payload = np.zeros(7)
+        self.last_force_n = np.zeros(3)  # the clamped force of the last tick
+        d0 = self._dofs
+        if np.all(np.diff(d0) == 1):
+            self._dofs = slice(int(d0[0]), int(d0[-1]) + 1)  # views instead of copies
 
     def anchor(self) -> None:
         """Take the current TCP pose and joint angles as target and posture (no jump)."""
@@ -83,53 +92,67 @@ class ImpedanceController:
     def command(self, dpos_m: np.ndarray, drot_rad: np.ndarray, f_cmd_n: np.ndarray) -> None:
         """Move the target by bounded deltas (world frame) and set the force command."""
         g = self.gains
-        dp = np.nan_to_num(np.asarray(dpos_m, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
-        dr = np.nan_to_num(np.asarray(drot_rad, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
-        n = float(np.linalg.norm(dp))
+        px, py, pz = _finite3(dpos_m)
+        n = math.hypot(px, py, pz)
         if n > g.max_step_pos_m:
-            dp *= g.max_step_pos_m / n
-        a = float(np.linalg.norm(dr))
-        if a > g.max_step_rot_rad:
-            dr *= g.max_step_rot_rad / a
-        self.target_pos_m = self.target_pos_m + dp
+            k = g.max_step_pos_m / n
+            px, py, pz = px * k, py * k, pz * k
+        self.target_pos_m = self.target_pos_m + (px, py, pz)
+        rx, ry, rz = _finite3(drot_rad)
+        a = math.hypot(rx, ry, rz)
         if a > 0:
             q = np.empty(4)
-            mujoco.mju_axisAngle2Quat(q, dr / np.linalg.norm(dr), min(a, g.max_step_rot_rad))
+            mujoco.mju_axisAngle2Quat(q, np.array((rx / a, ry / a, rz / a)), min(a, g.max_step_rot_rad))
             r = np.empty(9)
             mujoco.mju_quat2Mat(r, q)
             self.target_rot = r.reshape(3, 3) @ self.target_rot
-        self.f_cmd_n = np.asarray(f_cmd_n, dtype=float).reshape(3).copy()
+        self.f_cmd_n = np.array(f_cmd_n, dtype=float).reshape(3)  # the clamp handles non-finite values
 
     def law(self, world: World) -> np.ndarray:
-        """Joint torques [N m] for the current substep (the world calls this)."""
+        """Joint torques [N m] for this control tick.
+
+        The world evaluates it once per tick on fresh kinematics and holds the torques
+        over the substeps (``World.step(law, hold=True)``; :meth:`tick` does that), so
+        the clamped force is the force of every physics step of the tick.
+        """
         m, d = world.model, world.data
+        dofs = self._dofs
         site = world.tcp_site_id
-        tick = int(d.time / world.config.ctrl_dt_s + 1e-6)
-        if tick != self._cached_tick:
-            # Jacobian and null-space projector once per control tick (8 ms); the pose,
-            # velocity and the clamp are evaluated at every substep.
-            mujoco.mj_jacSite(m, d, self._jacp, self._jacr, site)
-            self._jp = self._jacp[:, self._dofs].copy()
-            self._jr = self._jacr[:, self._dofs].copy()
-            jac = np.vstack([self._jp, self._jr])
-            self._null_t = (np.eye(7) - np.linalg.pinv(jac) @ jac).T
-            # Load compensation of the tared payload (gravity, like qfrc_bias): outside
-            # the clamp, which bounds what the arm pushes on the world, not what it holds.
-            f_pay, t_pay = world.payload_wrench()
-            mujoco.mj_jacSite(m, d, self._jacp, self._jacr, world.ft_site_id)
-            self._tau_payload = -(self._jacp[:, self._dofs].T @ f_pay + self._jacr[:, self._dofs].T @ t_pay)
-            self._cached_tick = tick
-        jp, jr = self._jp, self._jr
-        qd = d.qvel[self._dofs]
-        x = d.site_xpos[site]
-        r = d.site_xmat[site].reshape(3, 3)
-        force = self._kp * (self.target_pos_m - x) - self._kd * (jp @ qd) + self.f_cmd_n
-        force = self.clamp.clamp(force)
+        mujoco.mj_jacSite(m, d, self._jac6[:3], self._jac6[3:], site)
+        jac = self._jac6[:, dofs]  # (6, 7)
+        qd = d.qvel[dofs]
+        # 3-vectors in plain floats (numpy's per-call cost dominates at this size)
+        v = (jac @ qd).tolist()
+        (kx, ky, kz), (cx, cy, cz) = self._kp_f, self._kd_f
+        (tx, ty, tz), (x0, x1, x2) = self.target_pos_m.tolist(), d.site_xpos[site].tolist()
+        f0, f1, f2 = self.f_cmd_n.tolist()
+        force = self.clamp.clamp(np.array((kx * (tx - x0) - cx * v[0] + f0,
+                                           ky * (ty - x1) - cy * v[1] + f1,
+                                           kz * (tz - x2) - cz * v[2] + f2)))
         self.last_force_n = force
-        moment = self._kr * rotation_error(self.target_rot, r) - self._dr * (jr @ qd)
-        mn = float(np.linalg.norm(moment))
+        e0, e1, e2 = rotation_error(self.target_rot, d.site_xmat[site].reshape(3, 3)).tolist()
+        kr, dr = self._kr, self._dr
+        m0, m1, m2 = kr * e0 - dr * v[3], kr * e1 - dr * v[4], kr * e2 - dr * v[5]
+        mn = math.hypot(m0, m1, m2)
         if mn > self.gains.max_moment_nm:
-            moment *= self.gains.max_moment_nm / mn
-        q = d.qpos[world.arm_qpos_adr]
-        posture = self.gains.kp_null * (self.posture_q - q) - self.gains.kd_null * qd
-        return jp.T @ force + jr.T @ moment + self._null_t @ posture + d.qfrc_bias[self._dofs] + self._tau_payload
+            k = self.gains.max_moment_nm / mn
+            m0, m1, m2 = m0 * k, m1 * k, m2 * k
+        posture = self.gains.kp_null * (self.posture_q - d.qpos[world.arm_qpos_adr]) - self.gains.kd_null * qd
+        # Posture torque projected into the null space of the TCP Jacobian,
+        # (I - J^T (J J^T)^-1 J) posture, with MuJoCo's Cholesky (6 x 6, a tiny damping).
+        jjt = jac @ jac.T
+        jjt.flat[::7] += 1e-9
+        mujoco.mju_cholFactor(jjt, 0.0)
+        mujoco.mju_cholSolve(self._y6, jjt, jac @ posture)
+        # Load compensation of the tared payload (gravity, like qfrc_bias): outside the
+        # clamp, which bounds what the arm pushes on the world, not what it holds.
+        f_pay, t_pay = world.payload_wrench()
+        mujoco.mj_jacSite(m, d, self._jft6[:3], self._jft6[3:], world.ft_site_id)
+        self._w6[:] = (*force.tolist(), m0, m1, m2)
+        self._p6[:3] = f_pay
+        self._p6[3:] = t_pay
+        return jac.T @ (self._w6 - self._y6) + posture + d.qfrc_bias[dofs] - self._jft6[:, dofs].T @ self._p6
+
+    def tick(self) -> Observation:
+        """One control tick of the world on this law (torques held over the substeps)."""
+        return self.world.step(self.law, hold=True)
