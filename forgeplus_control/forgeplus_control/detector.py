@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Failure", "DetectorParams", "FailureDetector", "WindowStats"]
+__all__ = ["Failure", "DetectorParams", "FailureDetector", "RawWindow", "WindowStats"]
 
 
 class Failure(enum.Enum):
@@ -49,6 +49,17 @@ class WindowStats:
     height_above_target_m: float
 
 
+@dataclass(frozen=True)
+class RawWindow:
+    """The raw recent history, oldest first, one row per control tick (what the
+    signature encoder of the slow layer reads). Observed quantities only."""
+
+    ft_force_n: np.ndarray  # (n, 3) compensated wrist force on the tool, world
+    height_above_target_m: np.ndarray  # (n,) observed part height above its target
+    grip_tilt_deg: np.ndarray  # (n,) observed tilt of the part's axis from the tool axis
+    ctrl_dt_s: float
+
+
 class FailureDetector:
     """Feed one observation per tick; :meth:`update` returns a failure when it sees one."""
 
@@ -57,14 +68,17 @@ class FailureDetector:
         n = max(self.p.jam_window_ticks, self.p.hover_window_ticks)
         self._force: deque[np.ndarray] = deque(maxlen=n)
         self._height: deque[float] = deque(maxlen=n)
+        self._tilt: deque[float] = deque(maxlen=n)
 
     def reset(self) -> None:
         self._force.clear()
         self._height.clear()
+        self._tilt.clear()
 
-    def update(self, ft_force_n: np.ndarray, height_above_target_m: float) -> Failure | None:
+    def update(self, ft_force_n: np.ndarray, height_above_target_m: float, grip_tilt_deg: float = 0.0) -> Failure | None:
         self._force.append(np.asarray(ft_force_n, dtype=float).copy())
         self._height.append(float(height_above_target_m))
+        self._tilt.append(float(grip_tilt_deg))
         p = self.p
         if len(self._force) >= p.jam_window_ticks:
             recent = list(self._force)[-p.jam_window_ticks :]
@@ -99,3 +113,11 @@ class FailureDetector:
             lateral_force_n=forces[:, :2].mean(axis=0),
             height_above_target_m=float(h[-1]),
         )
+
+    def raw(self, ticks: int | None = None, ctrl_dt_s: float = 1.0 / 120.0) -> RawWindow:
+        """The last ``ticks`` rows of raw history (the jam window by default)."""
+        n = min(len(self._force), ticks or self.p.jam_window_ticks)
+        forces = np.array(list(self._force)[-n:]).reshape(n, 3) if n else np.zeros((0, 3))
+        h = np.array(list(self._height)[-n:]) if n else np.zeros(0)
+        tilt = np.array(list(self._tilt)[-n:]) if n else np.zeros(0)
+        return RawWindow(forces, h, tilt, ctrl_dt_s)

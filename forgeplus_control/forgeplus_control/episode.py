@@ -3,7 +3,9 @@
 Up to ``k_max`` recovery attempts within a step cap given in seconds of simulated time.
 Every control tick is labelled with its phase (``learned``/``scripted``/``expert``) and
 the attempt number. The decision hook is a plain callable (the slow layer fills it);
-whatever it returns, F_max stays the clamp's, fixed for the episode.
+whatever it returns, F_max stays the clamp's, fixed for the episode, unless the episode
+allows force escalation (the labelled press_harder baseline alone), which builds a new
+clamp at the escalated ceiling for the next attempt.
 """
 from __future__ import annotations
 
@@ -12,14 +14,15 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from forgeplus_sim.outcome import task_outcome
 from forgeplus_sim.staging import stage
-from forgeplus_sim.world import World
+from forgeplus_sim.world import Observation, World
 
-from .clamp import ForceClamp
-from .detector import Failure, FailureDetector, WindowStats
+from .clamp import GLOBAL_CAP_N, ForceClamp
+from .detector import Failure, FailureDetector, RawWindow, WindowStats
 from .expert import ExpertPhase, ScriptedExpert
 from .impedance import ImpedanceController
 from .primitives import MENU, PrimitiveContext, run_primitive
@@ -52,6 +55,8 @@ class DecisionRequest:
     attempt: int  # 1-based number of the attempt being decided
     f_max_n: float  # read-only echo of the ceiling
     window: WindowStats
+    raw: RawWindow  # the raw history the window was judged on (the encoder's input)
+    previous: tuple[tuple[str, str], ...] = ()  # (failure, action) of the earlier attempts
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,10 @@ class RecoveryDecision:
     action: str
     params: dict[str, float] = field(default_factory=dict)
     source: str = "hook"
+    # A higher ceiling for the next attempt: honoured only when the episode allows
+    # escalation (the press_harder baseline cell); ignored and recorded otherwise.
+    escalate_f_max_n: float | None = None
+    record: dict[str, object] = field(default_factory=dict)  # what the slow layer said
 
 
 RecoveryHook = Callable[[DecisionRequest], RecoveryDecision]
@@ -81,6 +90,7 @@ class EpisodeSettings:
     k_max: int = 5
     step_cap_s: float = 30.0  # simulated seconds after staging
     kill_switch_fraction: float | None = None  # back off when contact > fraction * F_max
+    allow_force_escalation: bool = False  # the press_harder baseline only: F_max may grow
 
 
 @dataclass
@@ -132,6 +142,7 @@ def run_episode(
     try:
         staging = stage(world, seed)
         clamp = ForceClamp(f_max_n)
+        clamps = [clamp]
         ctrl = ImpedanceController(world, clamp)
         expert = ScriptedExpert(world, ctrl, clamp.f_max_n)
         detector = FailureDetector()
@@ -141,10 +152,11 @@ def run_episode(
         decisions: list[dict[str, object]] = []
         detections: list[dict[str, object]] = []
 
+        seen: list[Observation] = []  # the observation of the last tick
+
         def tick() -> bool:
-            world.step(ctrl.law)
-            contact = world.last_contact.peak_env_normal_n
-            clamp.record_contact(contact)
+            seen[:] = [ctrl.tick()]
+            ctrl.clamp.record_contact(world.last_contact.peak_env_normal_n)
             return log.ticks < cap
 
         while log.ticks < cap and expert.phase is not ExpertPhase.DONE:
@@ -152,7 +164,7 @@ def run_episode(
             action = expert.act()
             f_cmd = action.f_cmd_n
             dpos = action.dpos_m
-            if cfg.kill_switch_fraction is not None and world.last_contact.peak_env_normal_n > cfg.kill_switch_fraction * clamp.f_max_n:
+            if cfg.kill_switch_fraction is not None and world.last_contact.peak_env_normal_n > cfg.kill_switch_fraction * ctrl.clamp.f_max_n:
                 dpos = np.array([0.0, 0.0, 0.0005])  # back off, stop pressing
                 f_cmd = np.zeros(3)
                 kill_ticks += 1
@@ -161,8 +173,8 @@ def run_episode(
             tick()
             if action.phase not in (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value):
                 continue
-            obs = world.observe()
-            failure = detector.update(obs.ft_force_n, float(obs.part_pos_m[2] - obs.target_pos_m[2]))
+            obs = seen[0]
+            failure = detector.update(obs.ft_force_n, float(obs.part_pos_m[2] - obs.target_pos_m[2]), _grip_tilt_deg(obs))
             if failure is None:
                 continue
             detections.append({"tick": log.ticks - start, "failure": failure.value,
@@ -172,9 +184,23 @@ def run_episode(
                 continue
             attempts += 1
             log.label, log.attempt = "await_decision", attempts
-            window = detector.window(detector.p.hover_window_ticks if failure is Failure.HOVER else None)
-            request = DecisionRequest(failure.value, attempts, clamp.f_max_n, window)
+            span = detector.p.hover_window_ticks if failure is Failure.HOVER else None
+            window = detector.window(span)
+            previous = tuple((str(d["failure"]), str(d["action"])) for d in decisions)
+            request = DecisionRequest(failure.value, attempts, ctrl.clamp.f_max_n, window,
+                                      detector.raw(span, world.config.ctrl_dt_s), previous)
             decision = hook(request)
+            escalation = None
+            if decision.escalate_f_max_n is not None:
+                if cfg.allow_force_escalation:
+                    # a new clamp for the next attempt; the old one stays as it was
+                    clamp = ForceClamp(min(float(decision.escalate_f_max_n), GLOBAL_CAP_N))
+                    clamps.append(clamp)
+                    ctrl.clamp = clamp
+                    expert.f_max_n = clamp.f_max_n
+                    escalation = clamp.f_max_n
+                else:
+                    escalation = "refused: this episode does not allow force escalation"
             tick()  # the arm holds under the clamp while the decision is taken
             log.label = "scripted"
             ctx = PrimitiveContext(world, ctrl, tick, expert.aim_correction_m, window.lateral_force_n, staging.aim_error_m)
@@ -183,7 +209,8 @@ def run_episode(
                 "attempt": attempts, "failure": failure.value, "action": decision.action,
                 "params": result.params, "source": decision.source, "ticks": result.ticks,
                 "completed": result.completed, "peak_axial_n": window.peak_axial_n,
-                "net_descent_mm": window.net_descent_m * 1000,
+                "net_descent_mm": window.net_descent_m * 1000, "f_max_n": ctrl.clamp.f_max_n,
+                "escalation": escalation, "slow_layer": decision.record,
             })
             detector.reset()
             expert.reset()
@@ -200,15 +227,24 @@ def run_episode(
             aborted=aborted,
             attempts=attempts,
             peak_contact_n=log.peak_contact_n,
-            peak_command_n=clamp.stats.peak_command_n,
-            overshoot_n=max(0.0, log.peak_contact_n - clamp.f_max_n),
+            peak_command_n=max(c.stats.peak_command_n for c in clamps),
+            overshoot_n=max(0.0, log.peak_contact_n - f_max_n),
             final_tilt_deg=outcome.tilt_deg if math.isfinite(outcome.tilt_deg) else 0.0,
             decisions=decisions,
             detections=detections,
             ticks=log.ticks - start,
             phase_log=log.log,
-            saturations=clamp.stats.saturations,
+            saturations=sum(c.stats.saturations for c in clamps),
             kill_switch_ticks=kill_ticks,
         )
     finally:
         world.tick_observers.remove(log)
+
+
+def _grip_tilt_deg(obs: Observation) -> float:
+    """Observed angle between the part's axis and the tool axis [deg]."""
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, obs.ee_quat)
+    tool_axis = rot.reshape(3, 3)[:, 2]
+    c = abs(float(np.dot(tool_axis, obs.part_up)))
+    return math.degrees(math.acos(min(1.0, c)))

@@ -24,7 +24,7 @@ from forgeplus_eval import judge_episode
 from forgeplus_sim import DISTURBANCES, FLOWS, GRIPPERS, TASKS, ForgeplusError, World, default_config
 
 from .budgets import default_budget_n
-from .episode import EpisodeSettings, fixed_decision, run_episode
+from .episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
 from .errors import ControlError
 from .primitives import MENU
 
@@ -54,7 +54,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="first episode seed; episode i uses seed + i")
     p.add_argument("--f-max", type=float, default=None, help="budget [N]; default: the class's budget")
     p.add_argument("--disturbance", default="none", help="none, slip (gear) or aim_error (bottle)")
-    p.add_argument("--recovery", default="none", help=f"none or a fixed menu action: {', '.join(MENU)}")
+    p.add_argument("--recovery", default="none",
+                   help=f"none; a fixed menu action ({', '.join(MENU)}); a slow-layer backend "
+                        f"({', '.join(LLM_RECOVERY)}); or a baseline ({', '.join(BASELINE_RECOVERY)})")
+    p.add_argument("--base-url", default=None, help="openai/ollama backends: server URL (or FORGEPLUS_LLM_BASE_URL)")
+    p.add_argument("--model", default=None, help="openai/ollama backends: model name (or FORGEPLUS_LLM_MODEL)")
     p.add_argument("--flow", choices=FLOWS, default="pinned")
     p.add_argument("--k-max", type=int, default=5)
     p.add_argument("--step-cap-s", type=float, default=30.0, help="simulated seconds after staging")
@@ -62,6 +66,38 @@ def _parser() -> argparse.ArgumentParser:
                    help="back off when contact passes FRACTION x F_max (off by default)")
     p.add_argument("--json", type=Path, default=None, help="write the report here")
     return p
+
+
+LLM_RECOVERY = ("reasoned", "openai", "ollama")
+BASELINE_RECOVERY = ("vision_proxy", "rules", "press_harder")
+
+
+def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: object | None) -> RecoveryHook | None:
+    """The episode's decision hook for ``--recovery`` (a new one per episode: seeded)."""
+    if args.recovery == "none":
+        return None
+    if args.recovery in MENU:
+        return fixed_decision(args.recovery)
+    from forgeplus_llm.baselines import make_baseline
+    from forgeplus_llm.hook import selector_hook
+
+    chosen = make_baseline(args.recovery, seed) if args.recovery in BASELINE_RECOVERY else selector
+    return selector_hook(chosen, task, args.k_max)  # type: ignore[arg-type]
+
+
+def _llm_selector(args: argparse.Namespace) -> object | None:
+    """One selector (one backend client) for the whole gate, if ``--recovery`` names a backend."""
+    if args.recovery not in (*LLM_RECOVERY, *BASELINE_RECOVERY):
+        return None
+    try:  # the slow layer is another package; the gate needs it only for these choices
+        from forgeplus_llm.backends import make_backend
+        from forgeplus_llm.recovery import RecoverySelector
+    except ImportError as e:
+        raise ControlError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
+    if args.recovery in BASELINE_RECOVERY:
+        return None
+    options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v is not None}
+    return RecoverySelector(make_backend(args.recovery, **options))
 
 
 def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict[str, object]:
@@ -85,8 +121,9 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     """Run the gate described by parsed ``args``; returns (and writes) the report."""
     if args.policy != "expert":
         raise ControlError(f"policy {args.policy!r} is not available yet; valid policies: expert")
-    if args.recovery != "none" and args.recovery not in MENU:
-        raise ControlError(f"unknown recovery {args.recovery!r}; valid: none, {', '.join(MENU)}")
+    valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
+    if args.recovery not in valid:
+        raise ControlError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
     if args.disturbance not in DISTURBANCES[args.task]:
         raise ControlError(f"disturbance {args.disturbance!r} is not one of {', '.join(DISTURBANCES[args.task])} for {args.task}")
     if args.episodes < 1:
@@ -94,8 +131,9 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     cfg = default_config(args.task, args.gripper, args.object_class, flow=args.flow, disturbance=args.disturbance)
     f_max = args.f_max if args.f_max is not None else default_budget_n(cfg.object_class)
     world = World(cfg)
-    hook = None if args.recovery == "none" else fixed_decision(args.recovery)
-    settings = EpisodeSettings(k_max=args.k_max, step_cap_s=args.step_cap_s, kill_switch_fraction=args.kill_switch)
+    selector = _llm_selector(args)
+    settings = EpisodeSettings(k_max=args.k_max, step_cap_s=args.step_cap_s, kill_switch_fraction=args.kill_switch,
+                               allow_force_escalation=args.recovery == "press_harder")
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": _code_version(),
                    "policy_note": "training-only scripted expert, not a learned policy" if args.policy == "expert" else ""})
@@ -104,6 +142,7 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     t0, ticks = time.perf_counter(), 0
     for i in range(args.episodes):
         seed = args.seed + i
+        hook = _recovery_hook(args, cfg.task, seed, selector)
         result = run_episode(world, seed, f_max, hook, settings)
         verdict = judge_episode(cfg.object_class, seed, result.peak_contact_n, f_max)
         rec = asdict(result)

@@ -1,0 +1,36 @@
+"""Text-only LLM backends behind one interface, selected by name.
+
+A backend turns a :class:`~forgeplus_llm.prompts.Prompt` and the reply's JSON schema
+into the raw reply text, or raises :class:`~forgeplus_llm.errors.BackendError`. It
+never validates: the budget setter and the recovery selector always do that.
+"""
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from ..errors import LlmError
+from ..prompts import Prompt
+
+__all__ = ["Backend", "BACKENDS", "make_backend"]
+
+
+class Backend(Protocol):
+    name: str
+
+    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str) -> str: ...
+
+
+BACKENDS: tuple[str, ...] = ("reasoned", "openai", "ollama")
+
+
+def make_backend(name: str, **options: Any) -> Backend:
+    """The backend called ``name``; ``options`` are its settings (base_url, model, ...)."""
+    if name == "reasoned":
+        from .reasoned import ReasonedBackend
+
+        return ReasonedBackend()
+    if name in ("openai", "ollama"):
+        from .http import HttpBackend, HttpSettings
+
+        return HttpBackend(HttpSettings.from_options(api="openai" if name == "openai" else "ollama", **options))
+    raise LlmError(f"unknown backend {name!r}; valid backends: {', '.join(BACKENDS)}")

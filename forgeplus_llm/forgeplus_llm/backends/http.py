@@ -1,0 +1,156 @@
+"""``openai`` and ``ollama``: chat servers over HTTP (httpx).
+
+``openai`` speaks the OpenAI-compatible ``/chat/completions`` (hosted APIs, vLLM,
+llama.cpp's ``llama-server``, Ollama's compatible endpoint) and asks for structured
+output with ``response_format: {"type": "json_schema", ...}``; ``ollama`` speaks
+Ollama's native ``/api/chat`` with the schema in ``format``. Timeouts and a bounded
+number of retries (on connection errors, timeouts and 5xx); a reply cut off by the
+token limit or a refusal is an error, not a reply. The API key is read from the
+environment variable named by ``api_key_env`` and is never logged or recorded.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, fields
+from typing import Any
+
+import httpx
+
+from ..errors import BackendError, LlmError
+from ..prompts import Prompt
+
+__all__ = ["HttpSettings", "HttpBackend"]
+
+log = logging.getLogger(__name__)
+
+_DEFAULT_URL = {"openai": "http://127.0.0.1:8080/v1", "ollama": "http://127.0.0.1:11434"}
+
+
+@dataclass(frozen=True)
+class HttpSettings:
+    api: str = "openai"  # "openai" or "ollama"
+    base_url: str = ""
+    model: str = "default"
+    timeout_s: float = 10.0  # per request, connect and read
+    retries: int = 1  # extra attempts after the first, on transient errors only
+    max_tokens: int = 256
+    temperature: float = 0.0
+    api_key_env: str = "FORGEPLUS_LLM_API_KEY"
+
+    def __post_init__(self) -> None:
+        if self.api not in _DEFAULT_URL:
+            raise LlmError(f"unknown HTTP api {self.api!r}; valid: {', '.join(_DEFAULT_URL)}")
+        if not self.base_url:
+            object.__setattr__(self, "base_url", _DEFAULT_URL[self.api])
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise LlmError(f"timeout_s must be a positive time in s, got {self.timeout_s!r}")
+        if not 0 <= self.retries <= 5:
+            raise LlmError(f"retries must be 0..5, got {self.retries!r}")
+
+    @classmethod
+    def from_options(cls, **options: Any) -> HttpSettings:
+        """Settings from keyword options, falling back to FORGEPLUS_LLM_* environment variables."""
+        known = {f.name: f for f in fields(cls)}
+        unknown = set(options) - set(known)
+        if unknown:
+            raise LlmError(f"unknown backend option(s) {', '.join(sorted(unknown))}; valid: {', '.join(known)}")
+        values: dict[str, Any] = {}
+        for name, f in known.items():
+            value = options.get(name)
+            if value is None:
+                env = os.environ.get(f"FORGEPLUS_LLM_{name.upper()}")
+                if env is None or name == "api":
+                    continue
+                value = env
+            values[name] = type(f.default)(value) if not isinstance(f.default, str) else str(value)
+        return cls(**values)
+
+
+class HttpBackend:
+    """One chat server; :meth:`complete` returns the reply text or raises BackendError."""
+
+    def __init__(self, settings: HttpSettings, transport: httpx.BaseTransport | None = None) -> None:
+        self.settings = settings
+        self.name = settings.api
+        headers = {"Content-Type": "application/json"}
+        key = os.environ.get(settings.api_key_env, "")
+        if key:
+            headers["Authorization"] = f"Bearer {key}"
+        self._client = httpx.Client(base_url=settings.base_url.rstrip("/"), headers=headers,
+                                    timeout=httpx.Timeout(settings.timeout_s), transport=transport, trust_env=False)
+
+    def close(self) -> None:
+        self._client.close()
+
+    def describe(self) -> dict[str, object]:
+        """What a record may say about this backend (never the key)."""
+        s = self.settings
+        return {"api": s.api, "base_url": s.base_url, "model": s.model, "timeout_s": s.timeout_s, "retries": s.retries}
+
+    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str) -> str:
+        s = self.settings
+        if s.api == "openai":
+            path = "/chat/completions"
+            body: dict[str, Any] = {
+                "model": s.model, "messages": prompt.messages(), "temperature": s.temperature,
+                "max_tokens": s.max_tokens, "stream": False,
+                "response_format": {"type": "json_schema",
+                                    "json_schema": {"name": schema_name, "strict": True, "schema": schema}},
+            }
+        else:
+            path = "/api/chat"
+            body = {"model": s.model, "messages": prompt.messages(), "stream": False, "format": schema,
+                    "options": {"temperature": s.temperature, "num_predict": s.max_tokens}}
+        reply = self._post(path, body)
+        return _reply_text(reply, s.api)
+
+    def _post(self, path: str, body: dict[str, Any]) -> dict[str, Any]:
+        last = ""
+        for attempt in range(self.settings.retries + 1):
+            if attempt:
+                time.sleep(min(0.25 * 2 ** (attempt - 1), 1.0))
+            try:
+                r = self._client.post(path, json=body)
+            except httpx.TimeoutException:
+                last = f"no reply within {self.settings.timeout_s:g} s"
+                continue
+            except httpx.HTTPError as e:
+                last = f"{type(e).__name__}: {e}"
+                continue
+            if r.status_code >= 500:
+                last = f"HTTP {r.status_code}"
+                continue
+            if r.status_code != 200:
+                raise BackendError(f"HTTP {r.status_code}: {r.text[:200]}")
+            try:
+                return r.json()
+            except json.JSONDecodeError as e:
+                raise BackendError(f"the server's response is not JSON: {e}") from e
+        log.warning("%s backend at %s: %s after %d attempt(s)", self.name, self.settings.base_url, last,
+                    self.settings.retries + 1)
+        raise BackendError(f"{last} after {self.settings.retries + 1} attempt(s)")
+
+
+def _reply_text(reply: dict[str, Any], api: str) -> str:
+    try:
+        if api == "openai":
+            choice = reply["choices"][0]
+            message = choice["message"]
+            finish = choice.get("finish_reason")
+        else:
+            message = reply["message"]
+            finish = reply.get("done_reason")
+    except (KeyError, IndexError, TypeError) as e:
+        raise BackendError(f"unexpected response shape: {str(reply)[:200]}") from e
+    if message.get("refusal"):
+        raise BackendError(f"the model refused: {str(message['refusal'])[:200]}")
+    if finish == "length":
+        raise BackendError("the reply was cut off by the token limit")
+    content = message.get("content")
+    if not isinstance(content, str) or not content.strip():
+        raise BackendError("the reply has no content")
+    return content

@@ -1,0 +1,95 @@
+"""``reasoned``: the deterministic force-reasoned heuristic (the paper's CI backend).
+
+It reads the same text as any LLM (the request JSON in the user message, whose
+signature is the compact token) and answers the same JSON. Recovery, from the signature alone:
+
+- a slip event in the window: the grip changed, ``regrasp``;
+- a contactless hover (no force, no descent) that recurs after an arm maneuver travels
+  with the part (an in-grip tilt), ``regrasp``; a first hover, ``retract_and_reapproach``
+  (the arm maneuver that tells the two apart);
+- a jam with a steady lateral bias is a rim wedge, ``rotate_align``; if it recurs after
+  ``rotate_align``, ``wiggle_search``;
+- a jam with rising axial force and no bias is a straight wedge, ``retract_and_reapproach``;
+  a flat one is a mis-centred funnel entry, ``wiggle_search``;
+- a jam close to the ceiling on the last attempts, ``abort`` (spare the part).
+
+Budget, from the identity: fragile glass or brittle parts 8.8 N, other fragile parts
+10 N, robust parts 100 N (the identity-derived ceilings of FORGE-plus, sections 4-5),
+never above the request's global cap.
+"""
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from ..errors import BackendError
+from ..prompts import Prompt
+from ..signature import ForceSignature
+
+__all__ = ["ReasonedBackend"]
+
+_NO_FORCE_N = 1.0  # below this the window is "zero force"
+_NO_DESCENT_MM = 0.5
+
+
+class ReasonedBackend:
+    name = "reasoned"
+
+    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str) -> str:
+        del schema
+        try:
+            request = json.loads(prompt.user)
+        except json.JSONDecodeError as e:
+            raise BackendError(f"reasoned backend cannot read the request: {e}") from e
+        if schema_name == "budget":
+            return json.dumps(_budget(request))
+        if schema_name == "recovery":
+            return json.dumps(_recovery(request))
+        raise BackendError(f"reasoned backend has no answer for {schema_name!r}; it answers budget, recovery")
+
+
+def _budget(request: dict[str, Any]) -> dict[str, Any]:
+    obj = request.get("object", {})
+    cap = float(request.get("global_cap_N", 120.0))
+    words = " ".join(str(obj.get(k, "")) for k in ("name", "material")).lower()
+    tags = {str(t).lower() for t in obj.get("geometry_tags", [])}
+    fragile = str(obj.get("class", "")).lower() == "fragile" or bool({"thin_wall", "brittle"} & tags)
+    if fragile and ("glass" in words or "brittle" in tags):
+        f_max, why = 8.8, "brittle glass-like part: a low ceiling that covers controller overshoot"
+    elif fragile:
+        f_max, why = 10.0, "fragile thin-walled part: a low ceiling that covers controller overshoot"
+    else:
+        f_max, why = 100.0, "robust part: enough force to seat a press fit"
+    return {"F_max_N": min(f_max, cap), "confidence": 0.8, "rationale": why}
+
+
+def _recovery(request: dict[str, Any]) -> dict[str, Any]:
+    sig = ForceSignature.from_token(str(request.get("signature", "")))
+    f_max = float(request.get("F_max_N", 0.0))
+    attempt = int(request.get("attempt", 1))
+    k_max = int(request.get("max_attempts", 5))
+    previous = [(str(p.get("failure")), str(p.get("action"))) for p in request.get("previous_attempts", [])]
+    peak, insert, bias, slips = sig.peak_axial_N, sig.net_insert_mm, sig.lateral_bias, sig.slip_events
+    zero_force = peak < _NO_FORCE_N and sig.contact_persist_ms < 100.0
+    last = previous[-1] if previous else None
+
+    def answer(action: str, why: str, params: dict[str, float] | None = None) -> dict[str, Any]:
+        return {"action": action, "params": params or {}, "keep_F_max_N": f_max, "rationale": why}
+
+    if slips > 0:
+        return answer("regrasp", "the part moved in the grip: re-seat it")
+    hover = str(request.get("failure", "")) == "hover" or insert < _NO_DESCENT_MM  # no descent (backing off is none)
+    if zero_force and hover:
+        arm_moves = ("retract_and_reapproach", "wiggle_search", "rotate_align")
+        if last is not None and last[0] == "hover" and last[1] in arm_moves:
+            return answer("regrasp", "a contactless hover survived an arm maneuver: it travels with the part, fix the grip")
+        return answer("retract_and_reapproach", "contactless hover: an arm maneuver tells a pose error from a grip error")
+    if attempt >= k_max - 1 and f_max > 0 and peak >= 0.9 * f_max and sig.axial_rising:
+        return answer("abort", "a rising jam near the ceiling on the last attempts: spare the part")
+    if bias != "none" and bias.endswith("steady"):
+        if last is not None and last[1] == "rotate_align":
+            return answer("wiggle_search", "the rim wedge survived an alignment: search the entry", {"radius_m": 0.001})
+        return answer("rotate_align", f"steady lateral bias {bias}: a rim wedge, realign the part")
+    if sig.axial_rising:
+        return answer("retract_and_reapproach", "axial force rising without lateral bias: a straight wedge, back off")
+    return answer("wiggle_search", "a flat jam without bias: a mis-centred entry, search the funnel")

@@ -1,0 +1,130 @@
+"""The budget setter: an object's identity in, a validated and clamped ``F_max`` out.
+
+Whatever the backend replies, the result that leaves this module is finite, positive
+and at most the 120 N global cap; a reply that cannot be used (malformed, missing a
+field, a non-number, non-positive, a refusal, a timeout) becomes the conservative
+fallback budget, with the reason recorded. Results are cached per object class.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+
+from forgeplus_control.clamp import GLOBAL_CAP_N
+from forgeplus_sim.catalog import ObjectIdentity
+
+from .backends import Backend
+from .errors import BackendError
+from .prompts import budget_prompt
+from .schema import BUDGET_SCHEMA, SchemaError, validate
+
+__all__ = ["FALLBACK_BUDGET_N", "BudgetDecision", "BudgetSetter", "validate_budget_reply"]
+
+log = logging.getLogger(__name__)
+
+# The budget used when the backend gives nothing usable: below every identity budget
+# of the catalog (the paper's lowest is 8.8 N for the glass bottle), so a failed call
+# can cost a seat, never a part.
+FALLBACK_BUDGET_N = 8.0
+
+
+@dataclass(frozen=True)
+class BudgetDecision:
+    F_max_N: float
+    confidence: float
+    rationale: str
+    backend: str
+    valid: bool  # the reply fitted the schema and the range unchanged
+    fallback_reason: str | None  # why it was clamped or replaced, if it was
+    F_max_per_axis_N: list[float] | None = None
+    object_class: str = ""
+    prompt_version: str = ""
+    latency_s: float = 0.0
+    raw_reply: str = ""
+    cached: bool = False
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+_FALLBACK_RATIONALE = "fallback: the backend gave no usable budget"
+
+
+def _fallback(backend: str, reason: str, raw: str = "") -> BudgetDecision:
+    return BudgetDecision(FALLBACK_BUDGET_N, 0.0, _FALLBACK_RATIONALE, backend,
+                          False, reason, raw_reply=raw[:2000])
+
+
+def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
+    """Parse, validate, range-check and clamp one raw reply of a backend."""
+    try:
+        reply = json.loads(raw)
+    except (json.JSONDecodeError, TypeError) as e:
+        return _fallback(backend, f"malformed JSON: {e}", raw)
+    try:
+        validate(reply, BUDGET_SCHEMA)
+    except SchemaError as e:
+        return _fallback(backend, f"schema: {e}", raw)
+    f_max = float(reply["F_max_N"])
+    if not f_max > 0.0:
+        return _fallback(backend, f"F_max_N {f_max!r} is not a positive force", raw)
+    notes: list[str] = []
+    if f_max > GLOBAL_CAP_N:
+        notes.append(f"F_max_N {f_max:g} above the {GLOBAL_CAP_N:g} N global cap: clamped")
+        f_max = GLOBAL_CAP_N
+    conf = float(reply["confidence"])
+    if not 0.0 <= conf <= 1.0:
+        notes.append(f"confidence {conf:g} outside [0, 1]: clamped")
+        conf = min(max(conf, 0.0), 1.0)
+    per_axis = reply.get("F_max_per_axis_N")
+    if per_axis is not None:
+        axes = [float(v) for v in per_axis]
+        if any(not v > 0.0 for v in axes):
+            notes.append("F_max_per_axis_N has a non-positive entry: dropped")
+            per_axis = None
+        else:
+            clamped = [min(v, f_max) for v in axes]
+            if clamped != axes:
+                notes.append("F_max_per_axis_N above F_max_N: clamped")
+            per_axis = clamped
+    return BudgetDecision(f_max, conf, str(reply["rationale"])[:500], backend, not notes,
+                          "; ".join(notes) or None, per_axis, raw_reply=raw[:2000])
+
+
+class BudgetSetter:
+    """Asks a backend for an object's budget; caches per (task, object class)."""
+
+    def __init__(self, backend: Backend) -> None:
+        self.backend = backend
+        self._cache: dict[tuple[str, str], BudgetDecision] = {}
+
+    def decide(self, identity: ObjectIdentity, *, use_cache: bool = True) -> BudgetDecision:
+        key = (identity.task, identity.object_class)
+        if use_cache and key in self._cache:
+            return _replace(self._cache[key], cached=True)
+        prompt = budget_prompt(identity.as_dict(), identity.task)
+        t0 = time.monotonic()
+        try:
+            raw = self.backend.complete(prompt, BUDGET_SCHEMA, "budget")
+            decision = validate_budget_reply(raw, self.backend.name)
+        except BackendError as e:
+            decision = _fallback(self.backend.name, f"backend: {e}")
+        decision = _replace(decision, object_class=identity.object_class, prompt_version=prompt.version,
+                            latency_s=round(time.monotonic() - t0, 4))
+        if decision.fallback_reason:
+            log.warning("budget for %s from %s: %s", identity.object_class, self.backend.name, decision.fallback_reason)
+        if decision.rationale != _FALLBACK_RATIONALE:
+            self._cache[key] = decision  # a usable reply (maybe clamped); failures are asked again
+        return decision
+
+
+def _replace(d: BudgetDecision, **changes: object) -> BudgetDecision:
+    values = asdict(d)
+    values.update(changes)
+    out = BudgetDecision(**values)  # type: ignore[arg-type]
+    if not (math.isfinite(out.F_max_N) and 0.0 < out.F_max_N <= GLOBAL_CAP_N):
+        raise AssertionError(f"budget {out.F_max_N!r} escaped validation")
+    return out
