@@ -43,3 +43,18 @@ def test_press_harder_escalates_by_a_quarter_per_attempt_when_allowed():
     ceilings = [d["f_max_n"] for d in result.decisions]
     assert ceilings and ceilings[0] == 12.5 and all(b == a * 1.25 for a, b in zip(ceilings, ceilings[1:]))
     assert all(d["slow_layer"]["baseline"] for d in result.decisions)
+
+
+def test_gate_takes_backends_and_baselines_and_rejects_the_rest(tmp_path, capsys):
+    import json
+
+    from forgeplus_control.gate import main as gate_main
+
+    out = tmp_path / "rules.json"
+    args = ["--task", "gear", "--disturbance", "slip", "--episodes", "1", "--step-cap-s", "5", "--k-max", "1"]
+    assert gate_main([*args, "--recovery", "rules", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    decision = report["episodes"][0]["decisions"][0]
+    assert decision["slow_layer"]["baseline"] and decision["slow_layer"]["backend"] == "baseline:rules"
+    assert gate_main([*args, "--recovery", "increase_ceiling"]) == 2
+    assert "valid: none, retract_and_reapproach" in capsys.readouterr().err

@@ -112,7 +112,7 @@ class BudgetSetter:
             decision = validate_budget_reply(raw, self.backend.name)
         except BackendError as e:
             decision = _fallback(self.backend.name, f"backend: {e}")
-        decision = _replace(decision, object_class=identity.object_class, prompt_version=prompt.version,
+        decision = _replace(decision, object_class=identity.object_class, prompt_version=prompt.tag,
                             latency_s=round(time.monotonic() - t0, 4))
         if decision.fallback_reason:
             log.warning("budget for %s from %s: %s", identity.object_class, self.backend.name, decision.fallback_reason)

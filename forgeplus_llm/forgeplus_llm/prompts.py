@@ -6,6 +6,7 @@ as one JSON object in the user message, so every backend reads the same text.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 
@@ -23,6 +24,12 @@ class Prompt:
     system: str
     user: str
     version: str = PROMPT_VERSION
+
+    @property
+    def tag(self) -> str:
+        """The version plus a digest of the instructions, recorded with every decision
+        (a prompt edited without a version bump still shows)."""
+        return f"{self.version}+{hashlib.sha256(self.system.encode()).hexdigest()[:10]}"
 
     def messages(self) -> list[dict[str, str]]:
         return [{"role": "system", "content": self.system}, {"role": "user", "content": self.user}]

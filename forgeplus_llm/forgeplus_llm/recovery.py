@@ -124,7 +124,7 @@ class RecoverySelector:
         except BackendError as e:
             outcome = safe_default(request.f_max_n, self.backend.name, f"backend: {e}")
         outcome = replace(outcome, keep_F_max_N=request.f_max_n, escalate_f_max_n=None,
-                          signature_text=request.signature.token(request.failure), prompt_version=prompt.version,
+                          signature_text=request.signature.token(request.failure), prompt_version=prompt.tag,
                           latency_s=round(time.monotonic() - t0, 4))
         if outcome.fallback_reason:
             log.warning("recovery from %s: %s", self.backend.name, outcome.fallback_reason)

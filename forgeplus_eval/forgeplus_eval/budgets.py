@@ -1,0 +1,45 @@
+"""Budget baselines of FORGE-plus (section 5.3), each labelled as a baseline.
+
+- ``oracle``: F_break - 5 N, the "optimal" budget if clamp fidelity were perfect. It
+  cheats by reading the hidden per-episode draw, which is why it lives here, on the
+  evaluator's side: the one budget allowed to read it.
+- ``fixed``: one global ceiling of 60 N for every object.
+- ``no_ceiling``: the 120 N global cap alone.
+
+The system under test sets its budget from the object's identity instead
+(``forgeplus_llm.budget``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .errors import EvalError
+from .fragility import draw_f_break
+
+__all__ = ["BUDGET_BASELINES", "ORACLE_MARGIN_N", "FIXED_BUDGET_N", "NO_CEILING_N", "BaselineBudget", "baseline_budget"]
+
+BUDGET_BASELINES: tuple[str, ...] = ("oracle", "fixed", "no_ceiling")
+ORACLE_MARGIN_N = 5.0  # the paper's epsilon
+FIXED_BUDGET_N = 60.0
+NO_CEILING_N = 120.0  # the global cap of the ForceClamp
+_MIN_BUDGET_N = 0.5  # a ceiling must stay positive even for a part that breaks below the margin
+
+
+@dataclass(frozen=True)
+class BaselineBudget:
+    name: str
+    f_max_n: float
+    baseline: bool = True
+    note: str = ""
+
+
+def baseline_budget(name: str, object_class: str, seed: int) -> BaselineBudget:
+    """The baseline ``name``'s ceiling [N] for episode ``seed`` of ``object_class``."""
+    if name == "oracle":
+        f = draw_f_break(object_class, seed) - ORACLE_MARGIN_N
+        return BaselineBudget(name, min(max(f, _MIN_BUDGET_N), NO_CEILING_N), note="reads the hidden F_break draw")
+    if name == "fixed":
+        return BaselineBudget(name, FIXED_BUDGET_N, note="one global ceiling for every object")
+    if name == "no_ceiling":
+        return BaselineBudget(name, NO_CEILING_N, note="the 120 N global cap alone")
+    raise EvalError(f"unknown budget baseline {name!r}; valid choices: {', '.join(BUDGET_BASELINES)}")
