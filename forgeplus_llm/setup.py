@@ -18,5 +18,9 @@ setup(
     maintainer_email="dev@forgeplus.dev",
     description="Slow layer of FORGE-plus: signature encoder, budget setter, recovery selector, LLM backends.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["ask = forgeplus_llm.ask:main", "local_server = forgeplus_llm.local_server:main"]},
+    entry_points={"console_scripts": [
+        "ask = forgeplus_llm.ask:main",
+        "local_server = forgeplus_llm.local_server:main",
+        "supervisor_node = forgeplus_llm.supervisor_node:main",
+    ]},
 )

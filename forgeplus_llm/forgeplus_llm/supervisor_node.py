@@ -1,0 +1,141 @@
+"""``supervisor_node``: the budget setter and the recovery selector as ROS 2 services.
+
+A thin node over the cores of this package, in its own process: ``set_budget``
+(:class:`forgeplus_interfaces.srv.SetBudget`) and ``select_recovery``
+(:class:`forgeplus_interfaces.srv.SelectRecovery`), both validated and clamped by the
+cores before they answer. Parameters: ``backend`` (reasoned, openai, ollama),
+``base_url``, ``model``, ``timeout_s``, ``retries``, ``delay_s`` (an added answer delay,
+for testing the fast loop's timeouts).
+
+    .venv/bin/python -m forgeplus_llm.supervisor_node --ros-args -p backend:=reasoned
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from forgeplus_interfaces.srv import SelectRecovery, SetBudget
+from forgeplus_sim.catalog import ObjectIdentity, object_identity
+
+from .backends import make_backend
+from .budget import FALLBACK_BUDGET_N, BudgetSetter
+from forgeplus_sim.errors import ForgeplusError
+from .recovery import RecoveryRequest, RecoverySelector, safe_default
+from .signature import ForceSignature
+
+__all__ = ["SupervisorNode", "main"]
+
+SET_BUDGET = "/forgeplus/set_budget"
+SELECT_RECOVERY = "/forgeplus/select_recovery"
+
+
+class SupervisorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("supervisor")
+        backend = str(self.declare_parameter("backend", "reasoned").value)
+        options: dict[str, object] = {}
+        for name, default in (("base_url", ""), ("model", ""), ("timeout_s", 0.0), ("retries", -1)):
+            value = self.declare_parameter(name, default).value
+            if value not in ("", 0.0, -1):
+                options[name] = value
+        self._delay_s = float(self.declare_parameter("delay_s", 0.0).value)
+        self.backend_name = backend
+        core = make_backend(backend) if backend == "reasoned" else make_backend(backend, **options)
+        self._budget = BudgetSetter(core)
+        self._recovery = RecoverySelector(core)
+        group = ReentrantCallbackGroup()
+        self.create_service(SetBudget, SET_BUDGET, self._on_budget, callback_group=group)
+        self.create_service(SelectRecovery, SELECT_RECOVERY, self._on_recovery, callback_group=group)
+        self.get_logger().info(f"supervisor up: backend {backend}")
+
+    def _on_budget(self, request: SetBudget.Request, response: SetBudget.Response) -> SetBudget.Response:
+        self._wait()
+        try:
+            identity = _identity(request)
+            d = self._budget.decide(identity)
+        except (ForgeplusError, ValueError) as err:  # bad request: the conservative fallback
+            response.f_max_n, response.confidence, response.backend = FALLBACK_BUDGET_N, 0.0, self.backend_name
+            response.valid, response.fallback_reason = False, f"bad request: {err}"
+            response.rationale, response.record_json = "fallback", "{}"
+            return response
+        response.f_max_n = float(d.F_max_N)
+        response.f_max_per_axis_n = [float(v) for v in d.F_max_per_axis_N or []]
+        response.confidence = float(d.confidence)
+        response.rationale = d.rationale
+        response.backend = d.backend
+        response.valid = bool(d.valid)
+        response.fallback_reason = d.fallback_reason or ""
+        response.record_json = json.dumps(d.as_dict())
+        self.get_logger().info(f"budget {identity.object_class}: {d.F_max_N:g} N ({d.backend}, valid={d.valid})")
+        return response
+
+    def _on_recovery(self, request: SelectRecovery.Request, response: SelectRecovery.Response) -> SelectRecovery.Response:
+        self._wait()
+        s = request.signature
+        sig = ForceSignature(s.peak_axial_n, s.net_insert_mm, s.axial_rising, s.lateral_bias or "none",
+                             s.contact_persist_ms, s.slip_events)
+        previous = tuple(zip(request.previous_failures, request.previous_actions))
+        ask = RecoveryRequest(request.task, s.failure, int(request.attempt), int(request.k_max),
+                              float(request.f_max_n), sig, previous)
+        try:
+            out = self._recovery.select(ask)
+        except Exception as err:  # noqa: BLE001 - the node must answer, and never with more force
+            out = safe_default(float(request.f_max_n), self.backend_name, f"selector error: {err}")
+        response.action = out.action
+        response.params_json = json.dumps(out.params)
+        response.keep_f_max_n = float(request.f_max_n)  # read-only, whatever came back
+        response.backend = out.backend
+        response.valid = bool(out.valid)
+        response.fallback_reason = out.fallback_reason or ""
+        response.record_json = json.dumps(out.as_dict())
+        self.get_logger().info(f"recovery attempt {request.attempt} ({s.failure}): {out.action} ({out.backend})")
+        return response
+
+    def _wait(self) -> None:
+        if self._delay_s > 0:
+            time.sleep(self._delay_s)
+
+
+def _identity(request: SetBudget.Request) -> ObjectIdentity:
+    if request.identity_json:
+        raw = json.loads(request.identity_json)
+        if not isinstance(raw, dict):
+            raise ValueError("identity_json must be a JSON object")
+        tags = raw.get("geometry_tags", [])
+        return ObjectIdentity(str(raw.get("object_class", request.object_class or "unnamed")),
+                              str(raw.get("task", request.task)), str(raw.get("name", "")),
+                              str(raw.get("material", "")), str(raw.get("class", "")),
+                              float(raw.get("nominal_mass_kg", 0.0) or 0.0),
+                              tuple(str(t) for t in tags) if isinstance(tags, list) else (str(tags),))
+    return object_identity(request.object_class)
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    try:
+        node = SupervisorNode()
+    except ForgeplusError as err:
+        print(f"error: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
