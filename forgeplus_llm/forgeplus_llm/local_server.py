@@ -100,10 +100,18 @@ class LocalServer:
                                f"(log: {self.log_path or 'not kept'})")
             with contextlib.suppress(httpx.HTTPError):
                 if httpx.get(f"http://{HOST}:{self.port}/health", timeout=2.0, trust_env=False).status_code == 200:
+                    self._warm_up()
                     return self
             time.sleep(0.2)
         self.stop()
         raise LlmError(f"llama-server did not become healthy within {self.startup_timeout_s:g} s")
+
+    def _warm_up(self) -> None:
+        """One token of completion, so the first real request does not pay for paging
+        the model's weights in."""
+        with contextlib.suppress(httpx.HTTPError):
+            httpx.post(f"{self.base_url}/chat/completions", trust_env=False, timeout=30.0,
+                       json={"messages": [{"role": "user", "content": "ok"}], "max_tokens": 1})
 
     def running(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
