@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import WorldConfig
 from .errors import ConfigError
+from .physics import LocalPhysics, Physics
 from .models.panda import HOME_QPOS, JOINT_NAMES, TORQUE_LIMITS_NM
 from .registry import gripper_model, task_model, world_xml
 from .scene import FT_SITE
@@ -84,8 +85,10 @@ class World:
     match ``config.physics_dt_s`` exactly, or a :class:`ConfigError` says so.
     """
 
-    def __init__(self, config: WorldConfig, *, model_xml: str | None = None) -> None:
+    def __init__(self, config: WorldConfig, *, model_xml: str | None = None, physics: Physics | None = None) -> None:
         self.config = config
+        # where the physics integrates: here, or a physics server the world mirrors
+        self.physics: Physics = LocalPhysics() if physics is None else physics
         self.task = task_model(config)
         self.gripper = gripper_model(config.gripper)
         xml = world_xml(config) if model_xml is None else model_xml
@@ -222,28 +225,19 @@ class World:
         current state, and its torques are held over the tick (zero-order hold): a
         120 Hz torque controller, whose Python cost does not grow with the substeps.
         """
-        m, d = self.model, self.data
-        self._contacts.reset()
-        d.ctrl[self.grip_act_id] = self._grip_ctrl
-        if hold:
-            mujoco.mj_step1(m, d)  # positions, velocities and contacts of the current state
-            self._apply_torque(torque_law)
-            mujoco.mj_step2(m, d)
-            self._contacts.add_substep(d)
-            for _ in range(self.config.substeps - 1):
-                mujoco.mj_step(m, d)
-                self._contacts.add_substep(d)
-        else:
-            for _ in range(self.config.substeps):
-                self._apply_torque(torque_law)
-                mujoco.mj_step(m, d)
-                self._contacts.add_substep(d)
-        self.last_contact = self._contacts.report()
+        self.data.ctrl[self.grip_act_id] = self._grip_ctrl
+        self.last_contact = self.physics.tick(self, torque_law, hold)
         for observer in self.tick_observers:
             observer(self)
         return self.observe()
 
-    def _apply_torque(self, torque_law: ArmTorqueLaw) -> None:
+    @property
+    def contacts(self) -> ContactAccumulator:
+        """The contact accumulator the physics feeds at every substep."""
+        return self._contacts
+
+    def apply_torque(self, torque_law: ArmTorqueLaw) -> None:
+        """Evaluate ``torque_law`` now and write its torques, within the limits, to the arm."""
         tau = np.asarray(torque_law(self), dtype=float)
         if tau.shape != (7,) or not np.all(np.isfinite(tau)):
             raise ConfigError(f"arm torque law returned {tau!r}; expected 7 finite values [N m]")

@@ -1,0 +1,134 @@
+"""Where a world's physics integrates: in this process, or in a physics server (lockstep).
+
+:class:`LocalPhysics` is the plain loop. :class:`RemotePhysics` keeps the world as a
+mirror and sends each step to a :class:`PhysicsServer` elsewhere (another process, the
+sim node of the graph): the mirror's full integration state (so resets and part
+placements travel with it) and the controls the mirror's law chose; the server steps
+its own copy of the model and answers with the state before the tick's last physics
+step, the state after it and the tick's contact report. The mirror then recomputes
+the derived quantities of that last pre-step state (``mj_forward``, as ``mj_step`` does
+internally) and takes the post-step state on top. The mirror ends every tick with the
+very numbers the in-process loop would hold, so a seed gives the same episode either
+way; the server alone sees the contacts.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
+
+import mujoco
+import numpy as np
+
+from .sensing import ContactReport
+
+if TYPE_CHECKING:
+    from .config import WorldConfig
+    from .world import ArmTorqueLaw, World
+
+__all__ = ["STATE_SPEC", "Physics", "LocalPhysics", "RemotePhysics", "PhysicsServer", "get_state", "set_state"]
+
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)  # everything mj_step reads
+
+
+def get_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    state = np.empty(mujoco.mj_stateSize(model, STATE_SPEC))
+    mujoco.mj_getState(model, data, state, STATE_SPEC)
+    return state
+
+
+def set_state(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> None:
+    mujoco.mj_setState(model, data, np.asarray(state, dtype=float), STATE_SPEC)
+
+
+class Physics(Protocol):
+    def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport: ...
+
+
+class LocalPhysics:
+    """The physics of one control tick in this process."""
+
+    def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport:
+        m, d, acc = world.model, world.data, world.contacts
+        acc.reset()
+        if hold:
+            mujoco.mj_step1(m, d)  # positions, velocities and contacts of the current state
+            world.apply_torque(torque_law)
+            mujoco.mj_step2(m, d)
+            acc.add_substep(d)
+            for _ in range(world.config.substeps - 1):
+                mujoco.mj_step(m, d)
+                acc.add_substep(d)
+        else:
+            for _ in range(world.config.substeps):
+                world.apply_torque(torque_law)
+                mujoco.mj_step(m, d)
+                acc.add_substep(d)
+        return acc.report()
+
+
+# A request to the server and its answer: (kind, state, substep, substeps) ->
+# (state before the last step, state after it, the tick's report or None mid-tick).
+Link = Callable[[tuple[Any, ...]], tuple[np.ndarray, np.ndarray, ContactReport | None]]
+
+
+class RemotePhysics:
+    """Steps through ``link`` (a request/answer callable to a :class:`PhysicsServer`)."""
+
+    def __init__(self, link: Link) -> None:
+        self.link = link
+
+    def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport:
+        m, d = world.model, world.data
+        n = world.config.substeps
+        report: ContactReport | None = None
+        if hold:
+            mujoco.mj_step1(m, d)  # the law sees the kinematics of the current state
+            world.apply_torque(torque_law)
+            pre, post, report = self.link(("hold", get_state(m, d), 0, n))
+            _adopt(m, d, pre, post)
+        else:
+            for i in range(n):
+                world.apply_torque(torque_law)
+                pre, post, report = self.link(("substep", get_state(m, d), i, n))
+                _adopt(m, d, pre, post)
+        if report is None:
+            raise RuntimeError("the physics server ended a tick without a contact report")
+        return report
+
+
+def _adopt(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np.ndarray) -> None:
+    set_state(model, data, pre)
+    mujoco.mj_forward(model, data)  # what mj_step computed before integrating
+    set_state(model, data, post)
+
+
+class PhysicsServer:
+    """The server side: its own world of the same configuration, stepped on request."""
+
+    def __init__(self, config: WorldConfig) -> None:
+        from .world import World
+
+        self.world = World(config)
+
+    def handle(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
+        kind, state, substep, substeps = request
+        m, d, acc = self.world.model, self.world.data, self.world.contacts
+        set_state(m, d, state)
+        if kind == "hold":
+            acc.reset()
+            mujoco.mj_step1(m, d)
+            mujoco.mj_step2(m, d)  # the controls came with the state
+            acc.add_substep(d)
+            pre = state
+            for _ in range(substeps - 1):
+                pre = get_state(m, d)
+                mujoco.mj_step(m, d)
+                acc.add_substep(d)
+            return pre, get_state(m, d), acc.report()
+        if kind == "substep":
+            if substep == 0:
+                acc.reset()
+            mujoco.mj_step(m, d)
+            acc.add_substep(d)
+            return state, get_state(m, d), acc.report() if substep == substeps - 1 else None
+        raise ValueError(f"unknown physics request {kind!r}; valid: hold, substep")
