@@ -12,6 +12,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ContactReport.msg"
   "msg/ClampedCommand.msg"
   "msg/EpisodeEvent.msg"
+  "msg/PhysicsRequest.msg"
+  "msg/PhysicsReply.msg"
   "srv/SetBudget.srv"
   "srv/SelectRecovery.srv"
   "srv/ResetEpisode.srv"

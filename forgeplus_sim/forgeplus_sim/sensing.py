@@ -116,6 +116,7 @@ class ContactAccumulator:
         fn = np.abs(np.concatenate(self._forces))
         cls = self._pair[pairs]
         sums = np.bincount(self._substep_index(counts) * 4 + cls, weights=fn, minlength=4 * n).reshape(n, 4)
+        sums = sums.astype(float, copy=False)  # bincount of no contacts at all gives integers
         env, grip = sums[:, _PAIR_ENV_ON_PART].tolist(), sums[:, _PAIR_GRIP_ON_PART].tolist()
         gripper_env = sums[:, _PAIR_GRIPPER_ENV].tolist()
         # the part belongs to the tool only while the gripper touches it
