@@ -79,3 +79,43 @@ def test_kill_switch_is_off_by_default_and_backs_off_when_on() -> None:
     on = run_episode(world, 5, 8.8, fixed_decision("abort"), EpisodeSettings(step_cap_s=12.0, kill_switch_fraction=0.5))
     assert off.kill_switch_ticks == 0
     assert on.kill_switch_ticks > 0
+
+
+class _Slow:
+    """A pending decision that arrives after ``polls`` polls (or never)."""
+
+    def __init__(self, action: str | None, polls: int) -> None:
+        self.action, self.left = action, polls
+
+    def poll(self):
+        from forgeplus_control.episode import RecoveryDecision
+
+        self.left -= 1
+        return RecoveryDecision(self.action, {}, source="slow") if self.action and self.left <= 0 else None
+
+
+def test_a_pending_decision_in_lockstep_stops_the_clock() -> None:
+    cfg = default_config("gear", "franka_hand", disturbance="slip")
+    settings = EpisodeSettings(step_cap_s=6.0, k_max=1)
+    now = run_episode(World(cfg), 0, 10.0, fixed_decision("wiggle_search"), settings)
+    later = run_episode(World(cfg), 0, 10.0, lambda req: _Slow("wiggle_search", 200), settings)
+    assert later.ticks == now.ticks and later.peak_contact_n == now.peak_contact_n  # same episode
+    held = [later.phase_log[i + 1][0] - later.phase_log[i][0] for i in range(len(later.phase_log) - 1)
+            if later.phase_log[i][1] == "await_decision"]
+    assert held == [1]  # one hold tick, as with an immediate answer
+    assert [d["action"] for d in later.decisions] == ["wiggle_search"]
+
+
+def test_a_decision_that_never_comes_becomes_the_safe_default() -> None:
+    cfg = default_config("gear", "franka_hand", disturbance="slip")
+    waiting: list[int] = []
+    world = World(cfg)
+    world.tick_observers.append(lambda w: waiting.append(1))
+    settings = EpisodeSettings(step_cap_s=6.0, k_max=1, decision_timeout_s=0.3, decision_clock="realtime")
+    result = run_episode(world, 0, 10.0, lambda req: _Slow(None, 0), settings)
+    decision = result.decisions[0]
+    assert decision["action"] == "retract_and_reapproach" and decision["source"] == "timeout"
+    assert decision["f_max_n"] == 10.0 and result.peak_command_n <= 10.0 + 1e-9
+    log = result.phase_log
+    held = [log[i + 1][0] - log[i][0] for i in range(len(log) - 1) if log[i][1] == "await_decision"]
+    assert held and held[0] > 5  # the arm held under the clamp, tick after tick, while it waited

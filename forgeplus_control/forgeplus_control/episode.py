@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -32,6 +34,8 @@ __all__ = [
     "DecisionRequest",
     "RecoveryDecision",
     "RecoveryHook",
+    "PendingDecision",
+    "TIMEOUT_ACTION",
     "EpisodeSettings",
     "EpisodeResult",
     "run_episode",
@@ -70,7 +74,18 @@ class RecoveryDecision:
     record: dict[str, object] = field(default_factory=dict)  # what the slow layer said
 
 
-RecoveryHook = Callable[[DecisionRequest], RecoveryDecision]
+class PendingDecision(Protocol):
+    """A decision asked of a slow layer in another process: ``poll`` returns it once it
+    has arrived (and may spin the caller's middleware meanwhile), else None."""
+
+    def poll(self) -> RecoveryDecision | None: ...
+
+
+RecoveryHook = Callable[[DecisionRequest], "RecoveryDecision | PendingDecision"]
+
+# What a decision that does not come in time becomes: a lift and re-approach under the
+# same F_max, which never adds force.
+TIMEOUT_ACTION = "retract_and_reapproach"
 
 
 def fixed_decision(action: str) -> RecoveryHook:
@@ -91,6 +106,15 @@ class EpisodeSettings:
     step_cap_s: float = 30.0  # simulated seconds after staging
     kill_switch_fraction: float | None = None  # back off when contact > fraction * F_max
     allow_force_escalation: bool = False  # the press_harder baseline only: F_max may grow
+    # A pending decision (another process) waits at most this long [s of wall time].
+    # "lockstep": the clock stops while it waits (episodes stay deterministic);
+    # "realtime": the arm holds under the clamp, one tick after another, meanwhile.
+    decision_timeout_s: float = 10.0
+    decision_clock: str = "lockstep"
+
+    def __post_init__(self) -> None:
+        if self.decision_clock not in ("lockstep", "realtime"):
+            raise ValueError(f"decision_clock must be lockstep or realtime, got {self.decision_clock!r}")
 
 
 @dataclass
@@ -189,7 +213,7 @@ def run_episode(
             previous = tuple((str(d["failure"]), str(d["action"])) for d in decisions)
             request = DecisionRequest(failure.value, attempts, ctrl.clamp.f_max_n, window,
                                       detector.raw(span, world.config.ctrl_dt_s), previous)
-            decision = hook(request)
+            decision = _await(hook(request), cfg, tick)
             escalation = None
             if decision.escalate_f_max_n is not None:
                 if cfg.allow_force_escalation:
@@ -248,3 +272,19 @@ def _grip_tilt_deg(obs: Observation) -> float:
     tool_axis = rot.reshape(3, 3)[:, 2]
     c = abs(float(np.dot(tool_axis, obs.part_up)))
     return math.degrees(math.acos(min(1.0, c)))
+
+
+def _await(answer: RecoveryDecision | PendingDecision, cfg: EpisodeSettings, tick: Callable[[], bool]) -> RecoveryDecision:
+    """The decision, waiting for a pending one up to the timeout (then the safe default)."""
+    if isinstance(answer, RecoveryDecision):
+        return answer
+    deadline = time.monotonic() + cfg.decision_timeout_s
+    while True:
+        decision = answer.poll()
+        if decision is not None:
+            return decision
+        if time.monotonic() > deadline:
+            return RecoveryDecision(TIMEOUT_ACTION, {}, source="timeout",
+                                    record={"fallback_reason": f"no decision within {cfg.decision_timeout_s:g} s"})
+        if cfg.decision_clock == "realtime":
+            tick()  # hold under the clamp while the slow layer thinks
