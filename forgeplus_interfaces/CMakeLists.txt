@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SetBudget.srv"
   "srv/SelectRecovery.srv"
   "srv/ResetEpisode.srv"
+  "srv/RunEpisode.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

@@ -21,6 +21,7 @@ setup(
     entry_points={
         "console_scripts": [
             "demo = forgeplus_sim.cli:main",
+            "sim_node = forgeplus_sim.sim_node:main",
         ],
     },
 )

@@ -55,8 +55,8 @@ class RosPhysicsLink:
         self.timeout_s = timeout_s
         self._pub = node.create_publisher(PhysicsRequest, REQUEST_TOPIC, LOCKSTEP_QOS)
         self._sub = node.create_subscription(PhysicsReply, REPLY_TOPIC, self._on_reply, LOCKSTEP_QOS)
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(node)
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
         self._seq = 0
         self._reply: PhysicsReply | None = None
 
@@ -66,7 +66,7 @@ class RosPhysicsLink:
         while time.monotonic() < deadline:
             if self._pub.get_subscription_count() > 0 and self._sub.get_publisher_count() > 0:
                 return
-            self._executor.spin_once(timeout_sec=0.05)
+            self.executor.spin_once(timeout_sec=0.05)
         raise TimeoutError(f"no sim node on {REQUEST_TOPIC} within {timeout_s:g} s")
 
     def _on_reply(self, msg: PhysicsReply) -> None:
@@ -84,11 +84,11 @@ class RosPhysicsLink:
         while self._reply is None:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"the sim node did not answer step {self._seq} within {self.timeout_s:g} s")
-            self._executor.spin_once(timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=0.01)
         r = self._reply
         report = report_from_msg(r.report) if r.tick_done else None
         return np.array(r.pre_state), np.array(r.post_state), report
 
     def close(self) -> None:
-        self._executor.remove_node(self.node)
-        self._executor.shutdown()
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()

@@ -1,0 +1,148 @@
+"""``control_node``: the fast loop as a ROS 2 node, in lockstep with the sim node.
+
+A thin node over :func:`~forgeplus_control.episode.run_episode`: the ``run_episode``
+service (:class:`forgeplus_interfaces.srv.RunEpisode`) runs one seeded episode whose
+physics is stepped by the sim node (one round trip per control tick), with the
+ForceClamp and the impedance law here. Recovery decisions are asked of the supervisor
+node (``select_recovery``) asynchronously: the episode waits for the answer with its
+clock stopped (lockstep) up to ``decision_timeout_s``, after which the safe default is
+taken. F_max is this node's: the class budget, ``f_max`` if set, never the supervisor's.
+
+Parameters: ``task``, ``gripper``, ``object_class``, ``flow``, ``disturbance`` (as the sim
+node's), ``policy`` (``expert``: the training-only scripted expert), ``recovery``
+(``none``, a fixed menu action, or ``supervisor``), ``f_max`` (0: the class budget),
+``k_max``, ``step_cap_s``, ``decision_timeout_s``.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import asdict
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
+from forgeplus_sim import World, default_config
+from forgeplus_sim.errors import ForgeplusError
+from forgeplus_sim.lockstep import RosPhysicsLink
+from forgeplus_sim.physics import RemotePhysics
+
+from .budgets import default_budget_n
+from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, fixed_decision, run_episode
+from .primitives import MENU
+
+__all__ = ["ControlNode", "main"]
+
+RUN_EPISODE = "/forgeplus/run_episode"
+SELECT_RECOVERY = "/forgeplus/select_recovery"
+
+
+class _PendingAnswer:
+    """A select_recovery call in flight; ``poll`` spins the I/O node until it is answered."""
+
+    def __init__(self, future: rclpy.task.Future, executor: SingleThreadedExecutor, source: str) -> None:
+        self._future, self._executor, self._source = future, executor, source
+
+    def poll(self) -> RecoveryDecision | None:
+        if not self._future.done():
+            self._executor.spin_once(timeout_sec=0.005)
+        if not self._future.done():
+            return None
+        r = self._future.result()
+        record = json.loads(r.record_json) if r.record_json else {}
+        return RecoveryDecision(r.action, json.loads(r.params_json or "{}"), source=r.backend or self._source,
+                                record=record)
+
+
+class ControlNode(Node):
+    def __init__(self) -> None:
+        super().__init__("control")
+        p = {name: self.declare_parameter(name, default).value for name, default in (
+            ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
+            ("disturbance", "none"), ("policy", "expert"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
+            ("step_cap_s", 30.0), ("decision_timeout_s", 10.0))}
+        if p["policy"] != "expert":
+            raise ForgeplusError(f"policy {p['policy']!r} is not available yet; valid policies: expert")
+        if p["recovery"] not in ("none", "supervisor", *MENU):
+            raise ForgeplusError(f"unknown recovery {p['recovery']!r}; valid: none, supervisor, {', '.join(MENU)}")
+        self.config = default_config(str(p["task"]), str(p["gripper"]), str(p["object_class"]) or None,
+                                     flow=str(p["flow"]), disturbance=str(p["disturbance"]))
+        self.f_max_n = float(p["f_max"]) or default_budget_n(self.config.object_class)
+        self.recovery = str(p["recovery"])
+        self.settings = EpisodeSettings(k_max=int(p["k_max"]), step_cap_s=float(p["step_cap_s"]),
+                                        decision_timeout_s=float(p["decision_timeout_s"]), decision_clock="lockstep")
+        # The lockstep link and the supervisor client live on a second node with its own
+        # executor, spun from inside the run_episode callback.
+        self.io = rclpy.create_node("control_io", context=self.context)
+        self.link = RosPhysicsLink(self.io, timeout_s=30.0)
+        self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
+        self.create_service(RunEpisode, RUN_EPISODE, self._on_run)
+        self.get_logger().info(f"control up: {self.config.task} x {self.config.gripper} ({self.config.object_class}), "
+                               f"F_max {self.f_max_n:g} N, recovery {self.recovery}, policy: training-only expert")
+
+    def _hook(self) -> RecoveryHook | None:
+        if self.recovery == "none":
+            return None
+        if self.recovery in MENU:
+            return fixed_decision(self.recovery)
+        from forgeplus_llm.signature import SignalHistory, SignatureEncoder
+
+        encoder = SignatureEncoder()
+        task, k_max = self.config.task, self.settings.k_max
+
+        def hook(request: DecisionRequest) -> _PendingAnswer:
+            raw = request.raw
+            sig = encoder.encode(SignalHistory(raw.ft_force_n, raw.height_above_target_m, raw.grip_tilt_deg,
+                                               raw.ctrl_dt_s), {"task": task, "failure": request.failure})
+            ask = SelectRecovery.Request(task=task, attempt=request.attempt, k_max=k_max, f_max_n=request.f_max_n,
+                                         previous_failures=[f for f, _ in request.previous],
+                                         previous_actions=[a for _, a in request.previous])
+            s = ask.signature
+            s.failure, s.peak_axial_n, s.net_insert_mm = request.failure, sig.peak_axial_N, sig.net_insert_mm
+            s.axial_rising, s.lateral_bias, s.contact_persist_ms = sig.axial_rising, sig.lateral_bias, sig.contact_persist_ms
+            s.slip_events, s.token = sig.slip_events, sig.token(request.failure)
+            return _PendingAnswer(self._select.call_async(ask), self.link.executor, "supervisor")
+
+        return hook
+
+    def _on_run(self, request: RunEpisode.Request, response: RunEpisode.Response) -> RunEpisode.Response:
+        try:
+            self.link.wait_for_sim(timeout_s=30.0)
+            world = World(self.config, physics=RemotePhysics(self.link))
+            result = run_episode(world, int(request.seed), self.f_max_n, self._hook(), self.settings)
+        except (ForgeplusError, TimeoutError, RuntimeError) as err:
+            response.ok, response.message = False, f"{type(err).__name__}: {err}"
+            self.get_logger().error(response.message)
+            return response
+        record = asdict(result)
+        record.update({"f_max_n": self.f_max_n, "policy_note": "training-only scripted expert, not a learned policy"})
+        response.ok, response.message, response.result_json = True, "", json.dumps(record)
+        self.get_logger().info(f"episode seed {request.seed}: {'seated' if result.success else 'failed'}, "
+                               f"{result.attempts} attempt(s), peak {result.peak_contact_n:.1f} N")
+        return response
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    try:
+        node = ControlNode()
+    except ForgeplusError as err:
+        print(f"error: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.link.close()
+        node.io.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

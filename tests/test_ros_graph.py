@@ -1,0 +1,69 @@
+"""The split graph: sim, control and supervisor nodes in three processes. A slip episode
+with the supervisor's (reasoned) recovery gives the in-process gate's outcome."""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
+from forgeplus_control.episode import EpisodeSettings, run_episode  # noqa: E402
+from forgeplus_interfaces.srv import RunEpisode  # noqa: E402
+from forgeplus_llm.backends import make_backend  # noqa: E402
+from forgeplus_llm.hook import selector_hook  # noqa: E402
+from forgeplus_llm.recovery import RecoverySelector  # noqa: E402
+from forgeplus_sim import World, default_config  # noqa: E402
+
+pytestmark = pytest.mark.xdist_group("ros_graph")
+CELL = {"task": "gear", "gripper": "franka_hand", "disturbance": "slip"}
+
+
+def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
+    settings = EpisodeSettings(step_cap_s=30.0)
+    hook = selector_hook(RecoverySelector(make_backend("reasoned")), "gear", settings.k_max)
+    local = run_episode(World(default_config("gear", "franka_hand", disturbance="slip")), 0, 10.0, hook, settings)
+
+    env = confined_env(domain_id_for_run(os.getpid() + 41))
+    nodes = [
+        NodeProcess("sim", "forgeplus_sim.sim_node", env, tmp_path, CELL),
+        NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, tmp_path, {"backend": "reasoned"}),
+        NodeProcess("control", "forgeplus_control.control_node", env, tmp_path, {**CELL, "recovery": "supervisor"}),
+    ]
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    context = rclpy.Context()
+    try:
+        for n in nodes:
+            n.start()
+        rclpy.init(context=context)
+        caller = rclpy.create_node("sweep_under_test", context=context)
+        client = caller.create_client(RunEpisode, "/forgeplus/run_episode")
+        assert client.wait_for_service(timeout_sec=60.0), "the control node never came up"
+        future = client.call_async(RunEpisode.Request(seed=0))
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(caller)
+        deadline = time.monotonic() + 300.0
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert future.done(), "no episode result"
+        answer = future.result()
+        caller.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        os.environ.clear()
+        os.environ.update(saved)
+        codes = {n.name: n.stop() for n in nodes}
+    assert answer.ok, answer.message + "\n" + "\n".join(n.log_text()[-2000:] for n in nodes)
+    assert codes == {"sim": 0, "supervisor": 0, "control": 0}, codes
+    remote = json.loads(answer.result_json)
+    assert [d["action"] for d in remote["decisions"]] == [d["action"] for d in local.decisions]
+    assert "regrasp" in [d["action"] for d in remote["decisions"]]
+    for key in ("seated", "attempts", "ticks", "peak_contact_n", "peak_command_n", "final_tilt_deg"):
+        assert remote[key] == getattr(local, key), key
+    assert remote["decisions"][0]["slow_layer"]["backend"] == "reasoned"
