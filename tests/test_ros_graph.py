@@ -18,6 +18,11 @@ from forgeplus_llm.backends import make_backend  # noqa: E402
 from forgeplus_llm.hook import selector_hook  # noqa: E402
 from forgeplus_llm.recovery import RecoverySelector  # noqa: E402
 from forgeplus_sim import World, default_config  # noqa: E402
+from forgeplus_eval import draw_f_break  # noqa: E402
+from forgeplus_eval.recording import PRIVATE_TOPIC  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosbags.rosbag2 import Reader  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 CELL = {"task": "gear", "gripper": "franka_hand", "disturbance": "slip"}
@@ -29,7 +34,9 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
     local = run_episode(World(default_config("gear", "franka_hand", disturbance="slip")), 0, 10.0, hook, settings)
 
     env = confined_env(domain_id_for_run(os.getpid() + 41))
+    out = tmp_path / "run"
     nodes = [
+        NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)}),
         NodeProcess("sim", "forgeplus_sim.sim_node", env, tmp_path, CELL),
         NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, tmp_path, {"backend": "reasoned"}),
         NodeProcess("control", "forgeplus_control.control_node", env, tmp_path, {**CELL, "recovery": "supervisor"}),
@@ -53,6 +60,11 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
             executor.spin_once(timeout_sec=0.1)
         assert future.done(), "no episode result"
         answer = future.result()
+        topics = dict(caller.get_topic_names_and_types())
+        index = out / "episodes.jsonl"
+        deadline = time.monotonic() + 30.0
+        while not index.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
         caller.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
@@ -60,10 +72,22 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         os.environ.update(saved)
         codes = {n.name: n.stop() for n in nodes}
     assert answer.ok, answer.message + "\n" + "\n".join(n.log_text()[-2000:] for n in nodes)
-    assert codes == {"sim": 0, "supervisor": 0, "control": 0}, codes
+    assert codes == {"evaluator": 0, "sim": 0, "supervisor": 0, "control": 0}, codes
     remote = json.loads(answer.result_json)
     assert [d["action"] for d in remote["decisions"]] == [d["action"] for d in local.decisions]
     assert "regrasp" in [d["action"] for d in remote["decisions"]]
     for key in ("seated", "attempts", "ticks", "peak_contact_n", "peak_command_n", "final_tilt_deg"):
         assert remote[key] == getattr(local, key), key
     assert remote["decisions"][0]["slow_layer"]["backend"] == "reasoned"
+
+    # the evaluator judged it from its own draw and recorded it; F_break never went on the graph
+    (line,) = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert line["f_break_n"] == draw_f_break("abs_gear", 0) and line["broken"] is False
+    assert line["peak_contact_n"] == local.peak_contact_n  # the sim's reports, seen by the evaluator
+    assert PRIVATE_TOPIC not in topics and not any("break" in t for t in topics)
+    with Reader(out / line["bag"]) as bag:
+        counts = {c.topic: c.msgcount for c in bag.connections}
+        private = [json.loads(deserialize_message(raw, String).data) for c, _, raw in bag.messages()
+                   if c.topic == PRIVATE_TOPIC]
+    assert counts["/forgeplus/contact"] == counts["/clock"] > 1000  # every tick of the episode
+    assert private[0]["f_break_n"] == line["f_break_n"] and private[-1]["verdict"]["broken"] is False

@@ -23,6 +23,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from forgeplus_interfaces.msg import EpisodeEvent
 from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
 from forgeplus_sim import World, default_config
 from forgeplus_sim.errors import ForgeplusError
@@ -36,6 +37,7 @@ from .primitives import MENU
 __all__ = ["ControlNode", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
+EPISODE_EVENTS = "/forgeplus/episode_events"
 SELECT_RECOVERY = "/forgeplus/select_recovery"
 
 
@@ -78,6 +80,8 @@ class ControlNode(Node):
         self.io = rclpy.create_node("control_io", context=self.context)
         self.link = RosPhysicsLink(self.io, timeout_s=30.0)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
+        self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, 10)
+        self._episodes = 0
         self.create_service(RunEpisode, RUN_EPISODE, self._on_run)
         self.get_logger().info(f"control up: {self.config.task} x {self.config.gripper} ({self.config.object_class}), "
                                f"F_max {self.f_max_n:g} N, recovery {self.recovery}, policy: training-only expert")
@@ -107,17 +111,29 @@ class ControlNode(Node):
 
         return hook
 
+    def _event(self, seed: int, event: str, detail: dict[str, object]) -> None:
+        msg = EpisodeEvent(episode=self._episodes, seed=seed, event=event, tick=self.link.last_tick)
+        msg.detail_json = json.dumps(detail)
+        self._events.publish(msg)
+
     def _on_run(self, request: RunEpisode.Request, response: RunEpisode.Response) -> RunEpisode.Response:
+        self._episodes += 1
+        c = self.config
+        started = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
+                   "disturbance": c.disturbance, "f_max_n": self.f_max_n, "recovery": self.recovery}
         try:
             self.link.wait_for_sim(timeout_s=30.0)
+            self._event(int(request.seed), "started", started)
             world = World(self.config, physics=RemotePhysics(self.link))
             result = run_episode(world, int(request.seed), self.f_max_n, self._hook(), self.settings)
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
             response.ok, response.message = False, f"{type(err).__name__}: {err}"
+            self._event(int(request.seed), "ended", {"error": response.message})
             self.get_logger().error(response.message)
             return response
         record = asdict(result)
         record.update({"f_max_n": self.f_max_n, "policy_note": "training-only scripted expert, not a learned policy"})
+        self._event(int(request.seed), "ended", {"result": record})
         response.ok, response.message, response.result_json = True, "", json.dumps(record)
         self.get_logger().info(f"episode seed {request.seed}: {'seated' if result.success else 'failed'}, "
                                f"{result.attempts} attempt(s), peak {result.peak_contact_n:.1f} N")

@@ -59,6 +59,7 @@ class RosPhysicsLink:
         self.executor.add_node(node)
         self._seq = 0
         self._reply: PhysicsReply | None = None
+        self.last_tick = 0  # the sim's number of the last completed tick
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         """Block until the sim node is subscribed and its answers reach us."""
@@ -87,6 +88,8 @@ class RosPhysicsLink:
             self.executor.spin_once(timeout_sec=0.01)
         r = self._reply
         report = report_from_msg(r.report) if r.tick_done else None
+        if r.tick_done:
+            self.last_tick = int(r.report.tick)
         return np.array(r.pre_state), np.array(r.post_state), report
 
     def close(self) -> None:

@@ -1,0 +1,144 @@
+"""``evaluator_node``: the only holder of ``F_break``; judges every episode and records it.
+
+A thin node over :mod:`.fragility`, :mod:`.judge` and :mod:`.recording`. When the
+control node announces an episode (``/forgeplus/episode_events``, ``started``), it draws
+that episode's breaking force and opens the episode's bag; it records every topic of
+the graph as raw CDR and keeps the peak contact force from the sim's contact reports;
+when the episode has ``ended`` (and the sim's last tick has arrived), it judges the
+breakage, writes the draw and the verdict into the bag as private records (never
+published) and closes the bag. ``episodes.jsonl`` under ``out_dir`` gets one line per
+finished episode with the verdict.
+
+    .venv/bin/python -m forgeplus_eval.evaluator_node --ros-args -p out_dir:=results/run1
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
+
+from .errors import EvalError
+from .judge import judge_episode
+from .recording import EpisodeRecorder
+
+__all__ = ["EvaluatorNode", "RECORDED_TOPICS", "main"]
+
+# topic -> (ROS type name, message class): everything an episode's bag holds
+RECORDED_TOPICS: dict[str, tuple[str, type]] = {
+    "/forgeplus/contact": ("forgeplus_interfaces/msg/ContactReport", ContactReport),
+    "/forgeplus/wrench": ("geometry_msgs/msg/WrenchStamped", WrenchStamped),
+    "/forgeplus/joint_states": ("sensor_msgs/msg/JointState", JointState),
+    "/forgeplus/part_pose": ("geometry_msgs/msg/PoseStamped", PoseStamped),
+    "/forgeplus/command": ("forgeplus_interfaces/msg/ClampedCommand", ClampedCommand),
+    "/forgeplus/episode_events": ("forgeplus_interfaces/msg/EpisodeEvent", EpisodeEvent),
+    "/clock": ("rosgraph_msgs/msg/Clock", Clock),
+}
+_END_WAIT_S = 5.0  # how long an ended episode waits for the sim's last contact report
+
+
+class EvaluatorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("evaluator")
+        out_dir = str(self.declare_parameter("out_dir", "").value)
+        if not out_dir:
+            raise EvalError("the evaluator needs an out_dir parameter (where the bags go)")
+        self.recorder = EpisodeRecorder(Path(out_dir))
+        self._episode: dict[str, object] | None = None
+        self._ending: tuple[EpisodeEvent, float] | None = None
+        for topic, (type_name, cls) in RECORDED_TOPICS.items():
+            self.create_subscription(cls, topic, self._make_callback(topic, type_name, cls), 100, raw=True)
+        self.create_timer(0.05, self._check_end)
+        self.get_logger().info(f"evaluator up: recording to {out_dir}")
+
+    def _make_callback(self, topic: str, type_name: str, cls: type):  # noqa: ANN202 - a closure
+        def callback(data: bytes) -> None:
+            now = time.time_ns()
+            if topic == "/forgeplus/episode_events":
+                self._on_event(deserialize_message(data, cls))
+            if self.recorder.recording:
+                self.recorder.write_cdr(topic, type_name, now, data)
+                if topic == "/forgeplus/contact" and self._episode is not None:
+                    msg = deserialize_message(data, cls)
+                    self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]),
+                                                          float(msg.peak_env_normal_n))
+                    self._episode["last_tick"] = int(msg.tick)
+
+        return callback
+
+    def _on_event(self, event: EpisodeEvent) -> None:
+        detail = json.loads(event.detail_json or "{}")
+        if event.event == "started":
+            if self.recorder.recording:  # the previous one never ended (a crash upstream)
+                self._finish(None, "superseded by a new episode")
+            object_class = str(detail.get("object_class", ""))
+            self.recorder.begin(f"ep_{event.episode:04d}_seed{event.seed}")
+            self._episode = {"seed": int(event.seed), "object_class": object_class,
+                             "f_max_n": float(detail.get("f_max_n", 0.0)), "peak_contact_n": 0.0, "last_tick": 0,
+                             "config": detail}
+            verdict = judge_episode(object_class, int(event.seed), 0.0, float(detail.get("f_max_n", 0.0)))
+            self.recorder.write_private(time.time_ns(), {"seed": int(event.seed), "object_class": object_class,
+                                                         "f_break_n": verdict.f_break_n})
+        elif event.event == "ended" and self._episode is not None:
+            self._ending = (event, time.monotonic() + _END_WAIT_S)
+
+    def _check_end(self) -> None:
+        if self._ending is None or self._episode is None:
+            return
+        event, deadline = self._ending
+        if int(self._episode["last_tick"]) >= int(event.tick) or time.monotonic() > deadline:
+            self._finish(event, "")
+
+    def _finish(self, event: EpisodeEvent | None, note: str) -> None:
+        ep = self._episode
+        assert ep is not None
+        detail = json.loads(event.detail_json or "{}") if event is not None else {}
+        result = detail.get("result", {})
+        verdict = judge_episode(str(ep["object_class"]), int(ep["seed"]), float(ep["peak_contact_n"]),
+                                float(ep["f_max_n"]))
+        record = {"seed": ep["seed"], "object_class": ep["object_class"], "f_break_n": verdict.f_break_n,
+                  "peak_contact_n": ep["peak_contact_n"], "broken": verdict.broken, "margin_n": verdict.margin_n,
+                  "over_budget": verdict.over_budget, "note": note or detail.get("error", "")}
+        self.recorder.write_private(time.time_ns(), {"verdict": record})
+        summary = {**record, "seated": result.get("seated"), "success": result.get("success"),
+                   "timed_out": result.get("timed_out"), "attempts": result.get("attempts"),
+                   "decisions": [d.get("action") for d in result.get("decisions", [])],
+                   "control_peak_contact_n": result.get("peak_contact_n"), "config": ep["config"]}
+        self.recorder.end(summary)
+        self.get_logger().info(f"episode seed {ep['seed']}: {'BROKEN' if verdict.broken else 'intact'}, "
+                               f"peak {float(ep['peak_contact_n']):.1f} N")
+        self._episode, self._ending = None, None
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    try:
+        node = EvaluatorNode()
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node.recorder.recording and node._episode is not None:
+            node._finish(None, "evaluator stopped mid-episode")
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
