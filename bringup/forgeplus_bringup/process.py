@@ -30,6 +30,7 @@ class NodeProcess:
         ros_args: list[str] = ["--ros-args", "-r", f"__node:={self.name}"]
         for key, value in self.parameters.items():
             text = str(value).lower() if isinstance(value, bool) else str(value)
+            text = text or "''"  # an empty string in the YAML that rcl parses parameters with
             ros_args += ["-p", f"{key}:={text}"]
         return [sys.executable, "-m", self.module, *self.args, *ros_args]
 

@@ -119,20 +119,21 @@ class ControlNode(Node):
     def _on_run(self, request: RunEpisode.Request, response: RunEpisode.Response) -> RunEpisode.Response:
         self._episodes += 1
         c = self.config
+        f_max = float(request.f_max_n) if request.f_max_n > 0 else self.f_max_n
         started = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
-                   "disturbance": c.disturbance, "f_max_n": self.f_max_n, "recovery": self.recovery}
+                   "disturbance": c.disturbance, "f_max_n": f_max, "recovery": self.recovery}
         try:
             self.link.wait_for_sim(timeout_s=30.0)
             self._event(int(request.seed), "started", started)
             world = World(self.config, physics=RemotePhysics(self.link))
-            result = run_episode(world, int(request.seed), self.f_max_n, self._hook(), self.settings)
+            result = run_episode(world, int(request.seed), f_max, self._hook(), self.settings)
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
             response.ok, response.message = False, f"{type(err).__name__}: {err}"
             self._event(int(request.seed), "ended", {"error": response.message})
             self.get_logger().error(response.message)
             return response
         record = asdict(result)
-        record.update({"f_max_n": self.f_max_n, "policy_note": "training-only scripted expert, not a learned policy"})
+        record.update({"f_max_n": f_max, "policy_note": "training-only scripted expert, not a learned policy"})
         self._event(int(request.seed), "ended", {"result": record})
         response.ok, response.message, response.result_json = True, "", json.dumps(record)
         self.get_logger().info(f"episode seed {request.seed}: {'seated' if result.success else 'failed'}, "

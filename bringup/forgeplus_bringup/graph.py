@@ -1,0 +1,243 @@
+"""The node graph from a configuration, in plain Python (instead of a launch file).
+
+    from forgeplus_bringup.graph import Graph, GraphConfig
+
+    with Graph(GraphConfig(gripper="robotiq_2f140", disturbance="slip", recovery="supervisor")) as g:
+        print(g.status())
+        print(g.run_episode(seed=0))          # the control node's record + the evaluator's verdict
+        g.swap_supervisor("reasoned")         # another supervisor while the graph runs
+
+Or from YAML: ``.venv/bin/python -m forgeplus_bringup.graph --config graph.yaml`` starts the
+graph, reports status and keeps it up until Ctrl-C. Every process runs in the confined
+DDS environment of :mod:`.ros_env` with a per-run domain id, and keeps its log under
+``log_dir``. The sim, control and evaluator each run in their own process, and so does
+the supervisor.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .process import NodeProcess
+from .ros_env import confined_env, domain_id_for_run
+
+__all__ = ["GraphConfig", "Graph", "load_config", "main"]
+
+RUN_EPISODE = "/forgeplus/run_episode"
+SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget")
+
+
+@dataclass
+class GraphConfig:
+    task: str = "gear"
+    gripper: str = "franka_hand"
+    object_class: str = ""  # empty: the task's fragile class
+    flow: str = "pinned"
+    disturbance: str = "none"
+    recovery: str = "supervisor"  # none, a fixed menu action, or supervisor
+    backend: str = "reasoned"  # the supervisor's backend
+    backend_options: dict[str, Any] = field(default_factory=dict)  # base_url, model, timeout_s, retries
+    f_max: float = 0.0  # 0: the class budget
+    k_max: int = 5
+    step_cap_s: float = 30.0
+    decision_timeout_s: float = 10.0
+    out_dir: str = "results/graph"  # bags and episodes.jsonl
+    log_dir: str = ""  # per-node logs; empty: <out_dir>/logs
+    domain_id: int = -1  # -1: one of its own
+
+
+def load_config(path: Path) -> GraphConfig:
+    raw = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: a graph configuration is a mapping")
+    valid = {f.name for f in dataclasses.fields(GraphConfig)}
+    unknown = sorted(set(raw) - valid)
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}; valid keys: {', '.join(sorted(valid))}")
+    return GraphConfig(**raw)
+
+
+class Graph:
+    """Starts, watches and stops the processes of one graph."""
+
+    def __init__(self, config: GraphConfig) -> None:
+        self.config = config
+        c = config
+        self.out_dir = Path(c.out_dir)
+        self.log_dir = Path(c.log_dir) if c.log_dir else self.out_dir / "logs"
+        self.domain_id = c.domain_id if c.domain_id >= 0 else domain_id_for_run()
+        self.env = confined_env(self.domain_id)
+        cell = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
+                "disturbance": c.disturbance}
+        self.nodes: dict[str, NodeProcess] = {
+            "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
+                                     {"out_dir": str(self.out_dir.resolve())}),
+            "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
+            "supervisor": self._supervisor(c.backend, c.backend_options),
+            "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, {
+                **cell, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
+                "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s)}),
+        }
+        self._saved_env: dict[str, str] | None = None
+        self._context: Any = None
+        self._node: Any = None
+        self._executor: Any = None
+        self._episodes_seen = 0
+
+    def _supervisor(self, backend: str, options: dict[str, Any]) -> NodeProcess:
+        params = {"backend": backend, **{k: v for k, v in options.items() if v not in (None, "")}}
+        return NodeProcess("supervisor", "forgeplus_llm.supervisor_node", self.env, self.log_dir, params)
+
+    # ---- life cycle -----------------------------------------------------------------
+    def start(self, timeout_s: float = 90.0) -> Graph:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._saved_env = dict(os.environ)
+        os.environ.clear()
+        os.environ.update(self.env)  # this process joins the graph's confined domain
+        for node in self.nodes.values():
+            node.start()
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context)
+        self._node = rclpy.create_node("bringup", context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        self.wait_until_up(timeout_s)
+        return self
+
+    def wait_until_up(self, timeout_s: float = 90.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            dead = [n.name for n in self.nodes.values() if not n.running()]
+            if dead:
+                raise RuntimeError(f"node(s) {', '.join(dead)} exited during startup; logs in {self.log_dir}")
+            services = {name for name, _ in self._node.get_service_names_and_types()}
+            if all(s in services for s in SERVICES):
+                return
+            self._executor.spin_once(timeout_sec=0.1)
+        raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
+
+    def status(self) -> dict[str, str]:
+        return {name: ("running" if n.running() else "stopped") for name, n in self.nodes.items()}
+
+    def stop(self) -> dict[str, int | None]:
+        import rclpy
+
+        codes = {name: node.stop() for name, node in reversed(list(self.nodes.items()))}
+        if self._node is not None:
+            self._executor.shutdown()
+            self._node.destroy_node()
+            rclpy.try_shutdown(context=self._context)
+            self._node = None
+        if self._saved_env is not None:
+            os.environ.clear()
+            os.environ.update(self._saved_env)
+            self._saved_env = None
+        return codes
+
+    def __enter__(self) -> Graph:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ---- use ------------------------------------------------------------------------
+    def run_episode(self, seed: int, f_max_n: float = 0.0, timeout_s: float = 600.0) -> dict[str, Any]:
+        """One episode on the graph: the control node's record and the evaluator's verdict."""
+        from forgeplus_interfaces.srv import RunEpisode
+
+        client = self._node.create_client(RunEpisode, RUN_EPISODE)
+        try:
+            if not client.wait_for_service(timeout_sec=30.0):
+                raise TimeoutError("no run_episode service")
+            future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)))
+            deadline = time.monotonic() + timeout_s
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"episode seed {seed} did not finish within {timeout_s:g} s")
+                self._executor.spin_once(timeout_sec=0.05)
+            answer = future.result()
+        finally:
+            self._node.destroy_client(client)
+        if not answer.ok:
+            raise RuntimeError(f"episode seed {seed} failed on the graph: {answer.message}")
+        self._episodes_seen += 1
+        return {"control": json.loads(answer.result_json), "verdict": self._verdict(self._episodes_seen, 30.0)}
+
+    def set_budget(self, object_class: str, timeout_s: float = 60.0) -> dict[str, Any]:
+        """The supervisor's validated budget for ``object_class`` (the SetBudget response as a dict)."""
+        from forgeplus_interfaces.srv import SetBudget
+
+        client = self._node.create_client(SetBudget, "/forgeplus/set_budget")
+        try:
+            if not client.wait_for_service(timeout_sec=30.0):
+                raise TimeoutError("no set_budget service")
+            future = client.call_async(SetBudget.Request(task=self.config.task, object_class=object_class))
+            deadline = time.monotonic() + timeout_s
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no budget within {timeout_s:g} s")
+                self._executor.spin_once(timeout_sec=0.05)
+            r = future.result()
+        finally:
+            self._node.destroy_client(client)
+        return {"f_max_n": r.f_max_n, "valid": r.valid, "backend": r.backend, "fallback_reason": r.fallback_reason,
+                "rationale": r.rationale}
+
+    def _verdict(self, count: int, timeout_s: float) -> dict[str, Any]:
+        index = self.out_dir / "episodes.jsonl"
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            lines = index.read_text().splitlines() if index.exists() else []
+            if len(lines) >= count:
+                return json.loads(lines[count - 1])
+            time.sleep(0.05)
+        raise TimeoutError(f"the evaluator recorded no verdict within {timeout_s:g} s")
+
+    def swap_supervisor(self, backend: str, options: dict[str, Any] | None = None, timeout_s: float = 60.0) -> None:
+        """Stop the running supervisor and start one with ``backend``, the rest of the graph up."""
+        self.nodes["supervisor"].stop()
+        self.nodes["supervisor"] = self._supervisor(backend, options or {})
+        self.nodes["supervisor"].start()
+        self.wait_until_up(timeout_s)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m forgeplus_bringup.graph", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", type=Path, default=None, help="YAML with GraphConfig keys")
+    args = p.parse_args(argv)
+    try:
+        config = load_config(args.config) if args.config else GraphConfig()
+    except (OSError, ValueError, TypeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    graph = Graph(config)
+    try:
+        graph.start()
+        print(f"graph up (ROS_DOMAIN_ID={graph.domain_id}, logs in {graph.log_dir}): {graph.status()}", flush=True)
+        while all(s == "running" for s in graph.status().values()):
+            time.sleep(1.0)
+        print(f"a node stopped: {graph.status()}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 0
+    except (RuntimeError, TimeoutError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        print(f"stopped: {graph.stop()}", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""``sweep``: cells of budget x recovery x gripper x class x disturbance x N episodes on the graph.
+
+    .venv/bin/python -m forgeplus_eval.sweep --quick --out results/quick
+    .venv/bin/python -m forgeplus_eval.sweep --gripper franka_hand robotiq_2f140 --disturbance slip \\
+        --recovery supervisor none --episodes 16 --out results/slip
+
+(``ros2 run forgeplus_eval sweep`` on a ROS 2 machine.) Each cell starts its own graph
+through ``forgeplus_bringup`` (evaluator, sim, supervisor and control nodes, each in its
+own process), runs seeded episodes (episode i of a cell uses seed ``--seed + i``, so a
+cell is reproducible), prints progress and a paper-style table, and writes
+``sweep.json``, ``sweep.csv`` and ``sweep.md`` to ``--out``, with each cell's bags and
+``episodes.jsonl`` under ``--out/<cell>/``. Results are rewritten after every episode.
+The policy is the training-only scripted expert until the learned skill exists.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .budgets import BUDGET_BASELINES, baseline_budget
+
+__all__ = ["main", "BUDGETS"]
+
+BUDGETS = ("default", "supervisor", *BUDGET_BASELINES)  # default: the class budget of the paper
+QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip"],
+         "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
+COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
+           "over_budget", "f_max_mean_n", "wall_s")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.sweep", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="gear")
+    p.add_argument("--gripper", nargs="+", default=["franka_hand"])
+    p.add_argument("--object-class", nargs="+", default=["abs_gear"])
+    p.add_argument("--disturbance", nargs="+", default=["slip"])
+    p.add_argument("--recovery", nargs="+", default=["supervisor"], help="supervisor, none or a fixed menu action")
+    p.add_argument("--budget", nargs="+", default=["default"], help=f"budget setters: {', '.join(BUDGETS)}")
+    p.add_argument("--backend", default="reasoned", help="the supervisor's backend: reasoned, openai, ollama")
+    p.add_argument("--base-url", default=None)
+    p.add_argument("--model", default=None)
+    p.add_argument("--episodes", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--flow", default="pinned")
+    p.add_argument("--step-cap-s", type=float, default=30.0)
+    p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
+    p.add_argument("--out", type=Path, default=Path("results/sweep"))
+    return p
+
+
+def _row(name: str, records: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
+    peaks = np.array([float(r["verdict"]["peak_contact_n"]) for r in records]) if records else np.zeros(1)
+    return {
+        "cell": name, "episodes": len(records),
+        "success": sum(bool(r["control"]["success"]) for r in records),
+        "breaks": sum(bool(r["verdict"]["broken"]) for r in records),
+        "timeouts": sum(bool(r["control"]["timed_out"]) for r in records),
+        "attempts_mean": round(float(np.mean([r["control"]["attempts"] for r in records])) if records else 0.0, 2),
+        "peak_mean_n": round(float(peaks.mean()), 2), "peak_max_n": round(float(peaks.max()), 2),
+        "over_budget": sum(bool(r["verdict"]["over_budget"]) for r in records),
+        "f_max_mean_n": round(float(np.mean([r["f_max_n"] for r in records])) if records else 0.0, 2),
+        "wall_s": round(wall_s, 1),
+    }
+
+
+def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps({"config": config, "cells": rows, "episodes": episodes}, indent=1))
+    with open(out / "sweep.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
+    note = "Policy: the training-only scripted expert (not a learned policy)."
+    (out / "sweep.md").write_text(f"{note}\n\n" + "\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.quick:
+        for key, value in QUICK.items():
+            setattr(args, key, value)
+    bad = [b for b in args.budget if b not in BUDGETS]
+    if bad:
+        print(f"error: unknown budget {bad[0]!r}; valid: {', '.join(BUDGETS)}", file=sys.stderr)
+        return 2
+    from forgeplus_bringup.graph import Graph, GraphConfig  # the graph, started per cell
+
+    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    config["policy_note"] = "training-only scripted expert, not a learned policy"
+    rows: list[dict[str, Any]] = []
+    episodes: list[dict[str, Any]] = []
+    cells = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class, args.disturbance))
+    t_sweep = time.perf_counter()
+    for n_cell, (budget, recovery, gripper, object_class, disturbance) in enumerate(cells, 1):
+        name = f"{budget}-{recovery}-{gripper}-{object_class}-{disturbance}"
+        options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v}
+        gc = GraphConfig(task=args.task, gripper=gripper, object_class=object_class, flow=args.flow,
+                         disturbance=disturbance, recovery=recovery, backend=args.backend, backend_options=options,
+                         step_cap_s=args.step_cap_s, out_dir=str(args.out / name))
+        records: list[dict[str, Any]] = []
+        t_cell = time.perf_counter()
+        with Graph(gc) as graph:
+            shared = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
+            for i in range(args.episodes):
+                seed = args.seed + i
+                f_max = shared if budget == "supervisor" else (
+                    0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
+                result = graph.run_episode(seed, f_max)
+                control, verdict = result["control"], result["verdict"]
+                record = {"cell": name, "seed": seed, "f_max_n": control["f_max_n"], "control": control,
+                          "verdict": verdict}
+                records.append(record)
+                episodes.append({k: v for k, v in record.items() if k != "control"} | {
+                    "success": control["success"], "attempts": control["attempts"],
+                    "decisions": [d["action"] for d in control["decisions"]]})
+                print(f"[cell {n_cell}/{len(cells)} {name}] episode {i + 1}/{args.episodes} seed {seed}: "
+                      f"{'SEATED' if control['success'] else 'fail'}{' BROKEN' if verdict['broken'] else ''} "
+                      f"peak {verdict['peak_contact_n']:.1f} N, decisions {[d['action'] for d in control['decisions']]}",
+                      file=sys.stderr, flush=True)
+                _write(args.out, config, [*rows, _row(name, records, time.perf_counter() - t_cell)], episodes)
+        rows.append(_row(name, records, time.perf_counter() - t_cell))
+        _write(args.out, config, rows, episodes)
+    print((args.out / "sweep.md").read_text())
+    print(f"sweep: {len(cells)} cell(s), {len(episodes)} episode(s) in {time.perf_counter() - t_sweep:.0f} s; "
+          f"results in {args.out}/sweep.{{json,csv,md}}, bags under {args.out}/<cell>/", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

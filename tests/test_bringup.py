@@ -1,0 +1,48 @@
+"""Bringup: the graph from a configuration, status, clean stop, per-node logs, and a live
+swap of the supervisor in the middle of a run, with nothing recorded lost."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from forgeplus_bringup.graph import Graph, GraphConfig, load_config  # noqa: E402
+
+pytestmark = pytest.mark.xdist_group("ros_graph")
+
+
+def test_config_errors_name_the_valid_keys(tmp_path: Path):
+    bad = tmp_path / "g.yaml"
+    bad.write_text("gripper: robotiq_2f140\nbakend: reasoned\n")
+    with pytest.raises(ValueError, match="unknown key.*bakend.*valid keys:.*backend"):
+        load_config(bad)
+    good = tmp_path / "ok.yaml"
+    good.write_text("gripper: robotiq_2f140\ndisturbance: slip\n")
+    assert load_config(good).gripper == "robotiq_2f140"
+
+
+def test_live_supervisor_swap_mid_run(tmp_path: Path):
+    config = GraphConfig(gripper="franka_hand", disturbance="slip", recovery="supervisor", k_max=2,
+                         step_cap_s=20.0, out_dir=str(tmp_path / "run"))
+    with Graph(config) as graph:
+        assert set(graph.status().values()) == {"running"}
+        first = graph.run_episode(seed=0)
+        # the new supervisor's backend points at a server that is not there: every
+        # decision it gives is the safe default, which shows who answered
+        graph.swap_supervisor("openai", {"base_url": "http://127.0.0.1:9/v1", "retries": 0, "timeout_s": 1.0})
+        second = graph.run_episode(seed=1)
+        assert set(graph.status().values()) == {"running"}
+    assert [d["action"] for d in first["control"]["decisions"]] == ["retract_and_reapproach", "regrasp"]
+    assert first["control"]["decisions"][0]["slow_layer"]["backend"] == "reasoned"
+    swapped = second["control"]["decisions"]
+    assert swapped and all(d["slow_layer"]["backend"] == "openai" and not d["slow_layer"]["valid"] for d in swapped)
+    assert all(d["action"] == "retract_and_reapproach" and d["f_max_n"] == 10.0 for d in swapped)
+    index = [json.loads(x) for x in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
+    assert [i["seed"] for i in index] == [0, 1] and all((tmp_path / "run" / i["bag"] / "metadata.yaml").exists()
+                                                        for i in index)
+    logs = tmp_path / "run" / "logs"
+    assert {p.stem for p in logs.glob("*.log")} == {"evaluator", "sim", "supervisor", "control"}
+    assert "backend openai" in (logs / "supervisor.log").read_text()  # the log kept both supervisors
