@@ -105,14 +105,18 @@ class Graph:
         self._saved_env = dict(os.environ)
         os.environ.clear()
         os.environ.update(self.env)  # this process joins the graph's confined domain
-        for node in self.nodes.values():
-            node.start()
-        self._context = rclpy.Context()
-        rclpy.init(context=self._context)
-        self._node = rclpy.create_node("bringup", context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
-        self.wait_until_up(timeout_s)
+        try:
+            for node in self.nodes.values():
+                node.start()
+            self._context = rclpy.Context()
+            rclpy.init(context=self._context)
+            self._node = rclpy.create_node("bringup", context=self._context)
+            self._executor = SingleThreadedExecutor(context=self._context)
+            self._executor.add_node(self._node)
+            self.wait_until_up(timeout_s)
+        except BaseException:
+            self.stop()  # nothing of a graph that failed to start is left running
+            raise
         return self
 
     def wait_until_up(self, timeout_s: float = 90.0) -> None:
@@ -137,8 +141,10 @@ class Graph:
         if self._node is not None:
             self._executor.shutdown()
             self._node.destroy_node()
-            rclpy.try_shutdown(context=self._context)
             self._node = None
+        if self._context is not None:
+            rclpy.try_shutdown(context=self._context)
+            self._context = None
         if self._saved_env is not None:
             os.environ.clear()
             os.environ.update(self._saved_env)

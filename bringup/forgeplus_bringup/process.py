@@ -27,7 +27,7 @@ class NodeProcess:
         self._proc: subprocess.Popen[bytes] | None = None
 
     def command(self) -> list[str]:
-        ros_args: list[str] = ["--ros-args", "-r", f"__node:={self.name}"]
+        ros_args: list[str] = ["--ros-args"]  # the nodes name themselves (a process may hold several)
         for key, value in self.parameters.items():
             text = str(value).lower() if isinstance(value, bool) else str(value)
             text = text or "''"  # an empty string in the YAML that rcl parses parameters with
@@ -38,7 +38,7 @@ class NodeProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")  # noqa: SIM115 - the child owns it until it exits
         self._proc = subprocess.Popen(self.command(), env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True)
+                                      stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_die_with_parent)
         log.close()
         return self
 
@@ -71,3 +71,12 @@ class NodeProcess:
 
     def log_text(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM it when the process that started it dies, so a
+    crashed or killed bringup leaves no node behind (Linux prctl PR_SET_PDEATHSIG)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)

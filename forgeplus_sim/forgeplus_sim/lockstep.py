@@ -25,6 +25,7 @@ __all__ = ["REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "RosPhysicsLink", "re
 
 REQUEST_TOPIC = "/forgeplus/sim/request"
 REPLY_TOPIC = "/forgeplus/sim/reply"
+_RESEND_S = 1.0
 LOCKSTEP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
@@ -57,7 +58,7 @@ class RosPhysicsLink:
         self._sub = node.create_subscription(PhysicsReply, REPLY_TOPIC, self._on_reply, LOCKSTEP_QOS)
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
-        self._seq = 0
+        self._seq = time.time_ns()  # unique per link: the sim caches its last answer by sequence number
         self._reply: PhysicsReply | None = None
         self.last_tick = 0  # the sim's number of the last completed tick
 
@@ -81,10 +82,15 @@ class RosPhysicsLink:
         msg = PhysicsRequest(seq=self._seq, kind=kind, substep=int(substep), substeps=int(substeps))
         msg.state = np.asarray(state, dtype=float).tolist()
         self._pub.publish(msg)
-        deadline = time.monotonic() + self.timeout_s
+        start = time.monotonic()
+        resend = start + _RESEND_S
         while self._reply is None:
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > start + self.timeout_s:
                 raise TimeoutError(f"the sim node did not answer step {self._seq} within {self.timeout_s:g} s")
+            if now > resend:  # a request published before DDS matched the sim's reader is lost
+                self._pub.publish(msg)  # the sim answers a repeated sequence number from its cache
+                resend = now + _RESEND_S
             self.executor.spin_once(timeout_sec=0.01)
         r = self._reply
         report = report_from_msg(r.report) if r.tick_done else None

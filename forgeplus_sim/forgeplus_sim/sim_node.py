@@ -42,6 +42,7 @@ class SimNode(Node):
                                 disturbance=p["disturbance"])
         self.server = PhysicsServer(config)
         self.ticks = 0
+        self._last: PhysicsReply | None = None
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS)
         self._wrench = self.create_publisher(WrenchStamped, "/forgeplus/wrench", 10)
@@ -52,6 +53,9 @@ class SimNode(Node):
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow})")
 
     def _on_request(self, msg: PhysicsRequest) -> None:
+        if self._last is not None and self._last.seq == msg.seq:
+            self._reply_pub.publish(self._last)  # a repeated request: the same answer, no second step
+            return
         pre, post, report = self.server.handle((msg.kind, msg.state, msg.substep, msg.substeps))
         reply = PhysicsReply(seq=msg.seq, tick_done=report is not None)
         reply.pre_state = pre.tolist()
@@ -61,6 +65,7 @@ class SimNode(Node):
             self.ticks += 1
             reply.report.tick = self.ticks
         self._reply_pub.publish(reply)
+        self._last = reply
         if report is not None:
             self._publish_tick(reply.report)
 
