@@ -23,6 +23,7 @@ from forgeplus_eval.recording import PRIVATE_TOPIC  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+from test_ros_supervisor import _bound_non_loopback, _socket_inodes  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 CELL = {"task": "gear", "gripper": "franka_hand", "disturbance": "slip"}
@@ -61,6 +62,7 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         assert future.done(), "no episode result"
         answer = future.result()
         topics = dict(caller.get_topic_names_and_types())
+        bound = {n.name: _bound_non_loopback(_socket_inodes(n.pid)) for n in nodes}
         index = out / "episodes.jsonl"
         deadline = time.monotonic() + 30.0
         while not index.exists() and time.monotonic() < deadline:
@@ -73,6 +75,7 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         codes = {n.name: n.stop() for n in nodes}
     assert answer.ok, answer.message + "\n" + "\n".join(n.log_text()[-2000:] for n in nodes)
     assert codes == {"evaluator": 0, "sim": 0, "supervisor": 0, "control": 0}, codes
+    assert bound == {"evaluator": [], "sim": [], "supervisor": [], "control": []}  # DDS stayed on this machine
     remote = json.loads(answer.result_json)
     assert [d["action"] for d in remote["decisions"]] == [d["action"] for d in local.decisions]
     assert "regrasp" in [d["action"] for d in remote["decisions"]]

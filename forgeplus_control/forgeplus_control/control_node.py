@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from dataclasses import asdict
 
 import rclpy
@@ -111,6 +112,12 @@ class ControlNode(Node):
 
         return hook
 
+    def _wait_for_listener(self, timeout_s: float) -> None:
+        """Give the evaluator's reader time to match ours: an event published before that is lost."""
+        deadline = time.monotonic() + timeout_s
+        while self._events.get_subscription_count() == 0 and time.monotonic() < deadline:
+            self.link.executor.spin_once(timeout_sec=0.05)
+
     def _event(self, seed: int, event: str, detail: dict[str, object]) -> None:
         msg = EpisodeEvent(episode=self._episodes, seed=seed, event=event, tick=self.link.last_tick)
         msg.detail_json = json.dumps(detail)
@@ -124,6 +131,7 @@ class ControlNode(Node):
                    "disturbance": c.disturbance, "f_max_n": f_max, "recovery": self.recovery}
         try:
             self.link.wait_for_sim(timeout_s=30.0)
+            self._wait_for_listener(10.0)
             self._event(int(request.seed), "started", started)
             world = World(self.config, physics=RemotePhysics(self.link))
             result = run_episode(world, int(request.seed), f_max, self._hook(), self.settings)

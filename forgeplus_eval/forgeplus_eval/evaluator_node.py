@@ -104,8 +104,11 @@ class EvaluatorNode(Node):
         assert ep is not None
         detail = json.loads(event.detail_json or "{}") if event is not None else {}
         result = detail.get("result", {})
-        verdict = judge_episode(str(ep["object_class"]), int(ep["seed"]), float(ep["peak_contact_n"]),
-                                float(ep["f_max_n"]))
+        # the sim's reports as received here, and as the control node got them in lockstep
+        # (a report published before DDS matched this reader would be missing here)
+        peak = max(float(ep["peak_contact_n"]), float(result.get("peak_contact_n") or 0.0))
+        ep["peak_contact_n"] = peak
+        verdict = judge_episode(str(ep["object_class"]), int(ep["seed"]), peak, float(ep["f_max_n"]))
         record = {"seed": ep["seed"], "object_class": ep["object_class"], "f_break_n": verdict.f_break_n,
                   "peak_contact_n": ep["peak_contact_n"], "broken": verdict.broken, "margin_n": verdict.margin_n,
                   "over_budget": verdict.over_budget, "note": note or detail.get("error", "")}
