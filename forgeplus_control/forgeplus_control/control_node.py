@@ -21,7 +21,7 @@ import time
 from dataclasses import asdict
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from forgeplus_interfaces.msg import EpisodeEvent
@@ -29,6 +29,7 @@ from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
 from forgeplus_sim import World, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.lockstep import RosPhysicsLink
+from forgeplus_sim.node_main import run_node
 from forgeplus_sim.physics import RemotePhysics
 
 from .budgets import default_budget_n
@@ -149,24 +150,13 @@ class ControlNode(Node):
         return response
 
 
+def _close(node: ControlNode) -> None:
+    node.link.close()
+    node.io.destroy_node()
+
+
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    try:
-        node = ControlNode()
-    except ForgeplusError as err:
-        print(f"error: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.link.close()
-        node.io.destroy_node()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ControlNode, argv, refused=(ForgeplusError,), on_exit=_close)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

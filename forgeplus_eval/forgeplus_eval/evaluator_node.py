@@ -18,15 +18,14 @@ import sys
 import time
 from pathlib import Path
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
+from forgeplus_sim.node_main import run_node
 
 from .errors import EvalError
 from .judge import judge_episode
@@ -123,24 +122,13 @@ class EvaluatorNode(Node):
         self._episode, self._ending = None, None
 
 
+def _close_open_episode(node: EvaluatorNode) -> None:
+    if node.recorder.recording and node._episode is not None:
+        node._finish(None, "evaluator stopped mid-episode")
+
+
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    try:
-        node = EvaluatorNode()
-    except EvalError as err:
-        print(f"error: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node.recorder.recording and node._episode is not None:
-            node._finish(None, "evaluator stopped mid-episode")
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(EvaluatorNode, argv, refused=(EvalError,), on_exit=_close_open_episode)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -15,13 +15,13 @@ import json
 import sys
 import time
 
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from forgeplus_interfaces.srv import SelectRecovery, SetBudget
 from forgeplus_sim.catalog import ObjectIdentity, object_identity
+from forgeplus_sim.node_main import run_node
 
 from .backends import make_backend
 from .budget import FALLBACK_BUDGET_N, BudgetSetter
@@ -117,24 +117,7 @@ def _identity(request: SetBudget.Request) -> ObjectIdentity:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    try:
-        node = SupervisorNode()
-    except ForgeplusError as err:
-        print(f"error: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SupervisorNode, argv, refused=(ForgeplusError,), executor=lambda: MultiThreadedExecutor(num_threads=2))
 
 
 if __name__ == "__main__":

@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -27,6 +25,7 @@ from .config import default_config
 from .errors import ForgeplusError
 from .lockstep import LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, report_to_msg
 from .models.panda import JOINT_NAMES
+from .node_main import run_node
 from .physics import PhysicsServer
 
 __all__ = ["SimNode", "main"]
@@ -98,21 +97,7 @@ class SimNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    try:
-        node = SimNode()
-    except ForgeplusError as err:
-        print(f"error: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimNode, argv, refused=(ForgeplusError,))
 
 
 if __name__ == "__main__":
