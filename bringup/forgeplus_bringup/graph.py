@@ -162,19 +162,8 @@ class Graph:
         """One episode on the graph: the control node's record and the evaluator's verdict."""
         from forgeplus_interfaces.srv import RunEpisode
 
-        client = self._node.create_client(RunEpisode, RUN_EPISODE)
-        try:
-            if not client.wait_for_service(timeout_sec=30.0):
-                raise TimeoutError("no run_episode service")
-            future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)))
-            deadline = time.monotonic() + timeout_s
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"episode seed {seed} did not finish within {timeout_s:g} s")
-                self._executor.spin_once(timeout_sec=0.05)
-            answer = future.result()
-        finally:
-            self._node.destroy_client(client)
+        answer = self._call(RunEpisode, RUN_EPISODE, RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)),
+                            timeout_s, f"episode seed {seed}")
         if not answer.ok:
             raise RuntimeError(f"episode seed {seed} failed on the graph: {answer.message}")
         self._episodes_seen += 1
@@ -184,21 +173,26 @@ class Graph:
         """The supervisor's validated budget for ``object_class`` (the SetBudget response as a dict)."""
         from forgeplus_interfaces.srv import SetBudget
 
-        client = self._node.create_client(SetBudget, "/forgeplus/set_budget")
+        r = self._call(SetBudget, "/forgeplus/set_budget",
+                       SetBudget.Request(task=self.config.task, object_class=object_class), timeout_s, "set_budget")
+        return {"f_max_n": r.f_max_n, "valid": r.valid, "backend": r.backend, "fallback_reason": r.fallback_reason,
+                "rationale": r.rationale}
+
+    def _call(self, srv_type: Any, name: str, request: Any, timeout_s: float, what: str) -> Any:
+        """One service call from the bringup node, spinning until its answer (or the timeout)."""
+        client = self._node.create_client(srv_type, name)
         try:
             if not client.wait_for_service(timeout_sec=30.0):
-                raise TimeoutError("no set_budget service")
-            future = client.call_async(SetBudget.Request(task=self.config.task, object_class=object_class))
+                raise TimeoutError(f"no {name} service")
+            future = client.call_async(request)
             deadline = time.monotonic() + timeout_s
             while not future.done():
                 if time.monotonic() > deadline:
-                    raise TimeoutError(f"no budget within {timeout_s:g} s")
+                    raise TimeoutError(f"{what}: no answer within {timeout_s:g} s")
                 self._executor.spin_once(timeout_sec=0.05)
-            r = future.result()
+            return future.result()
         finally:
             self._node.destroy_client(client)
-        return {"f_max_n": r.f_max_n, "valid": r.valid, "backend": r.backend, "fallback_reason": r.fallback_reason,
-                "rationale": r.rationale}
 
     def _verdict(self, count: int, timeout_s: float) -> dict[str, Any]:
         index = self.out_dir / "episodes.jsonl"
