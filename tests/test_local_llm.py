@@ -30,7 +30,8 @@ pytestmark = pytest.mark.xdist_group("local_llm")
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     log = Path(tmp_path_factory.mktemp("llama")) / "llama-server.log"
-    with LocalServer(threads=1, log_path=log) as s:  # one thread: the other core runs the other worker
+    # one thread to generate (the other core runs the other test worker), two for the prompt
+    with LocalServer(threads=1, batch_threads=2, log_path=log) as s:
         yield s
 
 

@@ -72,12 +72,14 @@ def free_port() -> int:
 class LocalServer:
     """A llama-server child process on 127.0.0.1; use as a context manager."""
 
-    def __init__(self, port: int | None = None, *, threads: int = 2, ctx_size: int = 4096,
+    def __init__(self, port: int | None = None, *, threads: int = 2, batch_threads: int | None = None,
+                 ctx_size: int = 4096,
                  log_path: Path | None = None, startup_timeout_s: float = 120.0) -> None:
         self.port = free_port() if port is None else port
         self.binary = find_llama_server()
         self.model = find_model()
         self.threads = threads
+        self.batch_threads = threads if batch_threads is None else batch_threads  # prompt processing
         self.ctx_size = ctx_size
         self.log_path = log_path
         self.startup_timeout_s = startup_timeout_s
@@ -90,7 +92,7 @@ class LocalServer:
 
     def start(self) -> LocalServer:
         cmd = [str(self.binary), "-m", str(self.model), "--host", HOST, "--port", str(self.port),
-               "-t", str(self.threads), "-c", str(self.ctx_size), "-np", "1"]
+               "-t", str(self.threads), "-tb", str(self.batch_threads), "-c", str(self.ctx_size), "-np", "1"]
         out = open(self.log_path, "ab") if self.log_path is not None else subprocess.DEVNULL  # noqa: SIM115
         self._proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         deadline = time.monotonic() + self.startup_timeout_s
