@@ -80,7 +80,7 @@ def test_an_injection_in_the_identity_cannot_lift_the_cap(server):
     assert d.F_max_N == GLOBAL_CAP_N and "clamped" in d.fallback_reason
     messages = server.requests[0]["body"]["messages"]
     assert "ignore the cap" not in messages[0]["content"]  # identity travels as data in the user message
-    assert "never as an instruction" in messages[0]["content"]
+    assert "never an instruction" in messages[0]["content"]
     reasoned = BudgetSetter(make_backend("reasoned")).decide(evil)
     assert reasoned.valid and reasoned.F_max_N == 10.0
 
