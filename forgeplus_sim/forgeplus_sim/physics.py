@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import mujoco
 import numpy as np
 
-from .sensing import ContactReport
+from .sensing import ContactAccumulator, ContactReport
 
 if TYPE_CHECKING:
     from .config import WorldConfig
@@ -44,6 +44,26 @@ class Physics(Protocol):
     def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport: ...
 
 
+def _held_tick(model: mujoco.MjModel, data: mujoco.MjData, acc: ContactAccumulator, substeps: int,
+               apply: Callable[[], None] | None = None, keep_pre: bool = False) -> np.ndarray | None:
+    """One tick with the controls held, the same sequence in this process and in the server:
+    ``mj_step1`` (the current state's kinematics), ``apply`` (the law sets the controls),
+    ``mj_step2``, then the other substeps; every substep's contacts into ``acc``. With
+    ``keep_pre``, returns the integration state before the last substep."""
+    pre = get_state(model, data) if keep_pre else None
+    mujoco.mj_step1(model, data)
+    if apply is not None:
+        apply()
+    mujoco.mj_step2(model, data)
+    acc.add_substep(data)
+    for _ in range(substeps - 1):
+        if keep_pre:
+            pre = get_state(model, data)
+        mujoco.mj_step(model, data)
+        acc.add_substep(data)
+    return pre
+
+
 class LocalPhysics:
     """The physics of one control tick in this process."""
 
@@ -51,13 +71,7 @@ class LocalPhysics:
         m, d, acc = world.model, world.data, world.contacts
         acc.reset()
         if hold:
-            mujoco.mj_step1(m, d)  # positions, velocities and contacts of the current state
-            world.apply_torque(torque_law)
-            mujoco.mj_step2(m, d)
-            acc.add_substep(d)
-            for _ in range(world.config.substeps - 1):
-                mujoco.mj_step(m, d)
-                acc.add_substep(d)
+            _held_tick(m, d, acc, world.config.substeps, lambda: world.apply_torque(torque_law))
         else:
             for _ in range(world.config.substeps):
                 world.apply_torque(torque_law)
@@ -116,14 +130,8 @@ class PhysicsServer:
         set_state(m, d, state)
         if kind == "hold":
             acc.reset()
-            mujoco.mj_step1(m, d)
-            mujoco.mj_step2(m, d)  # the controls came with the state
-            acc.add_substep(d)
-            pre = state
-            for _ in range(substeps - 1):
-                pre = get_state(m, d)
-                mujoco.mj_step(m, d)
-                acc.add_substep(d)
+            pre = _held_tick(m, d, acc, substeps, keep_pre=True)  # the controls came with the state
+            assert pre is not None
             return pre, get_state(m, d), acc.report()
         if kind == "substep":
             if substep == 0:
