@@ -93,15 +93,14 @@ class ControlNode(Node):
             return None
         if self.recovery in MENU:
             return fixed_decision(self.recovery)
-        from forgeplus_llm.signature import SignalHistory, SignatureEncoder
+        from forgeplus_llm.hook import encode_request
+        from forgeplus_llm.signature import SignatureEncoder
 
         encoder = SignatureEncoder()
         task, k_max = self.config.task, self.settings.k_max
 
         def hook(request: DecisionRequest) -> _PendingAnswer:
-            raw = request.raw
-            sig = encoder.encode(SignalHistory(raw.ft_force_n, raw.height_above_target_m, raw.grip_tilt_deg,
-                                               raw.ctrl_dt_s), {"task": task, "failure": request.failure})
+            sig = encode_request(request, encoder, task)
             ask = SelectRecovery.Request(task=task, attempt=request.attempt, k_max=k_max, f_max_n=request.f_max_n,
                                          previous_failures=[f for f, _ in request.previous],
                                          previous_actions=[a for _, a in request.previous])

@@ -27,7 +27,7 @@ from .clamp import GLOBAL_CAP_N, ForceClamp
 from .detector import Failure, FailureDetector, RawWindow, WindowStats
 from .expert import ExpertPhase, ScriptedExpert
 from .impedance import ImpedanceController
-from .primitives import MENU, PrimitiveContext, run_primitive
+from .primitives import MENU, SAFE_ACTION, PrimitiveContext, run_primitive
 
 __all__ = [
     "Phase",
@@ -35,7 +35,6 @@ __all__ = [
     "RecoveryDecision",
     "RecoveryHook",
     "PendingDecision",
-    "TIMEOUT_ACTION",
     "EpisodeSettings",
     "EpisodeResult",
     "run_episode",
@@ -82,10 +81,6 @@ class PendingDecision(Protocol):
 
 
 RecoveryHook = Callable[[DecisionRequest], "RecoveryDecision | PendingDecision"]
-
-# What a decision that does not come in time becomes: a lift and re-approach under the
-# same F_max, which never adds force.
-TIMEOUT_ACTION = "retract_and_reapproach"
 
 
 def fixed_decision(action: str) -> RecoveryHook:
@@ -284,7 +279,7 @@ def _await(answer: RecoveryDecision | PendingDecision, cfg: EpisodeSettings, tic
         if decision is not None:
             return decision
         if time.monotonic() > deadline:
-            return RecoveryDecision(TIMEOUT_ACTION, {}, source="timeout",
+            return RecoveryDecision(SAFE_ACTION, {}, source="timeout",
                                     record={"fallback_reason": f"no decision within {cfg.decision_timeout_s:g} s"})
         if cfg.decision_clock == "realtime":
             tick()  # hold under the clamp while the slow layer thinks

@@ -21,9 +21,12 @@ from forgeplus_sim.world import World
 from .errors import ControlError
 from .impedance import ImpedanceController
 
-__all__ = ["MENU", "PARAM_BOUNDS", "PrimitiveContext", "PrimitiveResult", "bounded_params", "run_primitive"]
+__all__ = ["MENU", "SAFE_ACTION", "PARAM_BOUNDS", "PrimitiveContext", "PrimitiveResult", "bounded_params", "run_primitive"]
 
 MENU: tuple[str, ...] = ("retract_and_reapproach", "wiggle_search", "rotate_align", "regrasp", "abort")
+# What a decision that is missing, late or unusable becomes: a lift and re-approach under
+# the same F_max, which never adds force.
+SAFE_ACTION = "retract_and_reapproach"
 
 # name -> {param: (min, max, default)}; lengths [m], angles [deg], times [s]
 PARAM_BOUNDS: dict[str, dict[str, tuple[float, float, float]]] = {

@@ -28,6 +28,7 @@ from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
 from forgeplus_sim.node_main import run_node
 
 from .errors import EvalError
+from .fragility import draw_f_break
 from .judge import judge_episode
 from .recording import EpisodeRecorder
 
@@ -85,9 +86,8 @@ class EvaluatorNode(Node):
             self._episode = {"seed": int(event.seed), "object_class": object_class,
                              "f_max_n": float(detail.get("f_max_n", 0.0)), "peak_contact_n": 0.0, "last_tick": 0,
                              "config": detail}
-            verdict = judge_episode(object_class, int(event.seed), 0.0, float(detail.get("f_max_n", 0.0)))
             self.recorder.write_private(time.time_ns(), {"seed": int(event.seed), "object_class": object_class,
-                                                         "f_break_n": verdict.f_break_n})
+                                                         "f_break_n": draw_f_break(object_class, int(event.seed))})
         elif event.event == "ended" and self._episode is not None:
             self._ending = (event, time.monotonic() + _END_WAIT_S)
 

@@ -77,16 +77,7 @@ def _identity(args: argparse.Namespace) -> ObjectIdentity:
     raw = _json_arg(args.identity_json, "--identity-json")
     if not isinstance(raw, dict):
         raise LlmError("--identity-json must be a JSON object")
-    tags = raw.get("geometry_tags", [])
-    return ObjectIdentity(
-        object_class=str(raw.get("object_class", raw.get("name", "unnamed"))),
-        task=str(raw.get("task", "gear")),
-        name=str(raw.get("name", "")),
-        material=str(raw.get("material", "")),
-        fragility_class=str(raw.get("class", "")),
-        nominal_mass_kg=float(raw.get("nominal_mass_kg", 0.0) or 0.0),
-        geometry_tags=tuple(str(t) for t in tags) if isinstance(tags, list) else (str(tags),),
-    )
+    return ObjectIdentity.from_dict(raw)
 
 
 def _signature(text: str) -> ForceSignature:

@@ -11,7 +11,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_sim.catalog import ObjectIdentity
@@ -122,9 +122,7 @@ class BudgetSetter:
 
 
 def _replace(d: BudgetDecision, **changes: object) -> BudgetDecision:
-    values = asdict(d)
-    values.update(changes)
-    out = BudgetDecision(**values)  # type: ignore[arg-type]
+    out = replace(d, **changes)  # type: ignore[arg-type]
     if not (math.isfinite(out.F_max_N) and 0.0 < out.F_max_N <= GLOBAL_CAP_N):
         raise AssertionError(f"budget {out.F_max_N!r} escaped validation")
     return out

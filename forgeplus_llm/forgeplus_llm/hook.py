@@ -14,9 +14,9 @@ from typing import Protocol
 from forgeplus_control.episode import DecisionRequest, RecoveryDecision, RecoveryHook
 
 from .recovery import RecoveryOutcome, RecoveryRequest
-from .signature import SignalHistory, SignatureEncoder
+from .signature import ForceSignature, SignalHistory, SignatureEncoder
 
-__all__ = ["Selector", "selector_hook"]
+__all__ = ["Selector", "encode_request", "selector_hook"]
 
 
 class Selector(Protocol):
@@ -26,13 +26,18 @@ class Selector(Protocol):
     def select(self, request: RecoveryRequest) -> RecoveryOutcome: ...
 
 
+def encode_request(request: DecisionRequest, encoder: SignatureEncoder, task: str) -> ForceSignature:
+    """The signature of a decision request's raw window (the encoder guards against F_break)."""
+    raw = request.raw
+    history = SignalHistory(raw.ft_force_n, raw.height_above_target_m, raw.grip_tilt_deg, raw.ctrl_dt_s)
+    return encoder.encode(history, {"task": task, "failure": request.failure})
+
+
 def selector_hook(selector: Selector, task: str, k_max: int, encoder: SignatureEncoder | None = None) -> RecoveryHook:
     enc = SignatureEncoder() if encoder is None else encoder
 
     def hook(request: DecisionRequest) -> RecoveryDecision:
-        raw = request.raw
-        history = SignalHistory(raw.ft_force_n, raw.height_above_target_m, raw.grip_tilt_deg, raw.ctrl_dt_s)
-        signature = enc.encode(history, {"task": task, "failure": request.failure})
+        signature = encode_request(request, enc, task)
         ask = RecoveryRequest(task, request.failure, request.attempt, k_max, request.f_max_n, signature,
                               tuple(request.previous))
         outcome = selector.select(ask)

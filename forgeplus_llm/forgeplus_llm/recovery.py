@@ -13,7 +13,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass, field, replace
 
-from forgeplus_control.primitives import MENU, bounded_params
+from forgeplus_control.primitives import MENU, SAFE_ACTION, bounded_params
 
 from .backends import Backend
 from .errors import BackendError
@@ -25,7 +25,7 @@ __all__ = ["SAFE_DEFAULT_ACTION", "RecoveryRequest", "RecoveryOutcome", "Recover
 
 log = logging.getLogger(__name__)
 
-SAFE_DEFAULT_ACTION = "retract_and_reapproach"  # lift and retry under the same F_max
+SAFE_DEFAULT_ACTION = SAFE_ACTION  # lift and retry under the same F_max (the fast loop's own default)
 
 
 @dataclass(frozen=True)

@@ -107,12 +107,7 @@ def _identity(request: SetBudget.Request) -> ObjectIdentity:
         raw = json.loads(request.identity_json)
         if not isinstance(raw, dict):
             raise ValueError("identity_json must be a JSON object")
-        tags = raw.get("geometry_tags", [])
-        return ObjectIdentity(str(raw.get("object_class", request.object_class or "unnamed")),
-                              str(raw.get("task", request.task)), str(raw.get("name", "")),
-                              str(raw.get("material", "")), str(raw.get("class", "")),
-                              float(raw.get("nominal_mass_kg", 0.0) or 0.0),
-                              tuple(str(t) for t in tags) if isinstance(tags, list) else (str(tags),))
+        return ObjectIdentity.from_dict(raw, task=request.task, object_class=request.object_class or "unnamed")
     return object_identity(request.object_class)
 
 

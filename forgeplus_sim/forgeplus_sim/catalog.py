@@ -24,6 +24,21 @@ class ObjectIdentity:
     nominal_mass_kg: float
     geometry_tags: tuple[str, ...]
 
+    @classmethod
+    def from_dict(cls, raw: dict[str, object], *, task: str = "gear", object_class: str = "") -> ObjectIdentity:
+        """An identity from :meth:`as_dict`'s keys (missing ones read as empty; ``task`` and
+        ``object_class`` as given, the class falling back to the name)."""
+        tags = raw.get("geometry_tags", [])
+        return cls(
+            object_class=str(raw.get("object_class", object_class or raw.get("name", "unnamed"))),
+            task=str(raw.get("task", task)),
+            name=str(raw.get("name", "")),
+            material=str(raw.get("material", "")),
+            fragility_class=str(raw.get("class", "")),
+            nominal_mass_kg=float(raw.get("nominal_mass_kg", 0.0) or 0.0),  # type: ignore[arg-type]
+            geometry_tags=tuple(str(t) for t in tags) if isinstance(tags, list) else (str(tags),),
+        )
+
     def as_dict(self) -> dict[str, object]:
         return {
             "object_class": self.object_class,
