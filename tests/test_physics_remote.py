@@ -45,5 +45,5 @@ def test_the_server_refuses_unknown_requests():
     server = PhysicsServer(default_config("gear", "franka_hand"))
     from forgeplus_sim.physics import get_state
 
-    with pytest.raises(ValueError, match="valid: hold, substep"):
-        server.handle(("teleport", get_state(server.world.model, server.world.data), 0, 8))
+    with pytest.raises(ValueError, match="valid: hold, drive, substep"):
+        server.handle(("teleport", get_state(server.world.model, server.world.data), 0, 8, []))

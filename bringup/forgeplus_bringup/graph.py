@@ -10,8 +10,8 @@
 Or from YAML: ``.venv/bin/python -m forgeplus_bringup.graph --config graph.yaml`` starts the
 graph, reports status and keeps it up until Ctrl-C. Every process runs in the confined
 DDS environment of :mod:`.ros_env` with a per-run domain id, and keeps its log under
-``log_dir``. The sim, control and evaluator each run in their own process, and so does
-the supervisor.
+``log_dir``. The sim, control and evaluator each run in their own process, or, with
+``compose: true``, together in one (:mod:`.composed`); the supervisor always in its own.
 """
 from __future__ import annotations
 
@@ -53,6 +53,7 @@ class GraphConfig:
     out_dir: str = "results/graph"  # bags and episodes.jsonl
     log_dir: str = ""  # per-node logs; empty: <out_dir>/logs
     domain_id: int = -1  # -1: one of its own
+    compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
 
 
 def load_config(path: Path) -> GraphConfig:
@@ -78,15 +79,24 @@ class Graph:
         self.env = confined_env(self.domain_id)
         cell = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
                 "disturbance": c.disturbance}
-        self.nodes: dict[str, NodeProcess] = {
-            "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
-                                     {"out_dir": str(self.out_dir.resolve())}),
-            "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
-            "supervisor": self._supervisor(c.backend, c.backend_options),
-            "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, {
-                **cell, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
-                "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s)}),
-        }
+        evaluator = {"out_dir": str(self.out_dir.resolve())}
+        control = {**cell, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
+                   "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s)}
+        self.nodes: dict[str, NodeProcess]
+        if c.compose:
+            self.nodes = {
+                "fast": NodeProcess("fast", "forgeplus_bringup.composed", self.env, self.log_dir,
+                                    {**control, **evaluator}),
+                "supervisor": self._supervisor(c.backend, c.backend_options),
+            }
+        else:
+            self.nodes = {
+                "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
+                                         evaluator),
+                "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
+                "supervisor": self._supervisor(c.backend, c.backend_options),
+                "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control),
+            }
         self._saved_env: dict[str, str] | None = None
         self._context: Any = None
         self._node: Any = None
@@ -159,15 +169,19 @@ class Graph:
 
     # ---- use ------------------------------------------------------------------------
     def run_episode(self, seed: int, f_max_n: float = 0.0, timeout_s: float = 600.0) -> dict[str, Any]:
-        """One episode on the graph: the control node's record and the evaluator's verdict."""
+        """One episode on the graph: the control node's record, the evaluator's verdict, and
+        ``episode_wall_s`` (the run_episode call, without the wait for the verdict)."""
         from forgeplus_interfaces.srv import RunEpisode
 
+        start = time.perf_counter()
         answer = self._call(RunEpisode, RUN_EPISODE, RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)),
                             timeout_s, f"episode seed {seed}")
+        wall_s = time.perf_counter() - start
         if not answer.ok:
             raise RuntimeError(f"episode seed {seed} failed on the graph: {answer.message}")
         self._episodes_seen += 1
-        return {"control": json.loads(answer.result_json), "verdict": self._verdict(self._episodes_seen, 30.0)}
+        return {"control": json.loads(answer.result_json), "verdict": self._verdict(self._episodes_seen, 30.0),
+                "episode_wall_s": wall_s}
 
     def set_budget(self, object_class: str, timeout_s: float = 60.0) -> dict[str, Any]:
         """The supervisor's validated budget for ``object_class`` (the SetBudget response as a dict)."""

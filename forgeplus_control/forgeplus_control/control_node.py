@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 
 import rclpy
@@ -26,17 +27,16 @@ from rclpy.node import Node
 
 from forgeplus_interfaces.msg import EpisodeEvent
 from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
-from forgeplus_sim import World, default_config
+from forgeplus_sim import default_config
 from forgeplus_sim.errors import ForgeplusError
-from forgeplus_sim.lockstep import RosPhysicsLink
+from forgeplus_sim.lockstep import PhysicsLink, RosPhysicsLink
 from forgeplus_sim.node_main import run_node
-from forgeplus_sim.physics import RemotePhysics
 
 from .budgets import default_budget_n
 from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, fixed_decision, run_episode
 from .primitives import MENU
 
-__all__ = ["ControlNode", "main"]
+__all__ = ["ControlNode", "close_control", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
 EPISODE_EVENTS = "/forgeplus/episode_events"
@@ -61,7 +61,10 @@ class _PendingAnswer:
 
 
 class ControlNode(Node):
-    def __init__(self) -> None:
+    """``link``: how the physics is reached from the control node's I/O node (default: the
+    lockstep topics to a sim node in another process)."""
+
+    def __init__(self, link: Callable[[Node], PhysicsLink] | None = None) -> None:
         super().__init__("control")
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
@@ -80,7 +83,7 @@ class ControlNode(Node):
         # The lockstep link and the supervisor client live on a second node with its own
         # executor, spun from inside the run_episode callback.
         self.io = rclpy.create_node("control_io", context=self.context)
-        self.link = RosPhysicsLink(self.io, timeout_s=30.0)
+        self.link: PhysicsLink = (link or (lambda io: RosPhysicsLink(io, timeout_s=30.0)))(self.io)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
         self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, 10)
         self._episodes = 0
@@ -133,7 +136,7 @@ class ControlNode(Node):
             self.link.wait_for_sim(timeout_s=30.0)
             self._wait_for_listener(10.0)
             self._event(int(request.seed), "started", started)
-            world = World(self.config, physics=RemotePhysics(self.link))
+            world = self.link.make_world(self.config)
             result = run_episode(world, int(request.seed), f_max, self._hook(), self.settings)
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
             response.ok, response.message = False, f"{type(err).__name__}: {err}"
@@ -149,13 +152,13 @@ class ControlNode(Node):
         return response
 
 
-def _close(node: ControlNode) -> None:
+def close_control(node: ControlNode) -> None:
     node.link.close()
     node.io.destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(ControlNode, argv, refused=(ForgeplusError,), on_exit=_close)  # type: ignore[arg-type]
+    return run_node(ControlNode, argv, refused=(ForgeplusError,), on_exit=close_control)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -128,7 +128,8 @@ class EpisodeResult:
     final_tilt_deg: float
     decisions: list[dict[str, object]]
     detections: list[dict[str, object]]  # every failure flagged: tick, kind, peak contact until then
-    ticks: int
+    ticks: int  # after staging
+    staging_ticks: int
     phase_log: list[tuple[int, str, int]]  # (first tick, phase label, attempt), run-length
     saturations: int
     kill_switch_ticks: int
@@ -252,6 +253,7 @@ def run_episode(
             decisions=decisions,
             detections=detections,
             ticks=log.ticks - start,
+            staging_ticks=start,
             phase_log=log.log,
             saturations=sum(c.stats.saturations for c in clamps),
             kill_switch_ticks=kill_ticks,

@@ -32,16 +32,17 @@ from .fragility import draw_f_break
 from .judge import judge_episode
 from .recording import EpisodeRecorder
 
-__all__ = ["EvaluatorNode", "RECORDED_TOPICS", "main"]
+__all__ = ["EvaluatorNode", "RECORDED_TOPICS", "close_open_episode", "main"]
 
-# topic -> (ROS type name, message class): everything an episode's bag holds
+# topic -> (ROS type name, message class): everything an episode's bag holds. The events
+# come first: what is ready at once is taken in this order (an episode starts before its ticks).
 RECORDED_TOPICS: dict[str, tuple[str, type]] = {
+    "/forgeplus/episode_events": ("forgeplus_interfaces/msg/EpisodeEvent", EpisodeEvent),
     "/forgeplus/contact": ("forgeplus_interfaces/msg/ContactReport", ContactReport),
     "/forgeplus/wrench": ("geometry_msgs/msg/WrenchStamped", WrenchStamped),
     "/forgeplus/joint_states": ("sensor_msgs/msg/JointState", JointState),
     "/forgeplus/part_pose": ("geometry_msgs/msg/PoseStamped", PoseStamped),
     "/forgeplus/command": ("forgeplus_interfaces/msg/ClampedCommand", ClampedCommand),
-    "/forgeplus/episode_events": ("forgeplus_interfaces/msg/EpisodeEvent", EpisodeEvent),
     "/clock": ("rosgraph_msgs/msg/Clock", Clock),
 }
 _END_WAIT_S = 5.0  # how long an ended episode waits for the sim's last contact report
@@ -56,8 +57,9 @@ class EvaluatorNode(Node):
         self.recorder = EpisodeRecorder(Path(out_dir))
         self._episode: dict[str, object] | None = None
         self._ending: tuple[EpisodeEvent, float] | None = None
-        for topic, (type_name, cls) in RECORDED_TOPICS.items():
+        self.high_rate_subscriptions = [
             self.create_subscription(cls, topic, self._make_callback(topic, type_name, cls), 100, raw=True)
+            for topic, (type_name, cls) in RECORDED_TOPICS.items()]
         self.create_timer(0.05, self._check_end)
         self.get_logger().info(f"evaluator up: recording to {out_dir}")
 
@@ -122,13 +124,13 @@ class EvaluatorNode(Node):
         self._episode, self._ending = None, None
 
 
-def _close_open_episode(node: EvaluatorNode) -> None:
+def close_open_episode(node: EvaluatorNode) -> None:
     if node.recorder.recording and node._episode is not None:
         node._finish(None, "evaluator stopped mid-episode")
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(EvaluatorNode, argv, refused=(EvalError,), on_exit=_close_open_episode)  # type: ignore[arg-type]
+    return run_node(EvaluatorNode, argv, refused=(EvalError,), on_exit=close_open_episode)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -1,4 +1,10 @@
-"""The life cycle every forgeplus node shares: init, build, spin until SIGINT/SIGTERM, shut down."""
+"""The life cycle every forgeplus node shares: init, build, spin until SIGINT/SIGTERM, shut down.
+
+A node with a ``high_rate_subscriptions`` list (the sim's lockstep requests, the
+evaluator's per-tick topics) is spun with :class:`~forgeplus_sim.lean_spin.LeanSpin`
+over those, the executor doing the rest of its work between passes. A node with
+``members`` (a composed process) has them spun on the same executor.
+"""
 from __future__ import annotations
 
 import sys
@@ -7,6 +13,8 @@ from collections.abc import Callable
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+
+from .lean_spin import LeanSpin
 
 __all__ = ["run_node"]
 
@@ -24,14 +32,26 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
         return 2
     ex = executor()
     ex.add_node(node)
+    members: list[Node] = list(getattr(node, "members", ()))
+    for member in members:
+        ex.add_node(member)
+    high_rate = getattr(node, "high_rate_subscriptions", None)
+    lean = LeanSpin(node, high_rate) if high_rate else None
     try:
-        ex.spin()
+        if lean is not None:
+            lean.spin(ex)
+        else:
+            ex.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if on_exit is not None:
             on_exit(node)
+        if lean is not None:
+            lean.destroy()
         ex.shutdown()
+        for member in members:
+            member.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -9,7 +9,9 @@ step, the state after it and the tick's contact report. The mirror then recomput
 the derived quantities of that last pre-step state (``mj_forward``, as ``mj_step`` does
 internally) and takes the post-step state on top. The mirror ends every tick with the
 very numbers the in-process loop would hold, so a seed gives the same episode either
-way; the server alone sees the contacts.
+way; the server alone sees the contacts. A tick on the joint drives
+(:mod:`.drive`) is one round trip too: the mirror sets the first substep's torques, the
+server evaluates the same law at the other substeps on its own (identical) data.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import mujoco
 import numpy as np
 
+from .drive import joint_drive_torque
 from .sensing import ContactAccumulator, ContactReport
 
 if TYPE_CHECKING:
@@ -43,6 +46,8 @@ def set_state(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> 
 class Physics(Protocol):
     def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport: ...
 
+    def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport: ...
+
 
 def _held_tick(model: mujoco.MjModel, data: mujoco.MjData, acc: ContactAccumulator, substeps: int,
                apply: Callable[[], None] | None = None, keep_pre: bool = False) -> np.ndarray | None:
@@ -50,14 +55,14 @@ def _held_tick(model: mujoco.MjModel, data: mujoco.MjData, acc: ContactAccumulat
     ``mj_step1`` (the current state's kinematics), ``apply`` (the law sets the controls),
     ``mj_step2``, then the other substeps; every substep's contacts into ``acc``. With
     ``keep_pre``, returns the integration state before the last substep."""
-    pre = get_state(model, data) if keep_pre else None
+    pre = get_state(model, data) if keep_pre and substeps == 1 else None
     mujoco.mj_step1(model, data)
     if apply is not None:
         apply()
     mujoco.mj_step2(model, data)
     acc.add_substep(data)
-    for _ in range(substeps - 1):
-        if keep_pre:
+    for i in range(1, substeps):
+        if keep_pre and i == substeps - 1:
             pre = get_state(model, data)
         mujoco.mj_step(model, data)
         acc.add_substep(data)
@@ -79,8 +84,11 @@ class LocalPhysics:
                 acc.add_substep(d)
         return acc.report()
 
+    def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport:
+        return self.tick(world, lambda w: joint_drive_torque(w, q_ref), hold=False)
 
-# A request to the server and its answer: (kind, state, substep, substeps) ->
+
+# A request to the server and its answer: (kind, state, substep, substeps, params) ->
 # (state before the last step, state after it, the tick's report or None mid-tick).
 Link = Callable[[tuple[Any, ...]], tuple[np.ndarray, np.ndarray, ContactReport | None]]
 
@@ -98,16 +106,30 @@ class RemotePhysics:
         if hold:
             mujoco.mj_step1(m, d)  # the law sees the kinematics of the current state
             world.apply_torque(torque_law)
-            pre, post, report = self.link(("hold", get_state(m, d), 0, n))
+            pre, post, report = self.link(("hold", get_state(m, d), 0, n, _NO_PARAMS))
             _adopt(m, d, pre, post)
         else:
             for i in range(n):
                 world.apply_torque(torque_law)
-                pre, post, report = self.link(("substep", get_state(m, d), i, n))
+                pre, post, report = self.link(("substep", get_state(m, d), i, n, _NO_PARAMS))
                 _adopt(m, d, pre, post)
-        if report is None:
-            raise RuntimeError("the physics server ended a tick without a contact report")
-        return report
+        return _reported(report)
+
+    def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport:
+        m, d = world.model, world.data
+        world.apply_torque(lambda w: joint_drive_torque(w, q_ref))  # the first substep, as the local loop
+        pre, post, report = self.link(("drive", get_state(m, d), 0, world.config.substeps, q_ref))
+        _adopt(m, d, pre, post)
+        return _reported(report)
+
+
+_NO_PARAMS = np.zeros(0)
+
+
+def _reported(report: ContactReport | None) -> ContactReport:
+    if report is None:
+        raise RuntimeError("the physics server ended a tick without a contact report")
+    return report
 
 
 def _adopt(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np.ndarray) -> None:
@@ -125,18 +147,30 @@ class PhysicsServer:
         self.world = World(config)
 
     def handle(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
-        kind, state, substep, substeps = request
-        m, d, acc = self.world.model, self.world.data, self.world.contacts
+        kind, state, substep, substeps, params = request
+        world = self.world
+        m, d, acc = world.model, world.data, world.contacts
         set_state(m, d, state)
         if kind == "hold":
             acc.reset()
             pre = _held_tick(m, d, acc, substeps, keep_pre=True)  # the controls came with the state
             assert pre is not None
             return pre, get_state(m, d), acc.report()
+        if kind == "drive":  # the first substep's torques came with the state
+            acc.reset()
+            q_ref = np.asarray(params, dtype=float)
+            pre = state
+            for i in range(substeps):
+                if i > 0:
+                    world.apply_torque(lambda w: joint_drive_torque(w, q_ref))
+                    pre = get_state(m, d) if i == substeps - 1 else pre
+                mujoco.mj_step(m, d)
+                acc.add_substep(d)
+            return np.asarray(pre, dtype=float), get_state(m, d), acc.report()
         if kind == "substep":
             if substep == 0:
                 acc.reset()
             mujoco.mj_step(m, d)
             acc.add_substep(d)
             return state, get_state(m, d), acc.report() if substep == substeps - 1 else None
-        raise ValueError(f"unknown physics request {kind!r}; valid: hold, substep")
+        raise ValueError(f"unknown physics request {kind!r}; valid: hold, drive, substep")

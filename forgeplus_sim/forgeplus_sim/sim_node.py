@@ -11,7 +11,10 @@ the joint states, the part's pose and ``/clock`` (sim time). Parameters: ``task`
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
+from typing import Any
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
@@ -23,10 +26,12 @@ from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .config import default_config
 from .errors import ForgeplusError
-from .lockstep import LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, report_to_msg
+from .lockstep import LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
 from .models.panda import JOINT_NAMES
 from .node_main import run_node
 from .physics import PhysicsServer
+from .sensing import ContactReport
+from .world import World
 
 __all__ = ["SimNode", "main"]
 
@@ -40,61 +45,100 @@ class SimNode(Node):
         config = default_config(p["task"], p["gripper"], p["object_class"] or None, flow=p["flow"],
                                 disturbance=p["disturbance"])
         self.server = PhysicsServer(config)
+        self.world = self.server.world  # the world whose topics it publishes
         self.ticks = 0
         self._last: PhysicsReply | None = None
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
-        self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS)
+        self.high_rate_subscriptions = [
+            self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS)]
         self._wrench = self.create_publisher(WrenchStamped, "/forgeplus/wrench", 10)
         self._contact = self.create_publisher(ContactReportMsg, "/forgeplus/contact", 10)
         self._joints = self.create_publisher(JointState, "/forgeplus/joint_states", 10)
         self._pose = self.create_publisher(PoseStamped, "/forgeplus/part_pose", 10)
         self._clock = self.create_publisher(Clock, "/clock", 10)
+        self._msgs = _TickMessages()
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow})")
+
+    def adopt(self, world: World, after_tick: Callable[[], None]) -> World:
+        """Publish ``world``'s topics after each of its ticks, then call ``after_tick``
+        (a composed process: the control node steps this world itself)."""
+
+        def on_tick(w: World) -> None:
+            self.ticks += 1
+            msg = report_to_msg(w.last_contact)
+            msg.tick = self.ticks
+            self.publish_tick(msg)
+            after_tick()
+
+        self.world = world
+        world.tick_observers.append(on_tick)
+        return world
+
+    def serve(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
+        """One lockstep request (see :meth:`PhysicsServer.handle`); counts the ticks."""
+        pre, post, report = self.server.handle(request)
+        if report is not None:
+            self.ticks += 1
+        return pre, post, report
 
     def _on_request(self, msg: PhysicsRequest) -> None:
         if self._last is not None and self._last.seq == msg.seq:
             self._reply_pub.publish(self._last)  # a repeated request: the same answer, no second step
             return
-        pre, post, report = self.server.handle((msg.kind, msg.state, msg.substep, msg.substeps))
+        pre, post, report = self.serve((msg.kind, np.frombuffer(msg.state), msg.substep, msg.substeps,
+                                        np.frombuffer(msg.params)))
         reply = PhysicsReply(seq=msg.seq, tick_done=report is not None)
-        reply.pre_state = pre.tolist()
-        reply.post_state = post.tolist()
+        reply.pre_state = doubles(pre)
+        reply.post_state = doubles(post)
         if report is not None:
             report_to_msg(report, reply.report)
-            self.ticks += 1
             reply.report.tick = self.ticks
-        self._reply_pub.publish(reply)
+        self._reply_pub.publish(reply)  # the control node goes on while the topics go out
         self._last = reply
         if report is not None:
-            self._publish_tick(reply.report)
+            self.publish_tick(reply.report)
 
-    def _publish_tick(self, contact: ContactReportMsg) -> None:
-        world = self.server.world
-        d = world.data
+    def publish_tick(self, contact: ContactReportMsg) -> None:
+        """The tick's topics: /clock, contact (``contact``, its tick set), wrench, joints, pose.
+
+        The messages are built once and refilled (publishing serializes them at once)."""
+        world, d, m = self.world, self.world.data, self._msgs
         t = float(d.time)
         stamp = Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
-        self._clock.publish(Clock(clock=stamp))
+        m.clock.clock = stamp
+        self._clock.publish(m.clock)
         contact.header.stamp = stamp
         self._contact.publish(contact)
         force, torque = world.ft_external()
-        w = WrenchStamped()
-        w.header.stamp, w.header.frame_id = stamp, "world"
-        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in force)
-        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = (float(v) for v in torque)
+        w = m.wrench
+        w.header.stamp = stamp
+        f, tq = w.wrench.force, w.wrench.torque
+        f.x, f.y, f.z = force.tolist()
+        tq.x, tq.y, tq.z = torque.tolist()
         self._wrench.publish(w)
-        js = JointState(name=list(JOINT_NAMES))
+        js = m.joints
         js.header.stamp = stamp
-        js.position = [float(v) for v in d.qpos[world.arm_qpos_adr]]
-        js.velocity = [float(v) for v in d.qvel[world.arm_dof_adr]]
+        js.position = doubles(d.qpos[world.arm_qpos_adr])
+        js.velocity = doubles(d.qvel[world.arm_dof_adr])
         self._joints.publish(js)
-        pose = PoseStamped()
-        pose.header.stamp, pose.header.frame_id = stamp, "world"
-        x, y, z = (float(v) for v in d.xpos[world.part_body_id])
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, y, z
-        qw, qx, qy, qz = (float(v) for v in d.xquat[world.part_body_id])
-        pose.pose.orientation.w, pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z = qw, qx, qy, qz
+        pose = m.pose
+        pose.header.stamp = stamp
+        p, q = pose.pose.position, pose.pose.orientation
+        p.x, p.y, p.z = d.xpos[world.part_body_id].tolist()
+        q.w, q.x, q.y, q.z = d.xquat[world.part_body_id].tolist()
         self._pose.publish(pose)
 
+
+class _TickMessages:
+    """The per-tick messages of the sim node, built once."""
+
+    def __init__(self) -> None:
+        self.clock = Clock()
+        self.wrench = WrenchStamped()
+        self.wrench.header.frame_id = "world"
+        self.joints = JointState(name=list(JOINT_NAMES))
+        self.pose = PoseStamped()
+        self.pose.header.frame_id = "world"
 
 def main(argv: list[str] | None = None) -> int:
     return run_node(SimNode, argv, refused=(ForgeplusError,))

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from .disturbances import SlipEvent, apply_slip, draw_aim_error
+from .drive import DRIVE_KD, DRIVE_KP, joint_drive_torque
 from .errors import StagingError
 from .kinematics import levelling_rotvec, rotation_error, solve_tcp_ik, tcp_down_rot
 from .models.panda import HOME_QPOS
@@ -36,8 +37,6 @@ __all__ = [
     "stage",
 ]
 
-DRIVE_KP = np.array([2000.0, 2000.0, 2000.0, 2000.0, 600.0, 500.0, 200.0])  # [N m / rad]
-DRIVE_KD = np.array([120.0, 120.0, 100.0, 100.0, 30.0, 25.0, 12.0])  # [N m s / rad]
 FREE_SPACE_N = 0.5  # drives engage only below this contact force on the tool [N]
 PREWINDOW_M = 0.03  # the pinned flow's carry starts this far above the hand-off pose
 CARRY_SPEED_M_S = 0.15  # mean TCP speed of the table-pick carry (a gentle swing of the part)
@@ -56,10 +55,7 @@ class JointDrive:
     q_ref: np.ndarray = field(default_factory=lambda: np.zeros(7))
 
     def law(self, world: World) -> np.ndarray:
-        d = world.data
-        q = d.qpos[world.arm_qpos_adr]
-        qd = d.qvel[world.arm_dof_adr]
-        return DRIVE_KP * (self.q_ref - q) - DRIVE_KD * qd + d.qfrc_bias[world.arm_dof_adr]
+        return joint_drive_torque(world, self.q_ref)
 
     def engage(self) -> None:
         """Take over at the current joint angles; refuses while the tool is in contact."""
@@ -69,7 +65,7 @@ class JointDrive:
         self.q_ref = self.world.arm_q()
 
     def tick(self) -> Observation:
-        return self.world.step(self.law)
+        return self.world.step_drive(self.q_ref)
 
 
 @dataclass(frozen=True)

@@ -227,6 +227,16 @@ class World:
         """
         self.data.ctrl[self.grip_act_id] = self._grip_ctrl
         self.last_contact = self.physics.tick(self, torque_law, hold)
+        return self._ticked()
+
+    def step_drive(self, q_ref: np.ndarray) -> Observation:
+        """Advance one control tick on the joint drives pulling to ``q_ref`` [rad]
+        (:func:`~forgeplus_sim.drive.joint_drive_torque` at every substep)."""
+        self.data.ctrl[self.grip_act_id] = self._grip_ctrl
+        self.last_contact = self.physics.drive_tick(self, np.asarray(q_ref, dtype=float))
+        return self._ticked()
+
+    def _ticked(self) -> Observation:
         for observer in self.tick_observers:
             observer(self)
         return self.observe()

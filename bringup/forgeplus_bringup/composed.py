@@ -1,0 +1,57 @@
+"""The fast nodes composed in one process: sim, control and evaluator (the LLM apart).
+
+The three are the same node classes as in the split graph, on one executor. The control
+and sim nodes share one world (:class:`~forgeplus_sim.lockstep.SharedWorldLink`), as
+composed C++ nodes share memory: the control node's ticks integrate it here, no lockstep
+round trip; the sim node still publishes every topic on the graph after every tick, and
+the evaluator takes them right after. The supervisor stays in its own process and is reached over its services.
+Parameters are the union of the three nodes' (``task``, ``gripper``, ... ``out_dir``).
+
+    .venv/bin/python -m forgeplus_bringup.composed --ros-args -p task:=gear -p out_dir:=results/run1
+"""
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+
+from forgeplus_control.control_node import ControlNode, close_control
+from forgeplus_eval.errors import EvalError
+from forgeplus_eval.evaluator_node import EvaluatorNode, close_open_episode
+from forgeplus_sim.errors import ForgeplusError
+from forgeplus_sim.lean_spin import LeanSpin
+from forgeplus_sim.lockstep import SharedWorldLink
+from forgeplus_sim.node_main import run_node
+from forgeplus_sim.sim_node import SimNode
+
+__all__ = ["FastNodes", "main"]
+
+
+class FastNodes(Node):
+    """The composed process's nodes. It is a node itself (``fast``, with nothing of its
+    own) so that the shared life cycle of :func:`~forgeplus_sim.node_main.run_node` runs
+    it with its ``members`` on the same executor."""
+
+    def __init__(self) -> None:
+        super().__init__("fast")
+        self.sim = SimNode()
+        self.evaluator = EvaluatorNode()
+        evaluator_takes = LeanSpin(self.evaluator, self.evaluator.high_rate_subscriptions)
+        self._evaluator_takes = evaluator_takes
+        self.control = ControlNode(link=lambda io: SharedWorldLink(io, self.sim, evaluator_takes.take_ready))
+        self.members: list[Node] = [self.sim, self.evaluator, self.control]
+        # between episodes the executor runs all three; the evaluator's topics go first
+        self.high_rate_subscriptions = list(self.evaluator.high_rate_subscriptions)
+
+    def close(self) -> None:
+        close_control(self.control)
+        close_open_episode(self.evaluator)
+        self._evaluator_takes.destroy()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(FastNodes, argv, refused=(ForgeplusError, EvalError), on_exit=FastNodes.close)  # type: ignore[arg-type]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
