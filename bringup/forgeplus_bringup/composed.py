@@ -3,8 +3,9 @@
 The three are the same node classes as in the split graph, on one executor. The control
 and sim nodes share one world (:class:`~forgeplus_sim.lockstep.SharedWorldLink`), as
 composed C++ nodes share memory: the control node's ticks integrate it here, no lockstep
-round trip; the sim node still publishes every topic on the graph after every tick, and
-the evaluator takes them right after. The supervisor stays in its own process and is reached over its services.
+round trip. Their topics travel as intra-process communication would carry them
+(:class:`~forgeplus_sim.intra.IntraProcessBus`): straight to the co-located evaluator,
+and out on DDS whenever a subscriber outside the process is matched. The supervisor stays in its own process and is reached over its services.
 Parameters are the union of the three nodes' (``task``, ``gripper``, ... ``out_dir``).
 
     .venv/bin/python -m forgeplus_bringup.composed --ros-args -p task:=gear -p out_dir:=results/run1
@@ -19,7 +20,7 @@ from forgeplus_control.control_node import ControlNode, close_control
 from forgeplus_eval.errors import EvalError
 from forgeplus_eval.evaluator_node import EvaluatorNode, close_open_episode
 from forgeplus_sim.errors import ForgeplusError
-from forgeplus_sim.lean_spin import LeanSpin
+from forgeplus_sim.intra import IntraProcessBus
 from forgeplus_sim.lockstep import SharedWorldLink
 from forgeplus_sim.node_main import run_node
 from forgeplus_sim.sim_node import SimNode
@@ -34,19 +35,15 @@ class FastNodes(Node):
 
     def __init__(self) -> None:
         super().__init__("fast")
-        self.sim = SimNode()
-        self.evaluator = EvaluatorNode()
-        evaluator_takes = LeanSpin(self.evaluator, self.evaluator.high_rate_subscriptions)
-        self._evaluator_takes = evaluator_takes
-        self.control = ControlNode(link=lambda io: SharedWorldLink(io, self.sim, evaluator_takes.take_ready))
+        bus = IntraProcessBus()
+        self.sim = SimNode(bus)
+        self.evaluator = EvaluatorNode(bus)
+        self.control = ControlNode(link=lambda io: SharedWorldLink(io, self.sim), bus=bus)
         self.members: list[Node] = [self.sim, self.evaluator, self.control]
-        # between episodes the executor runs all three; the evaluator's topics go first
-        self.high_rate_subscriptions = list(self.evaluator.high_rate_subscriptions)
 
     def close(self) -> None:
         close_control(self.control)
         close_open_episode(self.evaluator)
-        self._evaluator_takes.destroy()
 
 
 def main(argv: list[str] | None = None) -> int:

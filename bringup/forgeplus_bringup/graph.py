@@ -33,6 +33,7 @@ from .ros_env import confined_env, domain_id_for_run
 __all__ = ["GraphConfig", "Graph", "load_config", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
+_BEHIND_NICE = 10
 SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget")
 
 
@@ -54,6 +55,7 @@ class GraphConfig:
     log_dir: str = ""  # per-node logs; empty: <out_dir>/logs
     domain_id: int = -1  # -1: one of its own
     compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
+    clock: str = "lockstep"  # or realtime: the sim ticks on the wall clock (split graph only)
 
 
 def load_config(path: Path) -> GraphConfig:
@@ -77,8 +79,13 @@ class Graph:
         self.log_dir = Path(c.log_dir) if c.log_dir else self.out_dir / "logs"
         self.domain_id = c.domain_id if c.domain_id >= 0 else domain_id_for_run()
         self.env = confined_env(self.domain_id)
+        if c.clock not in ("lockstep", "realtime"):
+            raise ValueError(f"unknown clock {c.clock!r}; valid: lockstep, realtime")
+        if c.compose and c.clock == "realtime":
+            raise ValueError("the real-time clock runs on the split graph (compose: false): composed, the "
+                             "control node steps the shared world itself")
         cell = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
-                "disturbance": c.disturbance}
+                "disturbance": c.disturbance, "clock": c.clock}
         evaluator = {"out_dir": str(self.out_dir.resolve())}
         control = {**cell, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
                    "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s)}
@@ -90,11 +97,14 @@ class Graph:
                 "supervisor": self._supervisor(c.backend, c.backend_options),
             }
         else:
+            # in real time the sim and control nodes come first on the cores; the evaluator
+            # (queue of 100 per topic) and the supervisor (low rate) take what is left
+            behind = _BEHIND_NICE if c.clock == "realtime" else 0
             self.nodes = {
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
-                                         evaluator),
+                                         evaluator, nice=behind),
                 "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
-                "supervisor": self._supervisor(c.backend, c.backend_options),
+                "supervisor": self._supervisor(c.backend, c.backend_options, nice=behind),
                 "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control),
             }
         self._saved_env: dict[str, str] | None = None
@@ -103,9 +113,9 @@ class Graph:
         self._executor: Any = None
         self._episodes_seen = 0
 
-    def _supervisor(self, backend: str, options: dict[str, Any]) -> NodeProcess:
+    def _supervisor(self, backend: str, options: dict[str, Any], nice: int = 0) -> NodeProcess:
         params = {"backend": backend, **{k: v for k, v in options.items() if v not in (None, "")}}
-        return NodeProcess("supervisor", "forgeplus_llm.supervisor_node", self.env, self.log_dir, params)
+        return NodeProcess("supervisor", "forgeplus_llm.supervisor_node", self.env, self.log_dir, params, nice=nice)
 
     # ---- life cycle -----------------------------------------------------------------
     def start(self, timeout_s: float = 90.0) -> Graph:
@@ -221,7 +231,7 @@ class Graph:
     def swap_supervisor(self, backend: str, options: dict[str, Any] | None = None, timeout_s: float = 60.0) -> None:
         """Stop the running supervisor and start one with ``backend``, the rest of the graph up."""
         self.nodes["supervisor"].stop()
-        self.nodes["supervisor"] = self._supervisor(backend, options or {})
+        self.nodes["supervisor"] = self._supervisor(backend, options or {}, nice=self.nodes["supervisor"].nice)
         self.nodes["supervisor"].start()
         self.wait_until_up(timeout_s)
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import subprocess
@@ -17,8 +18,9 @@ class NodeProcess:
     """``python -m <module> --ros-args -p name:=value ...`` in the confined environment ``env``."""
 
     def __init__(self, name: str, module: str, env: Mapping[str, str], log_dir: Path,
-                 parameters: Mapping[str, object] | None = None, args: Sequence[str] = ()) -> None:
+                 parameters: Mapping[str, object] | None = None, args: Sequence[str] = (), nice: int = 0) -> None:
         self.name = name
+        self.nice = nice  # added to the child's niceness (>0: it yields the cores to the others)
         self.module = module
         self.env = dict(env)
         self.log_path = Path(log_dir) / f"{name}.log"
@@ -38,7 +40,8 @@ class NodeProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")  # noqa: SIM115 - the child owns it until it exits
         self._proc = subprocess.Popen(self.command(), env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_die_with_parent)
+                                      stdin=subprocess.DEVNULL, start_new_session=True,
+                                      preexec_fn=functools.partial(_in_child, self.nice))
         log.close()
         return self
 
@@ -73,9 +76,12 @@ class NodeProcess:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM it when the process that started it dies, so a
-    crashed or killed bringup leaves no node behind (Linux prctl PR_SET_PDEATHSIG)."""
+def _in_child(nice: int) -> None:
+    """In the child before exec: its niceness, and SIGTERM when the process that started
+    it dies, so a crashed or killed bringup leaves no node behind (Linux prctl
+    PR_SET_PDEATHSIG)."""
+    if nice:
+        os.nice(nice)
     if sys.platform.startswith("linux"):
         import ctypes
 

@@ -11,7 +11,9 @@ taken. F_max is this node's: the class budget, ``f_max`` if set, never the super
 Parameters: ``task``, ``gripper``, ``object_class``, ``flow``, ``disturbance`` (as the sim
 node's), ``policy`` (``expert``: the training-only scripted expert), ``recovery``
 (``none``, a fixed menu action, or ``supervisor``), ``f_max`` (0: the class budget),
-``k_max``, ``step_cap_s``, ``decision_timeout_s``.
+``k_max``, ``step_cap_s``, ``decision_timeout_s``, ``clock`` (``lockstep``, or ``realtime``:
+the sim ticks on the wall clock, the arm holds under the clamp while a decision is
+pending, and the record gets the episode's tick periods and missed deadlines).
 """
 from __future__ import annotations
 
@@ -29,7 +31,8 @@ from forgeplus_interfaces.msg import EpisodeEvent
 from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
 from forgeplus_sim import default_config
 from forgeplus_sim.errors import ForgeplusError
-from forgeplus_sim.lockstep import PhysicsLink, RosPhysicsLink
+from forgeplus_sim.intra import IntraProcessBus, publish
+from forgeplus_sim.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink
 from forgeplus_sim.node_main import run_node
 
 from .budgets import default_budget_n
@@ -44,14 +47,15 @@ SELECT_RECOVERY = "/forgeplus/select_recovery"
 
 
 class _PendingAnswer:
-    """A select_recovery call in flight; ``poll`` spins the I/O node until it is answered."""
+    """A select_recovery call in flight; ``poll`` spins the I/O node (up to ``wait_s``) until it is answered."""
 
-    def __init__(self, future: rclpy.task.Future, executor: SingleThreadedExecutor, source: str) -> None:
-        self._future, self._executor, self._source = future, executor, source
+    def __init__(self, future: rclpy.task.Future, executor: SingleThreadedExecutor, source: str,
+                 wait_s: float) -> None:
+        self._future, self._executor, self._source, self._wait_s = future, executor, source, wait_s
 
     def poll(self) -> RecoveryDecision | None:
         if not self._future.done():
-            self._executor.spin_once(timeout_sec=0.005)
+            self._executor.spin_once(timeout_sec=self._wait_s)
         if not self._future.done():
             return None
         r = self._future.result()
@@ -62,16 +66,20 @@ class _PendingAnswer:
 
 class ControlNode(Node):
     """``link``: how the physics is reached from the control node's I/O node (default: the
-    lockstep topics to a sim node in another process)."""
+    lockstep topics to a sim node in another process); ``bus``: a composed process's
+    intra-process bus."""
 
-    def __init__(self, link: Callable[[Node], PhysicsLink] | None = None) -> None:
+    def __init__(self, link: Callable[[Node], PhysicsLink] | None = None, bus: IntraProcessBus | None = None) -> None:
         super().__init__("control")
+        self.bus = bus
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
             ("disturbance", "none"), ("policy", "expert"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
-            ("step_cap_s", 30.0), ("decision_timeout_s", 10.0))}
+            ("step_cap_s", 30.0), ("decision_timeout_s", 10.0), ("clock", "lockstep"))}
         if p["policy"] != "expert":
             raise ForgeplusError(f"policy {p['policy']!r} is not available yet; valid policies: expert")
+        if p["clock"] not in CLOCKS:
+            raise ForgeplusError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
         if p["recovery"] not in ("none", "supervisor", *MENU):
             raise ForgeplusError(f"unknown recovery {p['recovery']!r}; valid: none, supervisor, {', '.join(MENU)}")
         self.config = default_config(str(p["task"]), str(p["gripper"]), str(p["object_class"]) or None,
@@ -79,7 +87,8 @@ class ControlNode(Node):
         self.f_max_n = float(p["f_max"]) or default_budget_n(self.config.object_class)
         self.recovery = str(p["recovery"])
         self.settings = EpisodeSettings(k_max=int(p["k_max"]), step_cap_s=float(p["step_cap_s"]),
-                                        decision_timeout_s=float(p["decision_timeout_s"]), decision_clock="lockstep")
+                                        decision_timeout_s=float(p["decision_timeout_s"]),
+                                        decision_clock=str(p["clock"]))
         # The lockstep link and the supervisor client live on a second node with its own
         # executor, spun from inside the run_episode callback.
         self.io = rclpy.create_node("control_io", context=self.context)
@@ -111,12 +120,16 @@ class ControlNode(Node):
             s.failure, s.peak_axial_n, s.net_insert_mm = request.failure, sig.peak_axial_N, sig.net_insert_mm
             s.axial_rising, s.lateral_bias, s.contact_persist_ms = sig.axial_rising, sig.lateral_bias, sig.contact_persist_ms
             s.slip_events, s.token = sig.slip_events, sig.token(request.failure)
-            return _PendingAnswer(self._select.call_async(ask), self.link.executor, "supervisor")
+            # in real time a poll must not wait: the next tick is due
+            wait_s = 0.0 if self.settings.decision_clock == "realtime" else 0.005
+            return _PendingAnswer(self._select.call_async(ask), self.link.executor, "supervisor", wait_s)
 
         return hook
 
     def _wait_for_listener(self, timeout_s: float) -> None:
         """Give the evaluator's reader time to match ours: an event published before that is lost."""
+        if self.bus is not None and self.bus.has_subscriber(EPISODE_EVENTS):
+            return
         deadline = time.monotonic() + timeout_s
         while self._events.get_subscription_count() == 0 and time.monotonic() < deadline:
             self.link.executor.spin_once(timeout_sec=0.05)
@@ -124,7 +137,7 @@ class ControlNode(Node):
     def _event(self, seed: int, event: str, detail: dict[str, object]) -> None:
         msg = EpisodeEvent(episode=self._episodes, seed=seed, event=event, tick=self.link.last_tick)
         msg.detail_json = json.dumps(detail)
-        self._events.publish(msg)
+        publish(self.bus, self._events, msg)
 
     def _on_run(self, request: RunEpisode.Request, response: RunEpisode.Response) -> RunEpisode.Response:
         self._episodes += 1
@@ -137,14 +150,19 @@ class ControlNode(Node):
             self._wait_for_listener(10.0)
             self._event(int(request.seed), "started", started)
             world = self.link.make_world(self.config)
-            result = run_episode(world, int(request.seed), f_max, self._hook(), self.settings)
+            self.link.begin_episode()
+            try:
+                result = run_episode(world, int(request.seed), f_max, self._hook(), self.settings)
+            finally:
+                timing = self.link.end_episode()
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
             response.ok, response.message = False, f"{type(err).__name__}: {err}"
             self._event(int(request.seed), "ended", {"error": response.message})
             self.get_logger().error(response.message)
             return response
         record = asdict(result)
-        record.update({"f_max_n": f_max, "policy_note": "training-only scripted expert, not a learned policy"})
+        record.update({"f_max_n": f_max, "policy_note": "training-only scripted expert, not a learned policy",
+                       "clock": self.settings.decision_clock, "realtime": timing})
         self._event(int(request.seed), "ended", {"result": record})
         response.ok, response.message, response.result_json = True, "", json.dumps(record)
         self.get_logger().info(f"episode seed {request.seed}: {'seated' if result.success else 'failed'}, "

@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
+from forgeplus_sim.intra import IntraProcessBus
 from forgeplus_sim.node_main import run_node
 
 from .errors import EvalError
@@ -49,7 +50,10 @@ _END_WAIT_S = 5.0  # how long an ended episode waits for the sim's last contact 
 
 
 class EvaluatorNode(Node):
-    def __init__(self) -> None:
+    """``bus``: a composed process's intra-process bus; the recorded topics then come from
+    it (all their publishers are co-located) instead of DDS subscriptions."""
+
+    def __init__(self, bus: IntraProcessBus | None = None) -> None:
         super().__init__("evaluator")
         out_dir = str(self.declare_parameter("out_dir", "").value)
         if not out_dir:
@@ -57,21 +61,25 @@ class EvaluatorNode(Node):
         self.recorder = EpisodeRecorder(Path(out_dir))
         self._episode: dict[str, object] | None = None
         self._ending: tuple[EpisodeEvent, float] | None = None
-        self.high_rate_subscriptions = [
-            self.create_subscription(cls, topic, self._make_callback(topic, type_name, cls), 100, raw=True)
-            for topic, (type_name, cls) in RECORDED_TOPICS.items()]
+        self.high_rate_subscriptions = []
+        for topic, (type_name, cls) in RECORDED_TOPICS.items():
+            callback = self._make_callback(topic, type_name, cls)
+            if bus is not None:
+                bus.subscribe(topic, callback)
+            else:
+                self.high_rate_subscriptions.append(self.create_subscription(cls, topic, callback, 100, raw=True))
         self.create_timer(0.05, self._check_end)
         self.get_logger().info(f"evaluator up: recording to {out_dir}")
 
     def _make_callback(self, topic: str, type_name: str, cls: type):  # noqa: ANN202 - a closure
-        def callback(data: bytes) -> None:
+        def callback(data: bytes, msg: object = None) -> None:  # the message comes with the bytes intra-process
             now = time.time_ns()
             if topic == "/forgeplus/episode_events":
-                self._on_event(deserialize_message(data, cls))
+                self._on_event(msg if msg is not None else deserialize_message(data, cls))
             if self.recorder.recording:
                 self.recorder.write_cdr(topic, type_name, now, data)
                 if topic == "/forgeplus/contact" and self._episode is not None:
-                    msg = deserialize_message(data, cls)
+                    msg = msg if msg is not None else deserialize_message(data, cls)
                     self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]),
                                                           float(msg.peak_env_normal_n))
                     self._episode["last_tick"] = int(msg.tick)

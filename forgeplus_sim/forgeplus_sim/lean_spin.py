@@ -66,11 +66,15 @@ class LeanSpin:
         handled = self.take_ready()
         if not handled and self.wait(timeout_s):
             handled = self.take_ready()
+        self.housekeep(executor, force=not handled)
+        return handled
+
+    def housekeep(self, executor: Executor, force: bool = False) -> None:
+        """The executor's other work (services, timers), when due or ``force``."""
         now = time.monotonic()
-        if not handled or now - self._last_housekeeping > self.housekeeping_s:
+        if force or now - self._last_housekeeping > self.housekeeping_s:
             executor.spin_once(timeout_sec=0.0)
             self._last_housekeeping = now
-        return handled
 
     def spin(self, executor: Executor) -> None:
         """Until the context shuts down (SIGINT or SIGTERM)."""

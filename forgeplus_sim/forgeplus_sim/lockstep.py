@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import array
 import time
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -31,9 +30,10 @@ if TYPE_CHECKING:
     from .sim_node import SimNode
     from .world import World
 
-__all__ = ["REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
+__all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
            "doubles", "report_to_msg", "report_from_msg"]
 
+CLOCKS = ("lockstep", "realtime")
 REQUEST_TOPIC = "/forgeplus/sim/request"
 REPLY_TOPIC = "/forgeplus/sim/reply"
 _RESEND_S = 1.0
@@ -64,6 +64,20 @@ def report_from_msg(msg: ContactReportMsg) -> ContactReport:
                          msg.tool_env_normal_n)
 
 
+def realtime_summary(periods_s: list[float], steps_s: list[float], missed_deadlines: int,
+                     missed_at: list[int]) -> dict[str, Any]:
+    """Tick period p50/p99/max [ms], missed deadlines (and the sim ticks after which they
+    were found), every period and every tick's physics time of a real-time episode ({} in
+    lockstep)."""
+    if not periods_s:
+        return {}
+    p = np.asarray(periods_s) * 1e3
+    return {"ticks": len(p) + 1, "period_p50_ms": float(np.percentile(p, 50)),
+            "period_p99_ms": float(np.percentile(p, 99)), "period_max_ms": float(p.max()),
+            "missed_deadlines": int(missed_deadlines), "missed_at_tick": list(missed_at), "periods_ms": [round(float(v), 3) for v in p],
+            "physics_ms": [round(float(v) * 1e3, 3) for v in steps_s]}
+
+
 class PhysicsLink(Protocol):
     """What the control node needs of a link: a world for each episode whose physics the
     sim node runs, the sim's last tick number, and an executor over the control node's
@@ -73,6 +87,10 @@ class PhysicsLink(Protocol):
 
     @property
     def last_tick(self) -> int: ...
+
+    def begin_episode(self) -> None: ...
+
+    def end_episode(self) -> dict[str, Any]: ...
 
     def make_world(self, config: WorldConfig) -> World: ...
 
@@ -95,6 +113,21 @@ class RosPhysicsLink:
         self._seq = time.time_ns()  # unique per link: the sim caches its last answer by sequence number
         self._reply: PhysicsReply | None = None
         self.last_tick = 0  # the sim's number of the last completed tick
+        self.periods_s: list[float] = []  # real time: the wall period of each tick of the episode
+        self.missed_deadlines = 0
+        self.missed_at: list[int] = []  # the episode ticks after which a deadline was found missed
+        self._first_tick = 0
+        self.steps_s: list[float] = []  # real time: the wall time of each tick's physics
+
+    def begin_episode(self) -> None:
+        self.periods_s, self.steps_s, self.missed_deadlines, self.missed_at = [], [], 0, []
+        self._first_tick = self.last_tick  # the episode's ticks count from here
+
+    def end_episode(self) -> dict[str, Any]:
+        """Stop a real-time sim's clock; the episode's tick periods and missed deadlines."""
+        if self.periods_s:
+            self._request("idle", np.zeros(0), 0, 0, np.zeros(0))
+        return realtime_summary(self.periods_s, self.steps_s, self.missed_deadlines, self.missed_at)
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         """Block until the sim node is subscribed and its answers reach us."""
@@ -117,10 +150,23 @@ class RosPhysicsLink:
             self._reply = msg
 
     def __call__(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
-        kind, state, substep, substeps, params = request
+        r = self._request(*request)
+        report = report_from_msg(r.report) if r.tick_done else None
+        if r.tick_done:
+            self.last_tick = int(r.report.tick)
+            if r.period_s > 0.0:
+                self.periods_s.append(float(r.period_s))
+                self.steps_s.append(float(r.step_s))
+            if r.missed_deadlines > self.missed_deadlines:
+                self.missed_at.append(self.last_tick - self._first_tick)
+            self.missed_deadlines = int(r.missed_deadlines)
+        return np.frombuffer(r.pre_state).copy(), np.frombuffer(r.post_state).copy(), report
+
+    def _request(self, kind: str, state: np.ndarray, substep: int, substeps: int, params: np.ndarray) -> PhysicsReply:
         self._seq += 1
         self._reply = None
-        msg = PhysicsRequest(seq=self._seq, kind=kind, substep=int(substep), substeps=int(substeps))
+        msg = PhysicsRequest(seq=self._seq, base_tick=self.last_tick, kind=kind, substep=int(substep),
+                             substeps=int(substeps))
         msg.state = doubles(state)
         msg.params = doubles(params)
         self._pub.publish(msg)
@@ -134,11 +180,7 @@ class RosPhysicsLink:
                 self._pub.publish(msg)  # the sim answers a repeated sequence number from its cache
                 resend = now + _RESEND_S
             self._lean.spin_once(self.executor, timeout_s=0.01)
-        r = self._reply
-        report = report_from_msg(r.report) if r.tick_done else None
-        if r.tick_done:
-            self.last_tick = int(r.report.tick)
-        return np.frombuffer(r.pre_state).copy(), np.frombuffer(r.post_state).copy(), report
+        return self._reply
 
     def close(self) -> None:
         self._lean.destroy()
@@ -149,11 +191,10 @@ class RosPhysicsLink:
 
 class SharedWorldLink:
     """The link to a sim node in this process: the control node's world is the sim node's
-    (integrated here, no round trip), and the sim node publishes its topics after every
-    tick, then ``after_tick`` runs (the composed evaluator takes them)."""
+    (integrated here, no round trip), and the sim node publishes its topics after every tick."""
 
-    def __init__(self, node: Node, sim: SimNode, after_tick: Callable[[], None] = lambda: None) -> None:
-        self.node, self.sim, self.after_tick = node, sim, after_tick
+    def __init__(self, node: Node, sim: SimNode) -> None:
+        self.node, self.sim = node, sim
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
 
@@ -164,7 +205,13 @@ class SharedWorldLink:
     def make_world(self, config: WorldConfig) -> World:
         from .world import World
 
-        return self.sim.adopt(World(config), self.after_tick)
+        return self.sim.adopt(World(config))
+
+    def begin_episode(self) -> None:
+        pass
+
+    def end_episode(self) -> dict[str, Any]:
+        return {}
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         del timeout_s  # the sim is here

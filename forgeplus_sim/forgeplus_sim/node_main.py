@@ -2,11 +2,13 @@
 
 A node with a ``high_rate_subscriptions`` list (the sim's lockstep requests, the
 evaluator's per-tick topics) is spun with :class:`~forgeplus_sim.lean_spin.LeanSpin`
-over those, the executor doing the rest of its work between passes. A node with
-``members`` (a composed process) has them spun on the same executor.
+over those, the executor doing the rest of its work between passes; one with a
+``run(executor, lean)`` method (the sim's real-time clock) runs its own loop on them.
+A node with ``members`` (a composed process) has them spun on the same executor.
 """
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable
 
@@ -30,6 +32,7 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
         print(f"error: {err}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    gc.freeze()  # what start-up built is never collected: no long collections mid-episode
     ex = executor()
     ex.add_node(node)
     members: list[Node] = list(getattr(node, "members", ()))
@@ -38,7 +41,10 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
     high_rate = getattr(node, "high_rate_subscriptions", None)
     lean = LeanSpin(node, high_rate) if high_rate else None
     try:
-        if lean is not None:
+        run = getattr(node, "run", None)
+        if lean is not None and run is not None:
+            run(ex, lean)
+        elif lean is not None:
             lean.spin(ex)
         else:
             ex.spin()

@@ -145,8 +145,15 @@ class PhysicsServer:
         from .world import World
 
         self.world = World(config)
+        self.ticks = 0  # ticks completed (the sim's tick number)
 
     def handle(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
+        pre, post, report = self._step(request)
+        if report is not None:
+            self.ticks += 1
+        return pre, post, report
+
+    def _step(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
         kind, state, substep, substeps, params = request
         world = self.world
         m, d, acc = world.model, world.data, world.contacts

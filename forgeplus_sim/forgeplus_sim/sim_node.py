@@ -1,22 +1,23 @@
-"""``sim_node``: the MuJoCo world's physics as a ROS 2 node (lockstep with the control node).
+"""``sim_node``: the MuJoCo world's physics as a ROS 2 node.
 
-A thin node over :class:`~forgeplus_sim.physics.PhysicsServer`: it steps one control
-tick (or one substep) whenever a ``PhysicsRequest`` arrives and answers with a
-``PhysicsReply``; after every tick it publishes the wrist wrench, the contact report,
-the joint states, the part's pose and ``/clock`` (sim time). Parameters: ``task``,
-``gripper``, ``object_class`` (empty: the task's fragile class), ``flow``, ``disturbance``.
+A thin node over :class:`~forgeplus_sim.physics.PhysicsServer`. In ``lockstep`` (the
+default) it steps one control tick whenever a ``PhysicsRequest`` arrives and answers
+with a ``PhysicsReply``; in ``realtime`` it steps every control period of wall time with
+the latest command (:mod:`.realtime`), each reply counting the missed deadlines. After
+every tick it publishes the wrist wrench, the contact report, the joint states, the
+part's pose and ``/clock`` (sim time). Parameters: ``task``, ``gripper``,
+``object_class`` (empty: the task's fragile class), ``flow``, ``disturbance``, ``clock``.
 
     .venv/bin/python -m forgeplus_sim.sim_node --ros-args -p task:=gear -p gripper:=franka_hand
 """
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -26,10 +27,13 @@ from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .config import default_config
 from .errors import ForgeplusError
-from .lockstep import LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
+from .intra import IntraProcessBus, publish
+from .lean_spin import LeanSpin
+from .lockstep import CLOCKS, LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
 from .models.panda import JOINT_NAMES
 from .node_main import run_node
 from .physics import PhysicsServer
+from .realtime import Command, RealtimeServer
 from .sensing import ContactReport
 from .world import World
 
@@ -37,16 +41,21 @@ __all__ = ["SimNode", "main"]
 
 
 class SimNode(Node):
-    def __init__(self) -> None:
+    """``bus``: the intra-process bus of a composed process (topics to co-located nodes)."""
+
+    def __init__(self, bus: IntraProcessBus | None = None) -> None:
         super().__init__("sim")
+        self.bus = bus
         p = {name: str(self.declare_parameter(name, default).value) for name, default in (
             ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
-            ("disturbance", "none"))}
+            ("disturbance", "none"), ("clock", "lockstep"))}
+        if p["clock"] not in CLOCKS:
+            raise ForgeplusError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
         config = default_config(p["task"], p["gripper"], p["object_class"] or None, flow=p["flow"],
                                 disturbance=p["disturbance"])
         self.server = PhysicsServer(config)
         self.world = self.server.world  # the world whose topics it publishes
-        self.ticks = 0
+        self.realtime = RealtimeServer(self.server) if p["clock"] == "realtime" else None
         self._last: PhysicsReply | None = None
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
@@ -57,46 +66,84 @@ class SimNode(Node):
         self._pose = self.create_publisher(PoseStamped, "/forgeplus/part_pose", 10)
         self._clock = self.create_publisher(Clock, "/clock", 10)
         self._msgs = _TickMessages()
-        self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow})")
+        self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow}), "
+                               f"clock {p['clock']}")
 
-    def adopt(self, world: World, after_tick: Callable[[], None]) -> World:
-        """Publish ``world``'s topics after each of its ticks, then call ``after_tick``
-        (a composed process: the control node steps this world itself)."""
+    @property
+    def ticks(self) -> int:
+        return self.server.ticks
+
+    def adopt(self, world: World) -> World:
+        """Publish ``world``'s topics after each of its ticks (a composed process: the
+        control node steps this world itself)."""
 
         def on_tick(w: World) -> None:
-            self.ticks += 1
+            self.server.ticks += 1
             msg = report_to_msg(w.last_contact)
-            msg.tick = self.ticks
+            msg.tick = self.server.ticks
             self.publish_tick(msg)
-            after_tick()
 
         self.world = world
         world.tick_observers.append(on_tick)
         return world
 
-    def serve(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
-        """One lockstep request (see :meth:`PhysicsServer.handle`); counts the ticks."""
-        pre, post, report = self.server.handle(request)
-        if report is not None:
-            self.ticks += 1
-        return pre, post, report
-
     def _on_request(self, msg: PhysicsRequest) -> None:
         if self._last is not None and self._last.seq == msg.seq:
             self._reply_pub.publish(self._last)  # a repeated request: the same answer, no second step
             return
-        pre, post, report = self.serve((msg.kind, np.frombuffer(msg.state), msg.substep, msg.substeps,
-                                        np.frombuffer(msg.params)))
-        reply = PhysicsReply(seq=msg.seq, tick_done=report is not None)
+        if self.realtime is not None:
+            self._on_realtime_request(msg)
+            return
+        pre, post, report = self.server.handle((msg.kind, np.frombuffer(msg.state), msg.substep, msg.substeps,
+                                                np.frombuffer(msg.params)))
+        self._reply(msg.seq, pre, post, report)
+
+    def _reply(self, seq: int, pre: np.ndarray, post: np.ndarray, report: ContactReport | None,
+               period_s: float = 0.0, step_s: float = 0.0) -> None:
+        reply = PhysicsReply(seq=seq, tick_done=report is not None, period_s=period_s, step_s=step_s)
         reply.pre_state = doubles(pre)
         reply.post_state = doubles(post)
+        if self.realtime is not None:
+            reply.missed_deadlines = self.realtime.missed_deadlines
         if report is not None:
             report_to_msg(report, reply.report)
-            reply.report.tick = self.ticks
+            reply.report.tick = self.server.ticks
         self._reply_pub.publish(reply)  # the control node goes on while the topics go out
         self._last = reply
         if report is not None:
             self.publish_tick(reply.report)
+
+    # ---- real time ----------------------------------------------------------------
+    def _on_realtime_request(self, msg: PhysicsRequest) -> None:
+        assert self.realtime is not None
+        if msg.kind == "idle":
+            self.realtime.idle()
+            self._reply(msg.seq, np.zeros(0), np.zeros(0), None)
+            return
+        try:
+            self.realtime.command(Command(msg.seq, msg.base_tick, msg.kind, np.frombuffer(msg.state).copy(),
+                                          np.frombuffer(msg.params).copy()))
+        except ValueError as err:
+            self.get_logger().error(f"request {msg.seq} refused: {err}")
+
+    def run(self, executor: Executor, lean: LeanSpin) -> None:
+        """The node's loop: lockstep answers requests as they come; real time also steps
+        each tick when its wall-clock deadline is due."""
+        rt = self.realtime
+        while self.context.ok():
+            if rt is None or not rt.running:
+                lean.spin_once(executor)
+                continue
+            wait_s = rt.seconds_to_next()
+            if wait_s > 0.0:
+                if lean.wait(min(wait_s, 0.05)):
+                    lean.take_ready()
+                if wait_s > 0.002:  # services and timers only where they cannot delay a tick
+                    lean.housekeep(executor)
+                continue
+            lean.take_ready()  # a command that came at the deadline still counts
+            t = rt.tick()
+            self._reply(t.command.seq, t.pre, t.post, t.report, t.period_s, t.step_s)
 
     def publish_tick(self, contact: ContactReportMsg) -> None:
         """The tick's topics: /clock, contact (``contact``, its tick set), wrench, joints, pose.
@@ -106,27 +153,27 @@ class SimNode(Node):
         t = float(d.time)
         stamp = Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
         m.clock.clock = stamp
-        self._clock.publish(m.clock)
+        publish(self.bus, self._clock, m.clock)
         contact.header.stamp = stamp
-        self._contact.publish(contact)
+        publish(self.bus, self._contact, contact)
         force, torque = world.ft_external()
         w = m.wrench
         w.header.stamp = stamp
         f, tq = w.wrench.force, w.wrench.torque
         f.x, f.y, f.z = force.tolist()
         tq.x, tq.y, tq.z = torque.tolist()
-        self._wrench.publish(w)
+        publish(self.bus, self._wrench, w)
         js = m.joints
         js.header.stamp = stamp
         js.position = doubles(d.qpos[world.arm_qpos_adr])
         js.velocity = doubles(d.qvel[world.arm_dof_adr])
-        self._joints.publish(js)
+        publish(self.bus, self._joints, js)
         pose = m.pose
         pose.header.stamp = stamp
         p, q = pose.pose.position, pose.pose.orientation
         p.x, p.y, p.z = d.xpos[world.part_body_id].tolist()
         q.w, q.x, q.y, q.z = d.xquat[world.part_body_id].tolist()
-        self._pose.publish(pose)
+        publish(self.bus, self._pose, pose)
 
 
 class _TickMessages:

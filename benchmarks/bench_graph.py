@@ -1,0 +1,165 @@
+"""Benchmark (not a test): the fast loop on the ROS 2 graph against the in-process gate.
+
+In one run on this machine:
+
+1. Lockstep throughput, control ticks per second of wall time (staging included), on the
+   same seeded episodes (gear, Franka hand, ABS, no disturbance, no recovery):
+   - in-process: ``forgeplus_control.episode.run_episode`` on a plain world;
+   - split graph: sim, control, evaluator and supervisor each in its own process;
+   - composed: sim, control and evaluator in one process (the supervisor apart).
+   The graph's time is the ``run_episode`` service call (the verdict comes after).
+   Targets of issue 5: split >= 50% of in-process, composed >= 80%. The three must give
+   the same episodes (checked and printed).
+2. Real time: the split graph with ``clock: realtime``, a slip disturbance and the
+   supervisor answering every recovery decision after a deliberate 3 s delay, run until
+   ``--realtime-ticks`` ticks: tick period p50/p99/max, missed deadlines (target 0),
+   how many of them fell while a decision was pending, and the physics time of the ticks
+   around each miss (a tick whose physics alone takes longer than the period cannot meet
+   its deadline).
+
+    .venv/bin/python benchmarks/bench_graph.py [--episodes 4] [--realtime-ticks 10000] [--out results/bench_graph]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forgeplus_bringup.graph import Graph, GraphConfig
+from forgeplus_control.budgets import default_budget_n
+from forgeplus_control.episode import run_episode
+from forgeplus_sim import World, default_config
+
+PERIOD_MS = 1000.0 / 120.0
+_SAME_KEYS = ("seated", "ticks", "staging_ticks", "peak_contact_n", "peak_command_n", "final_tilt_deg")
+
+
+def _in_process(seeds: list[int]) -> tuple[float, list[dict[str, Any]]]:
+    config = default_config("gear", "franka_hand")
+    f_max = default_budget_n(config.object_class)
+    ticks, wall, records = 0, 0.0, []
+    for seed in seeds:
+        world = World(config)
+        start = time.perf_counter()
+        r = run_episode(world, seed, f_max, None)
+        wall += time.perf_counter() - start
+        ticks += r.ticks + r.staging_ticks
+        records.append({k: getattr(r, k) for k in _SAME_KEYS})
+    return ticks / wall, records
+
+
+def _on_graph(seeds: list[int], out: Path, compose: bool) -> tuple[float, list[dict[str, Any]]]:
+    config = GraphConfig(recovery="none", compose=compose, out_dir=str(out))
+    ticks, wall, records = 0, 0.0, []
+    with Graph(config) as graph:
+        graph.run_episode(seeds[0])  # warm-up: DDS matching, first-call costs
+        for seed in seeds:
+            rec = graph.run_episode(seed)
+            c = rec["control"]
+            ticks += c["ticks"] + c["staging_ticks"]
+            wall += rec["episode_wall_s"]
+            records.append({k: c[k] for k in _SAME_KEYS})
+    return ticks / wall, records
+
+
+def _phase_at(phase_log: list[list[Any]], tick: int) -> str:
+    label = "staging"
+    for first, name, _attempt in phase_log:
+        if first > tick:
+            break
+        label = name
+    return str(label)
+
+
+def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
+    config = GraphConfig(recovery="supervisor", disturbance="slip", clock="realtime", out_dir=str(out),
+                         backend="reasoned", backend_options={"delay_s": 3.0}, decision_timeout_s=10.0)
+    periods: list[float] = []
+    physics: list[float] = []
+    missed, missed_pending, decisions, episodes = 0, 0, 0, 0
+    around_ms: list[float] = []  # the longest physics among the ticks just before each miss
+    with Graph(config) as graph:
+        seed = 0
+        while len(periods) < target_ticks:
+            rec = graph.run_episode(seed, timeout_s=900.0)
+            c = rec["control"]
+            rt = c["realtime"]
+            episodes += 1
+            decisions += len(c["decisions"])
+            periods += rt["periods_ms"]
+            physics += rt["physics_ms"]
+            missed += rt["missed_deadlines"]
+            for tick in rt["missed_at_tick"]:
+                if _phase_at(c["phase_log"], tick) == "await_decision":
+                    missed_pending += 1
+                # periods/physics index i is the episode's tick i + 2
+                lo, hi = max(0, tick - 4), max(1, tick - 1)
+                around_ms.append(max(rt["physics_ms"][lo:hi], default=0.0))
+            print(f"  real time: episode {episodes} (seed {seed}): {len(rt['periods_ms']) + 1} ticks, "
+                  f"{rt['missed_deadlines']} missed, decisions {[d['action'] for d in c['decisions']]} "
+                  f"({[round(d['slow_layer'].get('latency_s', 0.0), 1) for d in c['decisions']]} s); "
+                  f"{len(periods)} ticks so far", flush=True)
+            seed += 1
+    p, ph = np.asarray(periods), np.asarray(physics)
+    return {
+        "episodes": episodes, "ticks": len(periods), "decisions": decisions,
+        "period_p50_ms": float(np.percentile(p, 50)), "period_p99_ms": float(np.percentile(p, 99)),
+        "period_max_ms": float(p.max()), "missed_deadlines": missed, "missed_while_decision_pending": missed_pending,
+        "physics_p50_ms": float(np.percentile(ph, 50)), "physics_p99_ms": float(np.percentile(ph, 99)),
+        "physics_max_ms": float(ph.max()), "ticks_with_physics_over_period": int((ph > PERIOD_MS).sum()),
+        "physics_before_misses_ms": sorted(round(v, 2) for v in around_ms),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--episodes", type=int, default=4, help="lockstep episodes per mode")
+    p.add_argument("--realtime-ticks", type=int, default=10_000, help="real-time ticks to run (0: skip)")
+    p.add_argument("--out", type=Path, default=Path("results/bench_graph"), help="bags, logs and bench.json")
+    args = p.parse_args(argv)
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    seeds = list(range(args.episodes))
+    report: dict[str, Any] = {}
+    print(f"lockstep, {args.episodes} episodes per mode (gear, franka_hand, abs_gear, no disturbance)", flush=True)
+    rate_in, rec_in = _in_process(seeds)
+    print(f"  in-process: {rate_in:.0f} ticks/s", flush=True)
+    rate_split, rec_split = _on_graph(seeds, args.out / "split", compose=False)
+    print(f"  split graph: {rate_split:.0f} ticks/s", flush=True)
+    rate_comp, rec_comp = _on_graph(seeds, args.out / "composed", compose=True)
+    print(f"  composed: {rate_comp:.0f} ticks/s", flush=True)
+    same = rec_in == rec_split == rec_comp
+    report["lockstep"] = {"episodes": args.episodes, "in_process_ticks_per_s": rate_in,
+                          "split_ticks_per_s": rate_split, "composed_ticks_per_s": rate_comp,
+                          "split_share": rate_split / rate_in, "composed_share": rate_comp / rate_in,
+                          "same_episodes": same}
+    print("\n| mode | ticks/s | share of in-process | target |\n|---|---|---|---|")
+    print(f"| in-process gate | {rate_in:.0f} | 100% | |")
+    print(f"| split graph (4 processes) | {rate_split:.0f} | {rate_split / rate_in:.0%} | >= 50% |")
+    print(f"| composed (sim+control+evaluator, supervisor apart) | {rate_comp:.0f} | {rate_comp / rate_in:.0%} | >= 80% |")
+    print(f"same episodes in all three modes: {'yes' if same else 'NO'}")
+    if args.realtime_ticks > 0:
+        print(f"\nreal time, until {args.realtime_ticks} ticks (slip, supervisor 'reasoned' with a 3 s delay)", flush=True)
+        rt = _realtime(args.realtime_ticks, args.out / "realtime")
+        report["realtime"] = rt
+        print(f"\n| ticks | period p50 / p99 / max [ms] | missed deadlines | while a decision was pending | "
+              f"physics p50 / p99 / max [ms] | ticks whose physics > {PERIOD_MS:.2f} ms |\n|---|---|---|---|---|---|")
+        print(f"| {rt['ticks']} | {rt['period_p50_ms']:.2f} / {rt['period_p99_ms']:.2f} / {rt['period_max_ms']:.2f} | "
+              f"{rt['missed_deadlines']} | {rt['missed_while_decision_pending']} | {rt['physics_p50_ms']:.2f} / "
+              f"{rt['physics_p99_ms']:.2f} / {rt['physics_max_ms']:.2f} | {rt['ticks_with_physics_over_period']} |")
+        print(f"{rt['decisions']} decisions in {rt['episodes']} episodes; longest physics just before each miss [ms]: "
+              f"{rt['physics_before_misses_ms']}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench.json").write_text(json.dumps(report, indent=2))
+    print(f"\nwritten: {args.out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

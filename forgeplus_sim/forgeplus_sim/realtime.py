@@ -1,0 +1,105 @@
+"""Real time: the physics server ticks on the wall clock with the latest command.
+
+In lockstep the sim steps when the control node's request arrives. In real time it
+steps every control period of wall time, as a robot does, whatever the controller
+managed: with the latest command if it came in time (computed on the state of the last
+tick: then the tick is exactly the lockstep one), else the previous controls held on its
+own state, and that tick is a *missed deadline*. A command that comes late (computed on
+an older state) gives its controls only. The clock starts with the first command of an
+episode and stops at ``idle``; while stopped, the first command's state is taken whole
+(the control node's reset and staging placements travel with it).
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .physics import PhysicsServer, get_state, set_state
+from .sensing import ContactReport
+
+__all__ = ["Command", "RealtimeTick", "RealtimeServer"]
+
+
+@dataclass(frozen=True)
+class Command:
+    seq: int
+    base_tick: int  # the tick whose state the command's state was computed from
+    kind: str  # hold or drive
+    state: np.ndarray
+    params: np.ndarray
+
+
+@dataclass(frozen=True)
+class RealtimeTick:
+    command: Command  # the command whose controls this tick held
+    pre: np.ndarray
+    post: np.ndarray
+    report: ContactReport
+    period_s: float  # wall time since the previous tick started (0 for the first)
+    step_s: float  # wall time of this tick's physics
+    missed: bool  # no fresh command on the last tick's state by this tick's deadline
+
+
+class RealtimeServer:
+    """Decides what each wall-clock tick steps; the caller owns the waiting."""
+
+    KINDS = ("hold", "drive")
+
+    def __init__(self, server: PhysicsServer, clock: Callable[[], float] = time.monotonic) -> None:
+        self.server = server
+        self.period_s = server.world.config.ctrl_dt_s
+        self._now = clock
+        self.latest: Command | None = None
+        self.running = False
+        self.missed_deadlines = 0  # since the clock last started
+        self._used_seq: int | None = None
+        self._next_s = 0.0
+        self._last_start_s: float | None = None
+        self._whole_state = True
+        self._scratch = mujoco.MjData(server.world.model)
+
+    def command(self, command: Command) -> None:
+        if command.kind not in self.KINDS:
+            raise ValueError(f"real time steps {', '.join(self.KINDS)} commands, not {command.kind!r}")
+        self.latest = command
+        if not self.running:
+            self.running, self._whole_state = True, True
+            self._next_s, self._last_start_s = self._now(), None
+            self.missed_deadlines = 0
+
+    def idle(self) -> None:
+        """Stop the clock (the episode is over); the next command starts it again."""
+        self.running, self.latest = False, None
+
+    def seconds_to_next(self) -> float:
+        return self._next_s - self._now()
+
+    def tick(self) -> RealtimeTick:
+        """Step the tick that is due (call when :meth:`seconds_to_next` <= 0)."""
+        cmd = self.latest
+        assert cmd is not None and self.running, "the clock runs only with a command"
+        start = self._now()
+        fresh = cmd.seq != self._used_seq
+        on_time = fresh and (self._whole_state or cmd.base_tick == self.server.ticks)
+        m, d = self.server.world.model, self.server.world.data
+        if on_time:
+            state = cmd.state
+        else:
+            if fresh:  # late: computed on an older state; its controls on ours
+                set_state(m, self._scratch, cmd.state)
+                d.ctrl[:] = self._scratch.ctrl
+            state = get_state(m, d)  # else the controls last applied stay held
+            self.missed_deadlines += 1
+        pre, post, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
+        assert report is not None
+        step = self._now() - start
+        period = 0.0 if self._last_start_s is None else start - self._last_start_s
+        self._last_start_s, self._used_seq, self._whole_state = start, cmd.seq, False
+        self._next_s += self.period_s
+        if self._next_s < start - self.period_s:  # more than a period behind (the process was stalled)
+            self._next_s = start  # start again from now rather than racing through the backlog
+        return RealtimeTick(cmd, pre, post, report, period, step, not on_time)
