@@ -77,84 +77,109 @@ def _phase_at(phase_log: list[list[Any]], tick: int) -> str:
     return str(label)
 
 
+def _pending_s(phase_log: list[list[Any]]) -> list[float]:
+    """How long each decision was pending [s of sim time = wall time in real time]."""
+    return [(nxt[0] - cur[0]) / 120.0 for cur, nxt in zip(phase_log, phase_log[1:]) if cur[1] == "await_decision"]
+
+
 def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
     config = GraphConfig(recovery="supervisor", disturbance="slip", clock="realtime", out_dir=str(out),
                          backend="reasoned", backend_options={"delay_s": 3.0}, decision_timeout_s=10.0)
     periods: list[float] = []
     physics: list[float] = []
+    control: list[float] = []
     missed, missed_pending, decisions, episodes = 0, 0, 0, 0
     around_ms: list[float] = []  # the longest physics among the ticks just before each miss
+    around_control_ms: list[float] = []  # the longest control-node time among the ticks just before each miss
+    by_phase: dict[str, int] = {}
     with Graph(config) as graph:
         seed = 0
         while len(periods) < target_ticks:
             rec = graph.run_episode(seed, timeout_s=900.0)
             c = rec["control"]
             rt = c["realtime"]
+            with (out / "control_records.jsonl").open("a") as f:  # every tick's timing, to plot
+                f.write(json.dumps(c) + "\n")
             episodes += 1
             decisions += len(c["decisions"])
             periods += rt["periods_ms"]
             physics += rt["physics_ms"]
+            control += rt["control_ms"]
             missed += rt["missed_deadlines"]
             for tick in rt["missed_at_tick"]:
-                if _phase_at(c["phase_log"], tick) == "await_decision":
+                phase = _phase_at(c["phase_log"], tick)
+                by_phase[phase] = by_phase.get(phase, 0) + 1
+                if phase == "await_decision":
                     missed_pending += 1
                 # periods/physics index i is the episode's tick i + 2
                 lo, hi = max(0, tick - 4), max(1, tick - 1)
                 around_ms.append(max(rt["physics_ms"][lo:hi], default=0.0))
+                around_control_ms.append(max(rt["control_ms"][lo:hi], default=0.0))
+            pending = _pending_s(c["phase_log"])
             print(f"  real time: episode {episodes} (seed {seed}): {len(rt['periods_ms']) + 1} ticks, "
                   f"{rt['missed_deadlines']} missed, decisions {[d['action'] for d in c['decisions']]} "
-                  f"({[round(d['slow_layer'].get('latency_s', 0.0), 1) for d in c['decisions']]} s); "
-                  f"{len(periods)} ticks so far", flush=True)
+                  f"(pending {[round(v, 2) for v in pending]} s of sim time); {len(periods)} ticks so far", flush=True)
             seed += 1
-    p, ph = np.asarray(periods), np.asarray(physics)
+    p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
         "episodes": episodes, "ticks": len(periods), "decisions": decisions,
         "period_p50_ms": float(np.percentile(p, 50)), "period_p99_ms": float(np.percentile(p, 99)),
         "period_max_ms": float(p.max()), "missed_deadlines": missed, "missed_while_decision_pending": missed_pending,
         "physics_p50_ms": float(np.percentile(ph, 50)), "physics_p99_ms": float(np.percentile(ph, 99)),
         "physics_max_ms": float(ph.max()), "ticks_with_physics_over_period": int((ph > PERIOD_MS).sum()),
-        "physics_before_misses_ms": sorted(round(v, 2) for v in around_ms),
+        "control_p50_ms": float(np.percentile(co, 50)), "control_p99_ms": float(np.percentile(co, 99)),
+        "control_max_ms": float(co.max()),
+        "before_misses_physics_control_ms": sorted((round(a, 2), round(b, 2)) for a, b in zip(around_ms, around_control_ms)),
+        "missed_by_phase": by_phase,
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=4, help="lockstep episodes per mode")
-    p.add_argument("--realtime-ticks", type=int, default=10_000, help="real-time ticks to run (0: skip)")
-    p.add_argument("--out", type=Path, default=Path("results/bench_graph"), help="bags, logs and bench.json")
-    args = p.parse_args(argv)
-    if args.out.exists():
-        shutil.rmtree(args.out)
-    seeds = list(range(args.episodes))
-    report: dict[str, Any] = {}
-    print(f"lockstep, {args.episodes} episodes per mode (gear, franka_hand, abs_gear, no disturbance)", flush=True)
+def _lockstep(seeds: list[int], out: Path) -> dict[str, Any]:
+    print(f"lockstep, {len(seeds)} episodes per mode (gear, franka_hand, abs_gear, no disturbance)", flush=True)
     rate_in, rec_in = _in_process(seeds)
     print(f"  in-process: {rate_in:.0f} ticks/s", flush=True)
-    rate_split, rec_split = _on_graph(seeds, args.out / "split", compose=False)
+    rate_split, rec_split = _on_graph(seeds, out / "split", compose=False)
     print(f"  split graph: {rate_split:.0f} ticks/s", flush=True)
-    rate_comp, rec_comp = _on_graph(seeds, args.out / "composed", compose=True)
+    rate_comp, rec_comp = _on_graph(seeds, out / "composed", compose=True)
     print(f"  composed: {rate_comp:.0f} ticks/s", flush=True)
     same = rec_in == rec_split == rec_comp
-    report["lockstep"] = {"episodes": args.episodes, "in_process_ticks_per_s": rate_in,
-                          "split_ticks_per_s": rate_split, "composed_ticks_per_s": rate_comp,
-                          "split_share": rate_split / rate_in, "composed_share": rate_comp / rate_in,
-                          "same_episodes": same}
     print("\n| mode | ticks/s | share of in-process | target |\n|---|---|---|---|")
     print(f"| in-process gate | {rate_in:.0f} | 100% | |")
     print(f"| split graph (4 processes) | {rate_split:.0f} | {rate_split / rate_in:.0%} | >= 50% |")
     print(f"| composed (sim+control+evaluator, supervisor apart) | {rate_comp:.0f} | {rate_comp / rate_in:.0%} | >= 80% |")
     print(f"same episodes in all three modes: {'yes' if same else 'NO'}")
+    return {"episodes": len(seeds), "in_process_ticks_per_s": rate_in, "split_ticks_per_s": rate_split,
+            "composed_ticks_per_s": rate_comp, "split_share": rate_split / rate_in,
+            "composed_share": rate_comp / rate_in, "same_episodes": same}
+
+
+def _print_realtime(rt: dict[str, Any]) -> None:
+    print(f"\n| ticks | period p50 / p99 / max [ms] | missed deadlines | while a decision was pending | "
+          f"physics p50 / p99 / max [ms] | ticks whose physics > {PERIOD_MS:.2f} ms |\n|---|---|---|---|---|---|")
+    print(f"| {rt['ticks']} | {rt['period_p50_ms']:.2f} / {rt['period_p99_ms']:.2f} / {rt['period_max_ms']:.2f} | "
+          f"{rt['missed_deadlines']} | {rt['missed_while_decision_pending']} | {rt['physics_p50_ms']:.2f} / "
+          f"{rt['physics_p99_ms']:.2f} / {rt['physics_max_ms']:.2f} | {rt['ticks_with_physics_over_period']} |")
+    print(f"control node from answer to next command p50 / p99 / max [ms]: {rt['control_p50_ms']:.2f} / "
+          f"{rt['control_p99_ms']:.2f} / {rt['control_max_ms']:.2f}")
+    print(f"{rt['decisions']} decisions in {rt['episodes']} episodes; missed by phase: {rt['missed_by_phase']}; "
+          f"longest (physics, control) just before each miss [ms]: {rt['before_misses_physics_control_ms']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--episodes", type=int, default=4, help="lockstep episodes per mode (0: skip)")
+    p.add_argument("--realtime-ticks", type=int, default=10_000, help="real-time ticks to run (0: skip)")
+    p.add_argument("--out", type=Path, default=Path("results/bench_graph"), help="bags, logs and bench.json")
+    args = p.parse_args(argv)
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    report: dict[str, Any] = {}
+    if args.episodes > 0:
+        report["lockstep"] = _lockstep(list(range(args.episodes)), args.out)
     if args.realtime_ticks > 0:
         print(f"\nreal time, until {args.realtime_ticks} ticks (slip, supervisor 'reasoned' with a 3 s delay)", flush=True)
-        rt = _realtime(args.realtime_ticks, args.out / "realtime")
-        report["realtime"] = rt
-        print(f"\n| ticks | period p50 / p99 / max [ms] | missed deadlines | while a decision was pending | "
-              f"physics p50 / p99 / max [ms] | ticks whose physics > {PERIOD_MS:.2f} ms |\n|---|---|---|---|---|---|")
-        print(f"| {rt['ticks']} | {rt['period_p50_ms']:.2f} / {rt['period_p99_ms']:.2f} / {rt['period_max_ms']:.2f} | "
-              f"{rt['missed_deadlines']} | {rt['missed_while_decision_pending']} | {rt['physics_p50_ms']:.2f} / "
-              f"{rt['physics_p99_ms']:.2f} / {rt['physics_max_ms']:.2f} | {rt['ticks_with_physics_over_period']} |")
-        print(f"{rt['decisions']} decisions in {rt['episodes']} episodes; longest physics just before each miss [ms]: "
-              f"{rt['physics_before_misses_ms']}")
+        report["realtime"] = _realtime(args.realtime_ticks, args.out / "realtime")
+        _print_realtime(report["realtime"])
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench.json").write_text(json.dumps(report, indent=2))
     print(f"\nwritten: {args.out / 'bench.json'}")

@@ -33,7 +33,6 @@ from .ros_env import confined_env, domain_id_for_run
 __all__ = ["GraphConfig", "Graph", "load_config", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
-_BEHIND_NICE = 10
 SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget")
 
 
@@ -99,12 +98,12 @@ class Graph:
         else:
             # in real time the sim and control nodes come first on the cores; the evaluator
             # (queue of 100 per topic) and the supervisor (low rate) take what is left
-            behind = _BEHIND_NICE if c.clock == "realtime" else 0
+            behind = c.clock == "realtime"
             self.nodes = {
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
-                                         evaluator, nice=behind),
+                                         evaluator, background=behind),
                 "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
-                "supervisor": self._supervisor(c.backend, c.backend_options, nice=behind),
+                "supervisor": self._supervisor(c.backend, c.backend_options, background=behind),
                 "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control),
             }
         self._saved_env: dict[str, str] | None = None
@@ -113,9 +112,10 @@ class Graph:
         self._executor: Any = None
         self._episodes_seen = 0
 
-    def _supervisor(self, backend: str, options: dict[str, Any], nice: int = 0) -> NodeProcess:
+    def _supervisor(self, backend: str, options: dict[str, Any], background: bool = False) -> NodeProcess:
         params = {"backend": backend, **{k: v for k, v in options.items() if v not in (None, "")}}
-        return NodeProcess("supervisor", "forgeplus_llm.supervisor_node", self.env, self.log_dir, params, nice=nice)
+        return NodeProcess("supervisor", "forgeplus_llm.supervisor_node", self.env, self.log_dir, params,
+                           background=background)
 
     # ---- life cycle -----------------------------------------------------------------
     def start(self, timeout_s: float = 90.0) -> Graph:
@@ -231,7 +231,8 @@ class Graph:
     def swap_supervisor(self, backend: str, options: dict[str, Any] | None = None, timeout_s: float = 60.0) -> None:
         """Stop the running supervisor and start one with ``backend``, the rest of the graph up."""
         self.nodes["supervisor"].stop()
-        self.nodes["supervisor"] = self._supervisor(backend, options or {}, nice=self.nodes["supervisor"].nice)
+        self.nodes["supervisor"] = self._supervisor(backend, options or {},
+                                                    background=self.nodes["supervisor"].background)
         self.nodes["supervisor"].start()
         self.wait_until_up(timeout_s)
 

@@ -18,9 +18,11 @@ class NodeProcess:
     """``python -m <module> --ros-args -p name:=value ...`` in the confined environment ``env``."""
 
     def __init__(self, name: str, module: str, env: Mapping[str, str], log_dir: Path,
-                 parameters: Mapping[str, object] | None = None, args: Sequence[str] = (), nice: int = 0) -> None:
+                 parameters: Mapping[str, object] | None = None, args: Sequence[str] = (),
+                 background: bool = False) -> None:
         self.name = name
-        self.nice = nice  # added to the child's niceness (>0: it yields the cores to the others)
+        # a background node runs only on cores nobody else wants (Linux SCHED_IDLE; else nice 19)
+        self.background = background
         self.module = module
         self.env = dict(env)
         self.log_path = Path(log_dir) / f"{name}.log"
@@ -41,7 +43,7 @@ class NodeProcess:
         log = open(self.log_path, "ab")  # noqa: SIM115 - the child owns it until it exits
         self._proc = subprocess.Popen(self.command(), env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, start_new_session=True,
-                                      preexec_fn=functools.partial(_in_child, self.nice))
+                                      preexec_fn=functools.partial(_in_child, self.background))
         log.close()
         return self
 
@@ -76,12 +78,15 @@ class NodeProcess:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
 
-def _in_child(nice: int) -> None:
-    """In the child before exec: its niceness, and SIGTERM when the process that started
+def _in_child(background: bool) -> None:
+    """In the child before exec: its scheduling, and SIGTERM when the process that started
     it dies, so a crashed or killed bringup leaves no node behind (Linux prctl
     PR_SET_PDEATHSIG)."""
-    if nice:
-        os.nice(nice)
+    if background:
+        if hasattr(os, "SCHED_IDLE"):
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        else:
+            os.nice(19)
     if sys.platform.startswith("linux"):
         import ctypes
 

@@ -92,7 +92,8 @@ class ControlNode(Node):
         # The lockstep link and the supervisor client live on a second node with its own
         # executor, spun from inside the run_episode callback.
         self.io = rclpy.create_node("control_io", context=self.context)
-        self.link: PhysicsLink = (link or (lambda io: RosPhysicsLink(io, timeout_s=30.0)))(self.io)
+        self.link: PhysicsLink = (link or (lambda io: RosPhysicsLink(
+            io, timeout_s=30.0, realtime=self.settings.decision_clock == "realtime")))(self.io)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
         self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, 10)
         self._episodes = 0

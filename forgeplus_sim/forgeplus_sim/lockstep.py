@@ -64,18 +64,19 @@ def report_from_msg(msg: ContactReportMsg) -> ContactReport:
                          msg.tool_env_normal_n)
 
 
-def realtime_summary(periods_s: list[float], steps_s: list[float], missed_deadlines: int,
+def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: list[float], missed_deadlines: int,
                      missed_at: list[int]) -> dict[str, Any]:
-    """Tick period p50/p99/max [ms], missed deadlines (and the sim ticks after which they
-    were found), every period and every tick's physics time of a real-time episode ({} in
-    lockstep)."""
+    """Tick period p50/p99/max [ms], missed deadlines (and the episode ticks after which
+    they were found), and per tick: the period, the physics time and the control node's
+    time from the answer to its next command, of a real-time episode ({} in lockstep)."""
     if not periods_s:
         return {}
     p = np.asarray(periods_s) * 1e3
     return {"ticks": len(p) + 1, "period_p50_ms": float(np.percentile(p, 50)),
             "period_p99_ms": float(np.percentile(p, 99)), "period_max_ms": float(p.max()),
             "missed_deadlines": int(missed_deadlines), "missed_at_tick": list(missed_at), "periods_ms": [round(float(v), 3) for v in p],
-            "physics_ms": [round(float(v) * 1e3, 3) for v in steps_s]}
+            "physics_ms": [round(float(v) * 1e3, 3) for v in steps_s],
+            "control_ms": [round(float(v) * 1e3, 3) for v in compute_s]}
 
 
 class PhysicsLink(Protocol):
@@ -100,11 +101,16 @@ class PhysicsLink(Protocol):
 
 
 class RosPhysicsLink:
-    """Request/answer over the lockstep topics, spinning ``node`` while it waits."""
+    """Request/answer over the lockstep topics, spinning ``node`` while it waits.
 
-    def __init__(self, node: Node, timeout_s: float = 10.0) -> None:
+    ``realtime``: the sim ticks on the wall clock, so the answer to a request is the next
+    tick the sim completes, whichever command it held (a tick that missed its deadline
+    held the previous one): the mirror always takes the sim's newest state."""
+
+    def __init__(self, node: Node, timeout_s: float = 10.0, realtime: bool = False) -> None:
         self.node = node
         self.timeout_s = timeout_s
+        self.realtime = realtime
         self._pub = node.create_publisher(PhysicsRequest, REQUEST_TOPIC, LOCKSTEP_QOS)
         self._sub = node.create_subscription(PhysicsReply, REPLY_TOPIC, self._on_reply, LOCKSTEP_QOS)
         self.executor = SingleThreadedExecutor(context=node.context)
@@ -112,22 +118,27 @@ class RosPhysicsLink:
         self._lean = LeanSpin(node, [self._sub])
         self._seq = time.time_ns()  # unique per link: the sim caches its last answer by sequence number
         self._reply: PhysicsReply | None = None
+        self._newest: PhysicsReply | None = None  # real time: the newest tick the sim completed
         self.last_tick = 0  # the sim's number of the last completed tick
         self.periods_s: list[float] = []  # real time: the wall period of each tick of the episode
         self.missed_deadlines = 0
         self.missed_at: list[int] = []  # the episode ticks after which a deadline was found missed
         self._first_tick = 0
         self.steps_s: list[float] = []  # real time: the wall time of each tick's physics
+        self.compute_s: list[float] = []  # real time: this side's time from a tick's answer to the next request
+        self._answered_at: float | None = None
 
     def begin_episode(self) -> None:
-        self.periods_s, self.steps_s, self.missed_deadlines, self.missed_at = [], [], 0, []
+        self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at = [], [], [], 0, []
+        self._answered_at = None
         self._first_tick = self.last_tick  # the episode's ticks count from here
 
     def end_episode(self) -> dict[str, Any]:
         """Stop a real-time sim's clock; the episode's tick periods and missed deadlines."""
         if self.periods_s:
             self._request("idle", np.zeros(0), 0, 0, np.zeros(0))
-        return realtime_summary(self.periods_s, self.steps_s, self.missed_deadlines, self.missed_at)
+        self._answered_at = None
+        return realtime_summary(self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at)
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         """Block until the sim node is subscribed and its answers reach us."""
@@ -146,11 +157,17 @@ class RosPhysicsLink:
         return World(config, physics=RemotePhysics(self))
 
     def _on_reply(self, msg: PhysicsReply) -> None:
-        if msg.seq == self._seq:
-            self._reply = msg
+        if self.realtime and msg.tick_done:
+            if self._newest is None or msg.report.tick > self._newest.report.tick:
+                self._newest = msg  # whenever it came (also while the control node computed)
+        elif msg.seq == self._seq:
+            self._reply = msg  # lockstep, or the acknowledgement of an idle request
 
     def __call__(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
+        if self._answered_at is not None and request[0] != "substep":
+            self.compute_s.append(time.monotonic() - self._answered_at)
         r = self._request(*request)
+        self._answered_at = time.monotonic() if r.period_s > 0.0 else None
         report = report_from_msg(r.report) if r.tick_done else None
         if r.tick_done:
             self.last_tick = int(r.report.tick)
@@ -172,7 +189,8 @@ class RosPhysicsLink:
         self._pub.publish(msg)
         start = time.monotonic()
         resend = start + _RESEND_S
-        while self._reply is None:
+        next_tick = self.realtime and kind != "idle"  # real time answers with the sim's next tick
+        while (self._newer_tick() if next_tick else self._reply) is None:
             now = time.monotonic()
             if now > start + self.timeout_s:
                 raise TimeoutError(f"the sim node did not answer step {self._seq} within {self.timeout_s:g} s")
@@ -180,7 +198,13 @@ class RosPhysicsLink:
                 self._pub.publish(msg)  # the sim answers a repeated sequence number from its cache
                 resend = now + _RESEND_S
             self._lean.spin_once(self.executor, timeout_s=0.01)
-        return self._reply
+        answer = self._newer_tick() if next_tick else self._reply
+        assert answer is not None
+        return answer
+
+    def _newer_tick(self) -> PhysicsReply | None:
+        n = self._newest
+        return n if n is not None and n.report.tick > self.last_tick else None
 
     def close(self) -> None:
         self._lean.destroy()

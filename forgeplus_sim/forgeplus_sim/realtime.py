@@ -5,7 +5,9 @@ steps every control period of wall time, as a robot does, whatever the controlle
 managed: with the latest command if it came in time (computed on the state of the last
 tick: then the tick is exactly the lockstep one), else the previous controls held on its
 own state, and that tick is a *missed deadline*. A command that comes late (computed on
-an older state) gives its controls only. The clock starts with the first command of an
+an older state) gives its controls only. A tick that starts late (the previous one's
+physics overran the period) re-anchors the schedule: the sim falls behind the wall clock
+rather than racing through ticks the control node could not answer. The clock starts with the first command of an
 episode and stops at ``idle``; while stopped, the first command's state is taken whole
 (the control node's reset and staging placements travel with it).
 """
@@ -21,7 +23,9 @@ import numpy as np
 from .physics import PhysicsServer, get_state, set_state
 from .sensing import ContactReport
 
-__all__ = ["Command", "RealtimeTick", "RealtimeServer"]
+__all__ = ["LATE_S", "Command", "RealtimeTick", "RealtimeServer"]
+
+LATE_S = 0.0005  # a tick that starts this much after its deadline re-anchors the schedule
 
 
 @dataclass(frozen=True)
@@ -99,7 +103,9 @@ class RealtimeServer:
         step = self._now() - start
         period = 0.0 if self._last_start_s is None else start - self._last_start_s
         self._last_start_s, self._used_seq, self._whole_state = start, cmd.seq, False
-        self._next_s += self.period_s
-        if self._next_s < start - self.period_s:  # more than a period behind (the process was stalled)
-            self._next_s = start  # start again from now rather than racing through the backlog
+        # The next deadline is a period after this one; a tick that started late (its
+        # physics or the host overran) moves the schedule instead: ticks back to back to
+        # catch up would each come before the control node could answer.
+        late = start - self._next_s > LATE_S
+        self._next_s = (start if late else self._next_s) + self.period_s
         return RealtimeTick(cmd, pre, post, report, period, step, not on_time)
