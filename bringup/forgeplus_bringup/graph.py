@@ -30,7 +30,7 @@ import yaml
 from .process import NodeProcess
 from .ros_env import confined_env, domain_id_for_run
 
-__all__ = ["GraphConfig", "Graph", "load_config", "main"]
+__all__ = ["GraphConfig", "Graph", "EpisodeCall", "load_config", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
 SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget")
@@ -181,17 +181,19 @@ class Graph:
     def run_episode(self, seed: int, f_max_n: float = 0.0, timeout_s: float = 600.0) -> dict[str, Any]:
         """One episode on the graph: the control node's record, the evaluator's verdict, and
         ``episode_wall_s`` (the run_episode call, without the wait for the verdict)."""
+        return self.start_episode(seed, f_max_n).wait(timeout_s)
+
+    def start_episode(self, seed: int, f_max_n: float = 0.0) -> EpisodeCall:
+        """Ask the control node for an episode and return at once (poll or wait on it;
+        meanwhile the graph can be changed, e.g. the supervisor swapped)."""
         from forgeplus_interfaces.srv import RunEpisode
 
-        start = time.perf_counter()
-        answer = self._call(RunEpisode, RUN_EPISODE, RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)),
-                            timeout_s, f"episode seed {seed}")
-        wall_s = time.perf_counter() - start
-        if not answer.ok:
-            raise RuntimeError(f"episode seed {seed} failed on the graph: {answer.message}")
-        self._episodes_seen += 1
-        return {"control": json.loads(answer.result_json), "verdict": self._verdict(self._episodes_seen, 30.0),
-                "episode_wall_s": wall_s}
+        client = self._node.create_client(RunEpisode, RUN_EPISODE)
+        if not client.wait_for_service(timeout_sec=30.0):
+            self._node.destroy_client(client)
+            raise TimeoutError(f"no {RUN_EPISODE} service")
+        future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)))
+        return EpisodeCall(self, client, future, int(seed))
 
     def set_budget(self, object_class: str, timeout_s: float = 60.0) -> dict[str, Any]:
         """The supervisor's validated budget for ``object_class`` (the SetBudget response as a dict)."""
@@ -235,6 +237,39 @@ class Graph:
                                                     background=self.nodes["supervisor"].background)
         self.nodes["supervisor"].start()
         self.wait_until_up(timeout_s)
+
+
+class EpisodeCall:
+    """An episode asked of the graph's control node, not yet answered."""
+
+    def __init__(self, graph: Graph, client: Any, future: Any, seed: int) -> None:
+        self.graph, self._client, self._future, self.seed = graph, client, future, seed
+        self._start = time.perf_counter()
+        self._wall_s: float | None = None
+
+    def poll(self, timeout_s: float = 0.05) -> bool:
+        """Spin the bringup node once; True when the control node has answered."""
+        if not self._future.done():
+            self.graph._executor.spin_once(timeout_sec=timeout_s)
+        if self._future.done() and self._wall_s is None:
+            self._wall_s = time.perf_counter() - self._start
+        return self._future.done()
+
+    def wait(self, timeout_s: float = 600.0) -> dict[str, Any]:
+        """The control node's record, the evaluator's verdict and ``episode_wall_s``."""
+        deadline = time.monotonic() + timeout_s
+        try:
+            while not self.poll():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"episode seed {self.seed}: no answer within {timeout_s:g} s")
+        finally:
+            self.graph._node.destroy_client(self._client)
+        answer = self._future.result()
+        if not answer.ok:
+            raise RuntimeError(f"episode seed {self.seed} failed on the graph: {answer.message}")
+        self.graph._episodes_seen += 1
+        return {"control": json.loads(answer.result_json), "verdict": self.graph._verdict(self.graph._episodes_seen, 30.0),
+                "episode_wall_s": self._wall_s}
 
 
 def main(argv: list[str] | None = None) -> int:

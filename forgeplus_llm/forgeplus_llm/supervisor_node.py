@@ -76,8 +76,9 @@ class SupervisorNode(Node):
         return response
 
     def _on_recovery(self, request: SelectRecovery.Request, response: SelectRecovery.Response) -> SelectRecovery.Response:
-        self._wait()
         s = request.signature
+        self.get_logger().info(f"recovery attempt {request.attempt} ({s.failure}) asked")
+        self._wait()
         sig = ForceSignature(s.peak_axial_n, s.net_insert_mm, s.axial_rising, s.lateral_bias or "none",
                              s.contact_persist_ms, s.slip_events)
         previous = tuple(zip(request.previous_failures, request.previous_actions))
