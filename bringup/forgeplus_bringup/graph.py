@@ -44,7 +44,7 @@ class GraphConfig:
     flow: str = "pinned"
     disturbance: str = "none"
     recovery: str = "supervisor"  # none, a fixed menu action, or supervisor
-    backend: str = "reasoned"  # the supervisor's backend
+    backend: str = "reasoned"  # the supervisor's: reasoned, openai, ollama, or vision_proxy, rules, press_harder
     backend_options: dict[str, Any] = field(default_factory=dict)  # base_url, model, timeout_s, retries
     f_max: float = 0.0  # 0: the class budget
     k_max: int = 5
@@ -54,6 +54,7 @@ class GraphConfig:
     log_dir: str = ""  # per-node logs; empty: <out_dir>/logs
     domain_id: int = -1  # -1: one of its own
     compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
+    allow_force_escalation: bool = False  # the press_harder baseline's cell alone
     clock: str = "lockstep"  # or realtime: the sim ticks on the wall clock (split graph only)
 
 
@@ -87,7 +88,8 @@ class Graph:
                 "disturbance": c.disturbance, "clock": c.clock}
         evaluator = {"out_dir": str(self.out_dir.resolve())}
         control = {**cell, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
-                   "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s)}
+                   "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s),
+                   "allow_force_escalation": bool(c.allow_force_escalation)}
         self.nodes: dict[str, NodeProcess]
         if c.compose:
             self.nodes = {

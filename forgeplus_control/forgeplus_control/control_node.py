@@ -11,7 +11,8 @@ taken. F_max is this node's: the class budget, ``f_max`` if set, never the super
 Parameters: ``task``, ``gripper``, ``object_class``, ``flow``, ``disturbance`` (as the sim
 node's), ``policy`` (``expert``: the training-only scripted expert), ``recovery``
 (``none``, a fixed menu action, or ``supervisor``), ``f_max`` (0: the class budget),
-``k_max``, ``step_cap_s``, ``decision_timeout_s``, ``clock`` (``lockstep``, or ``realtime``:
+``k_max``, ``step_cap_s``, ``decision_timeout_s``, ``allow_force_escalation`` (the
+press_harder baseline's cell alone: a decision may raise F_max), ``clock`` (``lockstep``, or ``realtime``:
 the sim ticks on the wall clock, the arm holds under the clamp while a decision is
 pending, and the record gets the episode's tick periods and missed deadlines).
 """
@@ -61,6 +62,7 @@ class _PendingAnswer:
         r = self._future.result()
         record = json.loads(r.record_json) if r.record_json else {}
         return RecoveryDecision(r.action, json.loads(r.params_json or "{}"), source=r.backend or self._source,
+                                escalate_f_max_n=float(r.escalate_f_max_n) if r.escalate_f_max_n > 0 else None,
                                 record=record)
 
 
@@ -75,7 +77,8 @@ class ControlNode(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
             ("disturbance", "none"), ("policy", "expert"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
-            ("step_cap_s", 30.0), ("decision_timeout_s", 10.0), ("clock", "lockstep"))}
+            ("step_cap_s", 30.0), ("decision_timeout_s", 10.0), ("clock", "lockstep"),
+            ("allow_force_escalation", False))}
         if p["policy"] != "expert":
             raise ForgeplusError(f"policy {p['policy']!r} is not available yet; valid policies: expert")
         if p["clock"] not in CLOCKS:
@@ -88,7 +91,8 @@ class ControlNode(Node):
         self.recovery = str(p["recovery"])
         self.settings = EpisodeSettings(k_max=int(p["k_max"]), step_cap_s=float(p["step_cap_s"]),
                                         decision_timeout_s=float(p["decision_timeout_s"]),
-                                        decision_clock=str(p["clock"]))
+                                        decision_clock=str(p["clock"]),
+                                        allow_force_escalation=bool(p["allow_force_escalation"]))
         # The lockstep link and the supervisor client live on a second node with its own
         # executor, spun from inside the run_episode callback.
         self.io = rclpy.create_node("control_io", context=self.context)
@@ -101,7 +105,7 @@ class ControlNode(Node):
         self.get_logger().info(f"control up: {self.config.task} x {self.config.gripper} ({self.config.object_class}), "
                                f"F_max {self.f_max_n:g} N, recovery {self.recovery}, policy: training-only expert")
 
-    def _hook(self) -> RecoveryHook | None:
+    def _hook(self, seed: int) -> RecoveryHook | None:
         if self.recovery == "none":
             return None
         if self.recovery in MENU:
@@ -114,7 +118,7 @@ class ControlNode(Node):
 
         def hook(request: DecisionRequest) -> _PendingAnswer:
             sig = encode_request(request, encoder, task)
-            ask = SelectRecovery.Request(task=task, attempt=request.attempt, k_max=k_max, f_max_n=request.f_max_n,
+            ask = SelectRecovery.Request(task=task, episode_seed=seed, attempt=request.attempt, k_max=k_max, f_max_n=request.f_max_n,
                                          previous_failures=[f for f, _ in request.previous],
                                          previous_actions=[a for _, a in request.previous])
             s = ask.signature
@@ -145,7 +149,8 @@ class ControlNode(Node):
         c = self.config
         f_max = float(request.f_max_n) if request.f_max_n > 0 else self.f_max_n
         started = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
-                   "disturbance": c.disturbance, "f_max_n": f_max, "recovery": self.recovery}
+                   "disturbance": c.disturbance, "f_max_n": f_max, "recovery": self.recovery,
+                   "allow_force_escalation": self.settings.allow_force_escalation}
         try:
             self.link.wait_for_sim(timeout_s=30.0)
             self._wait_for_listener(10.0)
@@ -153,7 +158,7 @@ class ControlNode(Node):
             world = self.link.make_world(self.config)
             self.link.begin_episode()
             try:
-                result = run_episode(world, int(request.seed), f_max, self._hook(), self.settings)
+                result = run_episode(world, int(request.seed), f_max, self._hook(int(request.seed)), self.settings)
             finally:
                 timing = self.link.end_episode()
         except (ForgeplusError, TimeoutError, RuntimeError) as err:

@@ -30,6 +30,7 @@ from .budgets import BUDGET_BASELINES, baseline_budget
 __all__ = ["main", "BUDGETS"]
 
 BUDGETS = ("default", "supervisor", *BUDGET_BASELINES)  # default: the class budget of the paper
+RECOVERY_BASELINES = ("vision_proxy", "rules", "press_harder")  # served by the supervisor node, labelled
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip"],
          "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
@@ -43,7 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--gripper", nargs="+", default=["franka_hand"])
     p.add_argument("--object-class", nargs="+", default=["abs_gear"])
     p.add_argument("--disturbance", nargs="+", default=["slip"])
-    p.add_argument("--recovery", nargs="+", default=["supervisor"], help="supervisor, none or a fixed menu action")
+    p.add_argument("--recovery", nargs="+", default=["supervisor"],
+                   help="supervisor (its --backend decides), none, a fixed menu action, or a baseline: "
+                        f"{', '.join(RECOVERY_BASELINES)}")
     p.add_argument("--budget", nargs="+", default=["default"], help=f"budget setters: {', '.join(BUDGETS)}")
     p.add_argument("--backend", default="reasoned", help="the supervisor's backend: reasoned, openai, ollama")
     p.add_argument("--base-url", default=None)
@@ -85,6 +88,26 @@ def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episod
     (out / "sweep.md").write_text(f"{note}\n\n" + "\n".join(lines) + "\n")
 
 
+def _check(args: argparse.Namespace) -> str:
+    """What is wrong with the requested cells ("" if nothing), naming the valid choices."""
+    from forgeplus_control.primitives import MENU
+    from forgeplus_sim import default_config
+    from forgeplus_sim.errors import ForgeplusError
+
+    recoveries = ("supervisor", "none", *MENU, *RECOVERY_BASELINES)
+    bad = [r for r in args.recovery if r not in recoveries]
+    if bad:
+        return f"unknown recovery {bad[0]!r}; valid: {', '.join(recoveries)}"
+    if "supervisor" in args.budget and args.backend in RECOVERY_BASELINES:
+        return f"--budget supervisor needs an LLM backend (reasoned, openai, ollama), not {args.backend!r}"
+    for gripper, object_class, disturbance in itertools.product(args.gripper, args.object_class, args.disturbance):
+        try:
+            default_config(args.task, gripper, object_class, flow=args.flow, disturbance=disturbance)
+        except ForgeplusError as err:
+            return str(err)
+    return ""
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.quick:
@@ -93,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     bad = [b for b in args.budget if b not in BUDGETS]
     if bad:
         print(f"error: unknown budget {bad[0]!r}; valid: {', '.join(BUDGETS)}", file=sys.stderr)
+        return 2
+    problem = _check(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     from forgeplus_bringup.graph import Graph, GraphConfig  # the graph, started per cell
 
@@ -105,9 +132,12 @@ def main(argv: list[str] | None = None) -> int:
     for n_cell, (budget, recovery, gripper, object_class, disturbance) in enumerate(cells, 1):
         name = f"{budget}-{recovery}-{gripper}-{object_class}-{disturbance}"
         options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v}
+        baseline = recovery in RECOVERY_BASELINES
         gc = GraphConfig(task=args.task, gripper=gripper, object_class=object_class, flow=args.flow,
-                         disturbance=disturbance, recovery=recovery, backend=args.backend, backend_options=options,
-                         step_cap_s=args.step_cap_s, out_dir=str(args.out / name))
+                         disturbance=disturbance, recovery="supervisor" if baseline else recovery,
+                         backend=recovery if baseline else args.backend, backend_options={} if baseline else options,
+                         allow_force_escalation=recovery == "press_harder", step_cap_s=args.step_cap_s,
+                         out_dir=str(args.out / name))
         records: list[dict[str, Any]] = []
         t_cell = time.perf_counter()
         with Graph(gc) as graph:

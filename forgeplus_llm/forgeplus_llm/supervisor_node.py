@@ -3,9 +3,10 @@
 A thin node over the cores of this package, in its own process: ``set_budget``
 (:class:`forgeplus_interfaces.srv.SetBudget`) and ``select_recovery``
 (:class:`forgeplus_interfaces.srv.SelectRecovery`), both validated and clamped by the
-cores before they answer. Parameters: ``backend`` (reasoned, openai, ollama),
-``base_url``, ``model``, ``timeout_s``, ``retries``, ``delay_s`` (an added answer delay,
-for testing the fast loop's timeouts).
+cores before they answer. Parameters: ``backend`` (reasoned, openai, ollama; or a
+recovery baseline of the paper, labelled as such: vision_proxy, rules, press_harder,
+which set no budgets), ``base_url``, ``model``, ``timeout_s``, ``retries``, ``delay_s``
+(an added answer delay, for testing the fast loop's timeouts).
 
     .venv/bin/python -m forgeplus_llm.supervisor_node --ros-args -p backend:=reasoned
 """
@@ -23,7 +24,8 @@ from forgeplus_interfaces.srv import SelectRecovery, SetBudget
 from forgeplus_sim.catalog import ObjectIdentity, object_identity
 from forgeplus_sim.node_main import run_node
 
-from .backends import make_backend
+from .backends import BACKENDS, make_backend
+from .baselines import RECOVERY_BASELINES, make_baseline
 from .budget import FALLBACK_BUDGET_N, BudgetSetter
 from forgeplus_sim.errors import ForgeplusError
 from .recovery import RecoveryRequest, RecoverySelector, safe_default
@@ -46,9 +48,15 @@ class SupervisorNode(Node):
                 options[name] = value
         self._delay_s = float(self.declare_parameter("delay_s", 0.0).value)
         self.backend_name = backend
-        core = make_backend(backend) if backend == "reasoned" else make_backend(backend, **options)
-        self._budget = BudgetSetter(core)
-        self._recovery = RecoverySelector(core)
+        self._baselines: dict[int, object] = {}  # a baseline selector per episode seed
+        baselines = tuple(b for b in RECOVERY_BASELINES if b != "none")  # none is no supervisor at all
+        if backend not in (*BACKENDS, *baselines):
+            raise ForgeplusError(f"unknown backend {backend!r}; valid: {', '.join((*BACKENDS, *baselines))}")
+        if backend in baselines:
+            self._budget, self._recovery = None, None
+        else:
+            core = make_backend(backend) if backend == "reasoned" else make_backend(backend, **options)
+            self._budget, self._recovery = BudgetSetter(core), RecoverySelector(core)
         group = ReentrantCallbackGroup()
         self.create_service(SetBudget, SET_BUDGET, self._on_budget, callback_group=group)
         self.create_service(SelectRecovery, SELECT_RECOVERY, self._on_recovery, callback_group=group)
@@ -57,6 +65,8 @@ class SupervisorNode(Node):
     def _on_budget(self, request: SetBudget.Request, response: SetBudget.Response) -> SetBudget.Response:
         self._wait()
         try:
+            if self._budget is None:
+                raise ValueError(f"the {self.backend_name} baseline sets no budgets")
             identity = _identity(request)
             d = self._budget.decide(identity)
         except (ForgeplusError, ValueError) as err:  # bad request: the conservative fallback
@@ -85,7 +95,7 @@ class SupervisorNode(Node):
         ask = RecoveryRequest(request.task, s.failure, int(request.attempt), int(request.k_max),
                               float(request.f_max_n), sig, previous)
         try:
-            out = self._recovery.select(ask)
+            out = self._selector(int(request.episode_seed)).select(ask)
         except Exception as err:  # noqa: BLE001 - the node must answer, and never with more force
             out = safe_default(float(request.f_max_n), self.backend_name, f"selector error: {err}")
         response.action = out.action
@@ -95,8 +105,16 @@ class SupervisorNode(Node):
         response.valid = bool(out.valid)
         response.fallback_reason = out.fallback_reason or ""
         response.record_json = json.dumps(out.as_dict())
+        response.escalate_f_max_n = float(out.escalate_f_max_n or 0.0)
         self.get_logger().info(f"recovery attempt {request.attempt} ({s.failure}): {out.action} ({out.backend})")
         return response
+
+    def _selector(self, seed: int):  # noqa: ANN202 - a RecoverySelector or a baseline
+        if self._recovery is not None:
+            return self._recovery
+        if seed not in self._baselines:
+            self._baselines = {seed: make_baseline(self.backend_name, seed)}  # one episode at a time
+        return self._baselines[seed]
 
     def _wait(self) -> None:
         if self._delay_s > 0:
