@@ -3,6 +3,7 @@ with the supervisor's (reasoned) recovery gives the in-process gate's outcome.""
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -13,6 +14,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
 from forgeplus_control.episode import EpisodeSettings, run_episode  # noqa: E402
+from forgeplus_interfaces.msg import ClampedCommand  # noqa: E402
 from forgeplus_interfaces.srv import RunEpisode  # noqa: E402
 from forgeplus_llm.backends import make_backend  # noqa: E402
 from forgeplus_llm.hook import selector_hook  # noqa: E402
@@ -92,5 +94,11 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         counts = {c.topic: c.msgcount for c in bag.connections}
         private = [json.loads(deserialize_message(raw, String).data) for c, _, raw in bag.messages()
                    if c.topic == PRIVATE_TOPIC]
-    assert counts["/forgeplus/contact"] == counts["/clock"] > 1000  # every tick of the episode
+    assert counts["/forgeplus/contact"] == counts["/clock"] == counts["/forgeplus/command"] > 1000  # every tick
+    with Reader(out / line["bag"]) as bag:
+        commands = [deserialize_message(raw, ClampedCommand) for c, _, raw in bag.messages()
+                    if c.topic == "/forgeplus/command"]
+    applied = [math.hypot(c.force_applied_n.x, c.force_applied_n.y, c.force_applied_n.z) for c in commands]
+    assert max(applied) == pytest.approx(local.peak_command_n) and max(applied) <= 10.0 + 1e-9
+    assert {c.phase for c in commands} >= {"staging", "expert", "await_decision", "scripted"}
     assert private[0]["f_break_n"] == line["f_break_n"] and private[-1]["verdict"]["broken"] is False

@@ -28,22 +28,24 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from forgeplus_interfaces.msg import EpisodeEvent
+from forgeplus_interfaces.msg import ClampedCommand, EpisodeEvent
 from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
-from forgeplus_sim import default_config
+from forgeplus_sim import World, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.intra import IntraProcessBus, publish
 from forgeplus_sim.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink
 from forgeplus_sim.node_main import run_node
 
 from .budgets import default_budget_n
-from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, fixed_decision, run_episode
+from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
+                      run_episode)
 from .primitives import MENU
 
 __all__ = ["ControlNode", "close_control", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
 EPISODE_EVENTS = "/forgeplus/episode_events"
+COMMAND = "/forgeplus/command"
 SELECT_RECOVERY = "/forgeplus/select_recovery"
 
 
@@ -100,6 +102,8 @@ class ControlNode(Node):
             io, timeout_s=30.0, realtime=self.settings.decision_clock == "realtime")))(self.io)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
         self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, 10)
+        self._commands = self.create_publisher(ClampedCommand, COMMAND, 10)
+        self._command = ClampedCommand()  # refilled every tick
         self._episodes = 0
         self.create_service(RunEpisode, RUN_EPISODE, self._on_run)
         self.get_logger().info(f"control up: {self.config.task} x {self.config.gripper} ({self.config.object_class}), "
@@ -131,6 +135,18 @@ class ControlNode(Node):
 
         return hook
 
+    def _publish_command(self, world: World, cmd: TickCommand) -> None:
+        """The tick's command after the ForceClamp, on /forgeplus/command (stamped in sim time)."""
+        m = self._command
+        t = float(world.data.time)
+        m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        m.tick, m.grip_closed, m.f_max_n, m.saturated = self.link.last_tick, cmd.grip_closed, cmd.f_max_n, cmd.saturated
+        m.joint_torque_nm = cmd.joint_torque_nm
+        m.force_asked_n.x, m.force_asked_n.y, m.force_asked_n.z = cmd.force_asked_n
+        m.force_applied_n.x, m.force_applied_n.y, m.force_applied_n.z = cmd.force_applied_n
+        m.phase, m.attempt = cmd.phase, cmd.attempt
+        publish(self.bus, self._commands, m)
+
     def _wait_for_listener(self, timeout_s: float) -> None:
         """Give the evaluator's reader time to match ours: an event published before that is lost."""
         if self.bus is not None and self.bus.has_subscriber(EPISODE_EVENTS):
@@ -158,7 +174,8 @@ class ControlNode(Node):
             world = self.link.make_world(self.config)
             self.link.begin_episode()
             try:
-                result = run_episode(world, int(request.seed), f_max, self._hook(int(request.seed)), self.settings)
+                result = run_episode(world, int(request.seed), f_max, self._hook(int(request.seed)), self.settings,
+                                     on_tick=lambda cmd: self._publish_command(world, cmd))
             finally:
                 timing = self.link.end_episode()
         except (ForgeplusError, TimeoutError, RuntimeError) as err:

@@ -37,6 +37,7 @@ __all__ = [
     "PendingDecision",
     "EpisodeSettings",
     "EpisodeResult",
+    "TickCommand",
     "run_episode",
     "fixed_decision",
 ]
@@ -135,35 +136,74 @@ class EpisodeResult:
     kill_switch_ticks: int
 
 
-class _TickLog:
-    """Counts every tick of the world and keeps the episode's peak contact."""
+@dataclass(frozen=True)
+class TickCommand:
+    """What one tick commanded (forces [N] in the world frame; zero on the joint drives)."""
 
-    def __init__(self) -> None:
+    tick: int  # of the episode, from 1
+    joint_torque_nm: tuple[float, ...]
+    grip_closed: bool
+    force_asked_n: tuple[float, float, float]  # by the impedance law, before the clamp
+    force_applied_n: tuple[float, float, float]  # after it
+    f_max_n: float
+    saturated: bool
+    phase: str  # the tick's label (staging, expert, await_decision, scripted)
+    attempt: int
+
+
+class _TickLog:
+    """Counts every tick of the world and keeps the episode's peak contact; tells
+    ``on_tick`` what each tick commanded."""
+
+    def __init__(self, f_max_n: float, on_tick: Callable[[TickCommand], None] | None = None) -> None:
+        self.f_max_n = f_max_n
         self.ticks = 0
         self.peak_contact_n = 0.0
         self.label = "staging"
         self.attempt = 0
         self.log: list[tuple[int, str, int]] = []
+        self.on_tick = on_tick
+        self.ctrl: ImpedanceController | None = None
+        self._law_ticks = 0
 
     def __call__(self, world: World) -> None:
         self.ticks += 1
         self.peak_contact_n = max(self.peak_contact_n, world.last_contact.peak_env_normal_n)
         if not self.log or self.log[-1][1:] != (self.label, self.attempt):
             self.log.append((self.ticks, self.label, self.attempt))
+        if self.on_tick is not None:
+            self.on_tick(self._command(world))
+
+    def _command(self, world: World) -> TickCommand:
+        ctrl = self.ctrl
+        law = ctrl is not None and ctrl.law_ticks != self._law_ticks  # else the joint drives ran it
+        zero = (0.0, 0.0, 0.0)
+        asked, applied, f_max = zero, zero, self.f_max_n
+        if ctrl is not None:
+            self._law_ticks = ctrl.law_ticks
+            f_max = ctrl.clamp.f_max_n
+            if law:
+                asked, applied = ctrl.last_asked_n, tuple(ctrl.last_force_n.tolist())
+        saturated = law and math.hypot(*applied) < math.hypot(*asked) - 1e-12
+        return TickCommand(self.ticks, tuple(world.data.ctrl[world.arm_act_ids].tolist()), world.grip_closed,
+                           asked, applied, f_max, saturated, self.label, self.attempt)
 
 
 def run_episode(
-    world: World, seed: int, f_max_n: float, hook: RecoveryHook | None, settings: EpisodeSettings | None = None
+    world: World, seed: int, f_max_n: float, hook: RecoveryHook | None, settings: EpisodeSettings | None = None,
+    on_tick: Callable[[TickCommand], None] | None = None,
 ) -> EpisodeResult:
-    """Stage and run one episode of the scripted expert with recovery through ``hook``."""
+    """Stage and run one episode of the scripted expert with recovery through ``hook``;
+    ``on_tick`` is told every tick's command (the control node publishes it)."""
     cfg = settings if settings is not None else EpisodeSettings()
-    log = _TickLog()
+    log = _TickLog(f_max_n, on_tick)
     world.tick_observers.append(log)
     try:
         staging = stage(world, seed)
         clamp = ForceClamp(f_max_n)
         clamps = [clamp]
         ctrl = ImpedanceController(world, clamp)
+        log.ctrl = ctrl
         expert = ScriptedExpert(world, ctrl, clamp.f_max_n)
         detector = FailureDetector()
         start = log.ticks

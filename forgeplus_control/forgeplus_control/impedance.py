@@ -80,6 +80,8 @@ class ImpedanceController:
         self.posture_q = world.arm_q()
         self.f_cmd_n = np.zeros(3)
         self.last_force_n = np.zeros(3)  # the clamped force of the last tick
+        self.last_asked_n = (0.0, 0.0, 0.0)  # what the law asked for in it, before the clamp
+        self.law_ticks = 0  # ticks this law drove
         d0 = self._dofs
         if np.all(np.diff(d0) == 1):
             self._dofs = slice(int(d0[0]), int(d0[-1]) + 1)  # views instead of copies
@@ -126,10 +128,10 @@ class ImpedanceController:
         (kx, ky, kz), (cx, cy, cz) = self._kp_f, self._kd_f
         (tx, ty, tz), (x0, x1, x2) = self.target_pos_m.tolist(), d.site_xpos[site].tolist()
         f0, f1, f2 = self.f_cmd_n.tolist()
-        force = self.clamp.clamp(np.array((kx * (tx - x0) - cx * v[0] + f0,
-                                           ky * (ty - x1) - cy * v[1] + f1,
-                                           kz * (tz - x2) - cz * v[2] + f2)))
-        self.last_force_n = force
+        asked = (kx * (tx - x0) - cx * v[0] + f0, ky * (ty - x1) - cy * v[1] + f1, kz * (tz - x2) - cz * v[2] + f2)
+        force = self.clamp.clamp(np.array(asked))
+        self.last_force_n, self.last_asked_n = force, asked
+        self.law_ticks += 1
         e0, e1, e2 = rotation_error(self.target_rot, d.site_xmat[site].reshape(3, 3)).tolist()
         kr, dr = self._kr, self._dr
         m0, m1, m2 = kr * e0 - dr * v[3], kr * e1 - dr * v[4], kr * e2 - dr * v[5]

@@ -201,6 +201,10 @@ class World:
     def target_offset_m(self) -> np.ndarray:
         return self._target_offset.copy()
 
+    @property
+    def grip_closed(self) -> bool:
+        return self._grip_ctrl != self.gripper.open_ctrl
+
     def set_grip(self, *, closed: bool, force_n: float | None = None) -> None:
         """Squeeze with ``force_n`` per pad (the config's grip force by default), or open."""
         if closed:
