@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SelectRecovery.srv"
   "srv/ResetEpisode.srv"
   "srv/RunEpisode.srv"
+  "srv/EncodeSignature.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

@@ -22,5 +22,6 @@ setup(
         "ask = forgeplus_llm.ask:main",
         "local_server = forgeplus_llm.local_server:main",
         "supervisor_node = forgeplus_llm.supervisor_node:main",
+        "encoder_node = forgeplus_llm.encoder_node:main",
     ]},
 )

@@ -26,23 +26,28 @@ def test_config_errors_name_the_valid_keys(tmp_path: Path):
 
 def test_live_supervisor_swap_mid_run(tmp_path: Path):
     config = GraphConfig(gripper="franka_hand", disturbance="slip", recovery="supervisor", k_max=2,
-                         step_cap_s=20.0, out_dir=str(tmp_path / "run"))
+                         step_cap_s=20.0, decision_timeout_s=5.0, out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         assert set(graph.status().values()) == {"running"}
         first = graph.run_episode(seed=0)
-        # the new supervisor's backend points at a server that is not there: every
-        # decision it gives is the safe default, which shows who answered
+        # swapped while the second episode runs. The new supervisor's backend points at
+        # a server that is not there: every decision it gives is the safe default, which
+        # shows who answered; a decision asked while no supervisor was up times out
+        in_flight = graph.start_episode(seed=1)
         graph.swap_supervisor("openai", {"base_url": "http://127.0.0.1:9/v1", "retries": 0, "timeout_s": 1.0})
-        second = graph.run_episode(seed=1)
+        assert not in_flight.poll(), "the episode ended before the swap was done"
+        second = in_flight.wait()
         assert set(graph.status().values()) == {"running"}
     assert [d["action"] for d in first["control"]["decisions"]] == ["retract_and_reapproach", "regrasp"]
     assert first["control"]["decisions"][0]["slow_layer"]["backend"] == "reasoned"
     swapped = second["control"]["decisions"]
-    assert swapped and all(d["slow_layer"]["backend"] == "openai" and not d["slow_layer"]["valid"] for d in swapped)
+    assert swapped and all(d["source"] == "timeout" or (d["slow_layer"]["backend"] == "openai"
+                                                        and not d["slow_layer"]["valid"]) for d in swapped)
+    assert any(d["source"] == "openai" for d in swapped)  # the new node answered in the same episode
     assert all(d["action"] == "retract_and_reapproach" and d["f_max_n"] == 10.0 for d in swapped)
     index = [json.loads(x) for x in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
     assert [i["seed"] for i in index] == [0, 1] and all((tmp_path / "run" / i["bag"] / "metadata.yaml").exists()
                                                         for i in index)
     logs = tmp_path / "run" / "logs"
-    assert {p.stem for p in logs.glob("*.log")} == {"evaluator", "sim", "supervisor", "control"}
+    assert {p.stem for p in logs.glob("*.log")} == {"evaluator", "sim", "encoder", "supervisor", "control"}
     assert "backend openai" in (logs / "supervisor.log").read_text()  # the log kept both supervisors

@@ -1,4 +1,4 @@
-"""The split graph: sim, control and supervisor nodes in three processes. A slip episode
+"""The split graph: evaluator, sim, encoder, supervisor and control nodes in five processes. A slip episode
 with the supervisor's (reasoned) recovery gives the in-process gate's outcome."""
 from __future__ import annotations
 
@@ -41,6 +41,7 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
     nodes = [
         NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)}),
         NodeProcess("sim", "forgeplus_sim.sim_node", env, tmp_path, CELL),
+        NodeProcess("encoder", "forgeplus_llm.encoder_node", env, tmp_path),
         NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, tmp_path, {"backend": "reasoned"}),
         NodeProcess("control", "forgeplus_control.control_node", env, tmp_path, {**CELL, "recovery": "supervisor"}),
     ]
@@ -76,8 +77,8 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         os.environ.update(saved)
         codes = {n.name: n.stop() for n in nodes}
     assert answer.ok, answer.message + "\n" + "\n".join(n.log_text()[-2000:] for n in nodes)
-    assert codes == {"evaluator": 0, "sim": 0, "supervisor": 0, "control": 0}, codes
-    assert bound == {"evaluator": [], "sim": [], "supervisor": [], "control": []}  # DDS stayed on this machine
+    assert codes == {"evaluator": 0, "sim": 0, "encoder": 0, "supervisor": 0, "control": 0}, codes
+    assert bound == {n.name: [] for n in nodes}  # DDS stayed on this machine
     remote = json.loads(answer.result_json)
     assert [d["action"] for d in remote["decisions"]] == [d["action"] for d in local.decisions]
     assert "regrasp" in [d["action"] for d in remote["decisions"]]

@@ -131,13 +131,13 @@ def test_composed_graph_gives_the_in_process_episode(tmp_path: Path):
     local = run_episode(World(default_config("gear", "franka_hand")), 2, 10.0, None)
     config = GraphConfig(recovery="none", compose=True, out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
-        assert set(graph.status()) == {"fast", "supervisor"}
+        assert set(graph.status()) == {"fast", "encoder", "supervisor"}
         result = graph.run_episode(seed=2)
         bound = {name: _bound_non_loopback(_socket_inodes(n.pid)) for name, n in graph.nodes.items()}
     control = result["control"]
     for key in ("seated", "ticks", "staging_ticks", "peak_contact_n", "peak_command_n", "final_tilt_deg"):
         assert control[key] == getattr(local, key), key
-    assert bound == {"fast": [], "supervisor": []}
+    assert bound == {"fast": [], "encoder": [], "supervisor": []}
     contacts = _bag_contacts(tmp_path / "run" / result["verdict"]["bag"])
     assert len(contacts) == local.staging_ticks + local.ticks
     assert result["verdict"]["peak_contact_n"] == local.peak_contact_n

@@ -33,7 +33,8 @@ from .ros_env import confined_env, domain_id_for_run
 __all__ = ["GraphConfig", "Graph", "EpisodeCall", "load_config", "main"]
 
 RUN_EPISODE = "/forgeplus/run_episode"
-SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget")
+SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget",
+            "/forgeplus/encode_signature")
 
 
 @dataclass
@@ -95,6 +96,7 @@ class Graph:
             self.nodes = {
                 "fast": NodeProcess("fast", "forgeplus_bringup.composed", self.env, self.log_dir,
                                     {**control, **evaluator}),
+                "encoder": NodeProcess("encoder", "forgeplus_llm.encoder_node", self.env, self.log_dir),
                 "supervisor": self._supervisor(c.backend, c.backend_options),
             }
         else:
@@ -105,6 +107,8 @@ class Graph:
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
                                          evaluator, background=behind),
                 "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
+                "encoder": NodeProcess("encoder", "forgeplus_llm.encoder_node", self.env, self.log_dir,
+                                       background=behind),
                 "supervisor": self._supervisor(c.backend, c.backend_options, background=behind),
                 "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control),
             }

@@ -24,22 +24,23 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from forgeplus_interfaces.msg import ClampedCommand, EpisodeEvent
-from forgeplus_interfaces.srv import RunEpisode, SelectRecovery
+from forgeplus_interfaces.srv import EncodeSignature, RunEpisode, SelectRecovery
 from forgeplus_sim import World, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.intra import IntraProcessBus, publish
-from forgeplus_sim.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink
+from forgeplus_sim.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.node_main import run_node
 
 from .budgets import default_budget_n
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
                       run_episode)
-from .primitives import MENU
+from .primitives import MENU, SAFE_ACTION
 
 __all__ = ["ControlNode", "close_control", "main"]
 
@@ -47,25 +48,45 @@ RUN_EPISODE = "/forgeplus/run_episode"
 EPISODE_EVENTS = "/forgeplus/episode_events"
 COMMAND = "/forgeplus/command"
 SELECT_RECOVERY = "/forgeplus/select_recovery"
+ENCODE_SIGNATURE = "/forgeplus/encode_signature"
 
 
 class _PendingAnswer:
-    """A select_recovery call in flight; ``poll`` spins the I/O node (up to ``wait_s``) until it is answered."""
+    """A decision in flight: the encoder node's signature of the window, then the
+    supervisor's answer to it. ``poll`` spins the I/O node (up to ``wait_s``)."""
 
-    def __init__(self, future: rclpy.task.Future, executor: SingleThreadedExecutor, source: str,
-                 wait_s: float) -> None:
-        self._future, self._executor, self._source, self._wait_s = future, executor, source, wait_s
+    def __init__(self, encoding: rclpy.task.Future, ask: SelectRecovery.Request, select: rclpy.client.Client,
+                 executor: SingleThreadedExecutor, wait_s: float) -> None:
+        self._future, self._ask, self._select = encoding, ask, select
+        self._executor, self._wait_s, self._selecting = executor, wait_s, False
 
     def poll(self) -> RecoveryDecision | None:
         if not self._future.done():
             self._executor.spin_once(timeout_sec=self._wait_s)
         if not self._future.done():
             return None
+        if not self._selecting:  # the signature came: ask the supervisor about it
+            encoded = self._future.result()
+            if not encoded.ok:
+                return RecoveryDecision(SAFE_ACTION, {}, source="encoder",
+                                        record={"fallback_reason": f"encoder: {encoded.error}"})
+            self._ask.signature = encoded.signature
+            self._future, self._selecting = self._select.call_async(self._ask), True
+            return None
         r = self._future.result()
         record = json.loads(r.record_json) if r.record_json else {}
-        return RecoveryDecision(r.action, json.loads(r.params_json or "{}"), source=r.backend or self._source,
+        return RecoveryDecision(r.action, json.loads(r.params_json or "{}"), source=r.backend or "supervisor",
                                 escalate_f_max_n=float(r.escalate_f_max_n) if r.escalate_f_max_n > 0 else None,
                                 record=record)
+
+
+def _encode_request(task: str, request: DecisionRequest) -> EncodeSignature.Request:
+    raw = request.raw
+    out = EncodeSignature.Request(task=task, failure=request.failure, ctrl_dt_s=float(raw.ctrl_dt_s))
+    out.ft_force_n = doubles(np.asarray(raw.ft_force_n, dtype=float).ravel())
+    out.height_above_target_m = doubles(raw.height_above_target_m)
+    out.grip_tilt_deg = doubles(raw.grip_tilt_deg)
+    return out
 
 
 class ControlNode(Node):
@@ -101,6 +122,7 @@ class ControlNode(Node):
         self.link: PhysicsLink = (link or (lambda io: RosPhysicsLink(
             io, timeout_s=30.0, realtime=self.settings.decision_clock == "realtime")))(self.io)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
+        self._encode = self.io.create_client(EncodeSignature, ENCODE_SIGNATURE)
         self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, 10)
         self._commands = self.create_publisher(ClampedCommand, COMMAND, 10)
         self._command = ClampedCommand()  # refilled every tick
@@ -114,24 +136,15 @@ class ControlNode(Node):
             return None
         if self.recovery in MENU:
             return fixed_decision(self.recovery)
-        from forgeplus_llm.hook import encode_request
-        from forgeplus_llm.signature import SignatureEncoder
-
-        encoder = SignatureEncoder()
         task, k_max = self.config.task, self.settings.k_max
+        wait_s = 0.0 if self.settings.decision_clock == "realtime" else 0.005  # in real time the next tick is due
 
         def hook(request: DecisionRequest) -> _PendingAnswer:
-            sig = encode_request(request, encoder, task)
-            ask = SelectRecovery.Request(task=task, episode_seed=seed, attempt=request.attempt, k_max=k_max, f_max_n=request.f_max_n,
-                                         previous_failures=[f for f, _ in request.previous],
+            ask = SelectRecovery.Request(task=task, episode_seed=seed, attempt=request.attempt, k_max=k_max,
+                                         f_max_n=request.f_max_n, previous_failures=[f for f, _ in request.previous],
                                          previous_actions=[a for _, a in request.previous])
-            s = ask.signature
-            s.failure, s.peak_axial_n, s.net_insert_mm = request.failure, sig.peak_axial_N, sig.net_insert_mm
-            s.axial_rising, s.lateral_bias, s.contact_persist_ms = sig.axial_rising, sig.lateral_bias, sig.contact_persist_ms
-            s.slip_events, s.token = sig.slip_events, sig.token(request.failure)
-            # in real time a poll must not wait: the next tick is due
-            wait_s = 0.0 if self.settings.decision_clock == "realtime" else 0.005
-            return _PendingAnswer(self._select.call_async(ask), self.link.executor, "supervisor", wait_s)
+            encoding = self._encode.call_async(_encode_request(task, request))
+            return _PendingAnswer(encoding, ask, self._select, self.link.executor, wait_s)
 
         return hook
 

@@ -29,7 +29,7 @@ from .baselines import RECOVERY_BASELINES, make_baseline
 from .budget import FALLBACK_BUDGET_N, BudgetSetter
 from forgeplus_sim.errors import ForgeplusError
 from .recovery import RecoveryRequest, RecoverySelector, safe_default
-from .signature import ForceSignature
+from .messages import signature_from_msg
 
 __all__ = ["SupervisorNode", "main"]
 
@@ -89,8 +89,7 @@ class SupervisorNode(Node):
         s = request.signature
         self.get_logger().info(f"recovery attempt {request.attempt} ({s.failure}) asked")
         self._wait()
-        sig = ForceSignature(s.peak_axial_n, s.net_insert_mm, s.axial_rising, s.lateral_bias or "none",
-                             s.contact_persist_ms, s.slip_events)
+        sig, _ = signature_from_msg(s)
         previous = tuple(zip(request.previous_failures, request.previous_actions))
         ask = RecoveryRequest(request.task, s.failure, int(request.attempt), int(request.k_max),
                               float(request.f_max_n), sig, previous)
