@@ -27,14 +27,14 @@ from typing import Any
 
 import yaml
 
+from forgeplus_sim.names import GRAPH_SERVICES, RUN_EPISODE, SET_BUDGET
+
 from .process import NodeProcess
 from .ros_env import confined_env, domain_id_for_run
 
 __all__ = ["GraphConfig", "Graph", "EpisodeCall", "load_config", "main"]
 
-RUN_EPISODE = "/forgeplus/run_episode"
-SERVICES = ("/forgeplus/run_episode", "/forgeplus/select_recovery", "/forgeplus/set_budget",
-            "/forgeplus/encode_signature")
+
 
 
 @dataclass
@@ -152,7 +152,7 @@ class Graph:
             if dead:
                 raise RuntimeError(f"node(s) {', '.join(dead)} exited during startup; logs in {self.log_dir}")
             services = {name for name, _ in self._node.get_service_names_and_types()}
-            if all(s in services for s in SERVICES):
+            if all(s in services for s in GRAPH_SERVICES):
                 return
             self._executor.spin_once(timeout_sec=0.1)
         raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
@@ -205,7 +205,7 @@ class Graph:
         """The supervisor's validated budget for ``object_class`` (the SetBudget response as a dict)."""
         from forgeplus_interfaces.srv import SetBudget
 
-        r = self._call(SetBudget, "/forgeplus/set_budget",
+        r = self._call(SetBudget, SET_BUDGET,
                        SetBudget.Request(task=self.config.task, object_class=object_class), timeout_s, "set_budget")
         return {"f_max_n": r.f_max_n, "valid": r.valid, "backend": r.backend, "fallback_reason": r.fallback_reason,
                 "rationale": r.rationale}

@@ -35,6 +35,7 @@ from forgeplus_sim import World, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.intra import IntraProcessBus, publish
 from forgeplus_sim.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink, doubles
+from forgeplus_sim.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
 from forgeplus_sim.node_main import run_node
 
 from .budgets import default_budget_n
@@ -44,11 +45,6 @@ from .primitives import MENU, SAFE_ACTION
 
 __all__ = ["ControlNode", "close_control", "main"]
 
-RUN_EPISODE = "/forgeplus/run_episode"
-EPISODE_EVENTS = "/forgeplus/episode_events"
-COMMAND = "/forgeplus/command"
-SELECT_RECOVERY = "/forgeplus/select_recovery"
-ENCODE_SIGNATURE = "/forgeplus/encode_signature"
 
 
 class _PendingAnswer:

@@ -78,24 +78,24 @@ def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: obj
         return None
     if args.recovery in MENU:
         return fixed_decision(args.recovery)
-    from forgeplus_llm.baselines import make_baseline
-    from forgeplus_llm.hook import selector_hook
-
+    try:  # the slow layer is another package; the gate needs it only for these choices
+        from forgeplus_llm.baselines import make_baseline
+        from forgeplus_llm.hook import selector_hook
+    except ImportError as e:
+        raise ControlError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
     chosen = make_baseline(args.recovery, seed) if args.recovery in BASELINE_RECOVERY else selector
     return selector_hook(chosen, task, args.k_max)  # type: ignore[arg-type]
 
 
 def _llm_selector(args: argparse.Namespace) -> object | None:
     """One selector (one backend client) for the whole gate, if ``--recovery`` names a backend."""
-    if args.recovery not in (*LLM_RECOVERY, *BASELINE_RECOVERY):
+    if args.recovery not in LLM_RECOVERY:
         return None
-    try:  # the slow layer is another package; the gate needs it only for these choices
+    try:
         from forgeplus_llm.backends import make_backend
         from forgeplus_llm.recovery import RecoverySelector
     except ImportError as e:
         raise ControlError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
-    if args.recovery in BASELINE_RECOVERY:
-        return None
     options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v is not None}
     return RecoverySelector(make_backend(args.recovery, **options))
 

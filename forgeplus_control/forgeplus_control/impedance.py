@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from forgeplus_sim.kinematics import rotation_error
-from forgeplus_sim.world import Observation, World
+from forgeplus_sim.world import Observation, World, compact_index
 
 from .clamp import ForceClamp
 from .errors import ControlError
@@ -75,16 +75,13 @@ class ImpedanceController:
         self._y6 = np.zeros(6)
         self._w6 = np.zeros(6)
         self._p6 = np.zeros(6)
-        self._dofs = world.arm_dof_adr
+        self._dofs = compact_index(world.arm_dof_adr)  # views instead of copies
         self.target_pos_m, self.target_rot = world.tcp_pose()
         self.posture_q = world.arm_q()
         self.f_cmd_n = np.zeros(3)
         self.last_force_n = np.zeros(3)  # the clamped force of the last tick
         self.last_asked_n = (0.0, 0.0, 0.0)  # what the law asked for in it, before the clamp
         self.law_ticks = 0  # ticks this law drove
-        d0 = self._dofs
-        if np.all(np.diff(d0) == 1):
-            self._dofs = slice(int(d0[0]), int(d0[-1]) + 1)  # views instead of copies
 
     def anchor(self) -> None:
         """Take the current TCP pose and joint angles as target and posture (no jump)."""

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
 from forgeplus_sim.intra import IntraProcessBus
+from forgeplus_sim.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
 from forgeplus_sim.node_main import run_node
 
 from .errors import EvalError
@@ -38,13 +39,13 @@ __all__ = ["EvaluatorNode", "RECORDED_TOPICS", "close_open_episode", "main"]
 # topic -> (ROS type name, message class): everything an episode's bag holds. The events
 # come first: what is ready at once is taken in this order (an episode starts before its ticks).
 RECORDED_TOPICS: dict[str, tuple[str, type]] = {
-    "/forgeplus/episode_events": ("forgeplus_interfaces/msg/EpisodeEvent", EpisodeEvent),
-    "/forgeplus/contact": ("forgeplus_interfaces/msg/ContactReport", ContactReport),
-    "/forgeplus/wrench": ("geometry_msgs/msg/WrenchStamped", WrenchStamped),
-    "/forgeplus/joint_states": ("sensor_msgs/msg/JointState", JointState),
-    "/forgeplus/part_pose": ("geometry_msgs/msg/PoseStamped", PoseStamped),
-    "/forgeplus/command": ("forgeplus_interfaces/msg/ClampedCommand", ClampedCommand),
-    "/clock": ("rosgraph_msgs/msg/Clock", Clock),
+    EPISODE_EVENTS: ("forgeplus_interfaces/msg/EpisodeEvent", EpisodeEvent),
+    CONTACT: ("forgeplus_interfaces/msg/ContactReport", ContactReport),
+    WRENCH: ("geometry_msgs/msg/WrenchStamped", WrenchStamped),
+    JOINT_STATES: ("sensor_msgs/msg/JointState", JointState),
+    PART_POSE: ("geometry_msgs/msg/PoseStamped", PoseStamped),
+    COMMAND: ("forgeplus_interfaces/msg/ClampedCommand", ClampedCommand),
+    CLOCK: ("rosgraph_msgs/msg/Clock", Clock),
 }
 _END_WAIT_S = 5.0  # how long an ended episode waits for the sim's last contact report
 
@@ -74,11 +75,11 @@ class EvaluatorNode(Node):
     def _make_callback(self, topic: str, type_name: str, cls: type):  # noqa: ANN202 - a closure
         def callback(data: bytes, msg: object = None) -> None:  # the message comes with the bytes intra-process
             now = time.time_ns()
-            if topic == "/forgeplus/episode_events":
+            if topic == EPISODE_EVENTS:
                 self._on_event(msg if msg is not None else deserialize_message(data, cls))
             if self.recorder.recording:
                 self.recorder.write_cdr(topic, type_name, now, data)
-                if topic == "/forgeplus/contact" and self._episode is not None:
+                if topic == CONTACT and self._episode is not None:
                     msg = msg if msg is not None else deserialize_message(data, cls)
                     self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]),
                                                           float(msg.peak_env_normal_n))

@@ -16,15 +16,15 @@ import numpy as np
 from rclpy.node import Node
 
 from forgeplus_interfaces.srv import EncodeSignature
+from forgeplus_sim.names import ENCODE_SIGNATURE
 from forgeplus_sim.node_main import run_node
 
 from .errors import InvariantViolation
 from .messages import signature_to_msg
 from .signature import SignalHistory, SignatureEncoder
 
-__all__ = ["EncoderNode", "ENCODE_SIGNATURE", "main"]
+__all__ = ["EncoderNode", "main"]
 
-ENCODE_SIGNATURE = "/forgeplus/encode_signature"
 
 
 class EncoderNode(Node):

@@ -22,6 +22,7 @@ from rclpy.node import Node
 
 from forgeplus_interfaces.srv import SelectRecovery, SetBudget
 from forgeplus_sim.catalog import ObjectIdentity, object_identity
+from forgeplus_sim.names import SELECT_RECOVERY, SET_BUDGET
 from forgeplus_sim.node_main import run_node
 
 from .backends import BACKENDS, make_backend
@@ -33,8 +34,6 @@ from .messages import signature_from_msg
 
 __all__ = ["SupervisorNode", "main"]
 
-SET_BUDGET = "/forgeplus/set_budget"
-SELECT_RECOVERY = "/forgeplus/select_recovery"
 
 
 class SupervisorNode(Node):

@@ -23,6 +23,7 @@ from forgeplus_interfaces.msg import ContactReport as ContactReportMsg
 from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .lean_spin import LeanSpin
+from .names import SIM_REPLY, SIM_REQUEST
 from .sensing import ContactReport
 
 if TYPE_CHECKING:
@@ -34,8 +35,7 @@ __all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "PhysicsLin
            "doubles", "report_to_msg", "report_from_msg"]
 
 CLOCKS = ("lockstep", "realtime")
-REQUEST_TOPIC = "/forgeplus/sim/request"
-REPLY_TOPIC = "/forgeplus/sim/reply"
+REQUEST_TOPIC, REPLY_TOPIC = SIM_REQUEST, SIM_REPLY
 _RESEND_S = 1.0
 LOCKSTEP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 

@@ -31,6 +31,7 @@ from .intra import IntraProcessBus, publish
 from .lean_spin import LeanSpin
 from .lockstep import CLOCKS, LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
 from .models.panda import JOINT_NAMES
+from .names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
 from .node_main import run_node
 from .physics import PhysicsServer
 from .realtime import Command, RealtimeServer
@@ -60,11 +61,11 @@ class SimNode(Node):
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
             self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS)]
-        self._wrench = self.create_publisher(WrenchStamped, "/forgeplus/wrench", 10)
-        self._contact = self.create_publisher(ContactReportMsg, "/forgeplus/contact", 10)
-        self._joints = self.create_publisher(JointState, "/forgeplus/joint_states", 10)
-        self._pose = self.create_publisher(PoseStamped, "/forgeplus/part_pose", 10)
-        self._clock = self.create_publisher(Clock, "/clock", 10)
+        self._wrench = self.create_publisher(WrenchStamped, WRENCH, 10)
+        self._contact = self.create_publisher(ContactReportMsg, CONTACT, 10)
+        self._joints = self.create_publisher(JointState, JOINT_STATES, 10)
+        self._pose = self.create_publisher(PoseStamped, PART_POSE, 10)
+        self._clock = self.create_publisher(Clock, CLOCK, 10)
         self._msgs = _TickMessages()
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow}), "
                                f"clock {p['clock']}")

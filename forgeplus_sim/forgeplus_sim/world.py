@@ -32,7 +32,7 @@ from .sensing import (
     FtCompensator,
 )
 
-__all__ = ["ArmTorqueLaw", "Observation", "Truth", "World", "quat_tilt_rad"]
+__all__ = ["ArmTorqueLaw", "Observation", "Truth", "World", "compact_index", "quat_tilt_rad"]
 
 # Called with the world (per substep, or once per tick with hold); returns 7 joint torques [N m].
 ArmTorqueLaw = Callable[["World"], np.ndarray]
@@ -77,6 +77,14 @@ def quat_tilt_rad(up: np.ndarray, reference: np.ndarray | None = None) -> float:
     c = float(np.dot(up, ref) / (np.linalg.norm(up) * np.linalg.norm(ref)))
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
+
+
+def compact_index(ids: np.ndarray) -> slice | np.ndarray:
+    """``ids`` as a slice when they are contiguous (views instead of copies, and cheaper)."""
+    ids = np.asarray(ids)
+    if ids.size and bool(np.all(np.diff(ids) == 1)):
+        return slice(int(ids[0]), int(ids[-1]) + 1)
+    return ids
 
 class World:
     """A MuJoCo world of one task x gripper x object class.
@@ -149,9 +157,7 @@ class World:
         cat[self.pad_geom_ids] = GEOM_PAD
         self._geom_cat = cat
         self._torque_limits = np.array(TORQUE_LIMITS_NM)
-        ids = self.arm_act_ids
-        contiguous = bool(np.all(np.diff(ids) == 1))
-        self._arm_ctrl = slice(int(ids[0]), int(ids[-1]) + 1) if contiguous else ids  # a slice is cheaper
+        self._arm_ctrl = compact_index(self.arm_act_ids)
         self._open_qpos = [
             (int(m.jnt_qposadr[mujoco.mj_name2id(m, obj.mjOBJ_JOINT, j)]), v) for j, v in self.gripper.open_qpos
         ]
