@@ -8,6 +8,11 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>forgeplus_interfaces</exec_depend>
+  <exec_depend>forgeplus_sim</exec_depend>
+  <exec_depend>forgeplus_control</exec_depend>
+  <exec_depend>forgeplus_llm</exec_depend>
+  <exec_depend>forgeplus_eval</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
 

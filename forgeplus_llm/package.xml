@@ -11,6 +11,8 @@
   <exec_depend>python3-httpx</exec_depend>
   <exec_depend>forgeplus_sim</exec_depend>
   <exec_depend>forgeplus_control</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>forgeplus_interfaces</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
