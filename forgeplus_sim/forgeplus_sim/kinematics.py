@@ -52,40 +52,67 @@ def solve_tcp_ik(
     tol_m: float = 1e-5,
     tol_rad: float = 1e-4,
     max_iters: int = 200,
+    scratch: mujoco.MjData | None = None,
 ) -> np.ndarray:
     """Arm joint angles [rad] that put the TCP site at (``pos_m``, ``rot``).
 
     A damped least-squares iteration with a small null-space pull toward ``posture``
-    (home by default), within the joint limits. Raises :class:`StagingError` if the
-    pose is not reached.
+    (home by default), within the joint limits. ``scratch`` (an ``MjData`` of ``model``
+    whose state may be overwritten) saves allocating one per call (~1 ms). Raises
+    :class:`StagingError` if the pose is not reached.
+
+    The 6x6 systems are solved with MuJoCo's dense Cholesky helpers (a few us each,
+    where a numpy ``solve``/``pinv`` of this size costs 30-80 us): a solve runs inside a
+    control tick in real time, at the start of every joint-space move.
     """
-    data = mujoco.MjData(model)
+    from .world import compact_index  # (world does not import this module)
+
+    data = mujoco.MjData(model) if scratch is None else scratch
     data.qpos[:] = qpos_template
+    qpos, dofs = compact_index(arm_qpos_adr), compact_index(arm_dof_adr)  # views where contiguous
     q = np.array(q_init, dtype=float)
     lo = np.array([a for a, _ in JOINT_LIMITS_RAD]) + 1e-3
     hi = np.array([b for _, b in JOINT_LIMITS_RAD]) - 1e-3
     q_post = np.array(HOME_QPOS if posture is None else posture)
+    pos_goal = np.ascontiguousarray(pos_m, dtype=float)
+    rot_goal = np.ascontiguousarray(rot, dtype=float)
+    site_pos, site_mat = data.site_xpos[site_id], data.site_xmat[site_id].reshape(3, 3)
     jacp = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
+    jac = np.zeros((6, 7))
+    e = np.zeros(6)
+    e_pos, e_rot = e[:3], e[3:]
+    r_err, quat = np.zeros((3, 3)), np.zeros(4)
+    a_damped = np.zeros((6, 6))
+    a_exact = np.zeros((6, 6))
+    y = np.zeros(6)
     err_p = err_r = np.inf
     for _ in range(max_iters):
-        data.qpos[arm_qpos_adr] = q
+        data.qpos[qpos] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        x = data.site_xpos[site_id]
-        r = data.site_xmat[site_id].reshape(3, 3)
-        e = np.concatenate([pos_m - x, rotation_error(rot, r)])
-        err_p, err_r = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        mujoco.mju_sub3(e_pos, pos_goal, site_pos)
+        mujoco.mju_mulMatMatT(r_err, rot_goal, site_mat)  # = rotation_error, without allocating
+        mujoco.mju_mat2Quat(quat, r_err.reshape(9))
+        mujoco.mju_quat2Vel(e_rot, quat, 1.0)
+        err_p, err_r = mujoco.mju_norm3(e_pos), mujoco.mju_norm3(e_rot)
         if err_p < tol_m and err_r < tol_rad:
             return q
         mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
-        jac = np.vstack([jacp[:, arm_dof_adr], jacr[:, arm_dof_adr]])
-        lam = 1e-4
-        jjt = jac @ jac.T + lam * np.eye(6)
-        dq = jac.T @ np.linalg.solve(jjt, e)
-        null = np.eye(7) - np.linalg.pinv(jac) @ jac  # exact null space: no leak into the task
-        dq += null @ (0.1 * (q_post - q))
-        step = float(np.max(np.abs(dq)))
+        jac[:3], jac[3:] = jacp[:, dofs], jacr[:, dofs]
+        np.matmul(jac, jac.T, out=a_exact)
+        a_damped[:] = a_exact
+        a_damped.flat[::7] += 1e-4  # damping of the task step
+        mujoco.mju_cholFactor(a_damped, 0.0)
+        mujoco.mju_cholSolve(y, a_damped, e)
+        dq = jac.T @ y
+        # The posture pull projected onto the exact null space (I - J^T (J J^T)^-1 J):
+        # no leak into the task. mindiag keeps the factor finite at a singularity.
+        v = 0.1 * (q_post - q)
+        mujoco.mju_cholFactor(a_exact, 1e-12)
+        mujoco.mju_cholSolve(y, a_exact, jac @ v)
+        dq += v - jac.T @ y
+        step = max(map(abs, dq.tolist()))
         if step > 0.2:
             dq *= 0.2 / step
         q = np.clip(q + dq, lo, hi)

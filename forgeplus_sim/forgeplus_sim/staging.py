@@ -102,9 +102,9 @@ def _ik(world: World, pos: np.ndarray, rot: np.ndarray, q_init: np.ndarray) -> n
     """IK from ``q_init``; on failure (a joint stuck at its limit) once more from home."""
     args = (world.model, world.data.qpos, world.arm_qpos_adr, world.arm_dof_adr, world.tcp_site_id, pos, rot)
     try:
-        return solve_tcp_ik(*args, q_init)
+        return solve_tcp_ik(*args, q_init, scratch=world.scratch)
     except StagingError:
-        return solve_tcp_ik(*args, np.array(HOME_QPOS), max_iters=400)
+        return solve_tcp_ik(*args, np.array(HOME_QPOS), max_iters=400, scratch=world.scratch)
 
 
 def _min_jerk(s: float) -> float:

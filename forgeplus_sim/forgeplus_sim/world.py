@@ -107,6 +107,7 @@ class World:
                 f"{self.model.opt.timestep:.9g} s; set one to match the other"
             )
         self.data = mujoco.MjData(self.model)
+        self.scratch = mujoco.MjData(self.model)  # for computations off the state (IK)
         self._resolve_ids()
         self.rng = np.random.default_rng(0)
         self._grip_ctrl = self.gripper.open_ctrl
