@@ -67,29 +67,31 @@ class FailureDetector:
         self.p = DetectorParams() if params is None else params
         n = max(self.p.jam_window_ticks, self.p.hover_window_ticks)
         self._force: deque[np.ndarray] = deque(maxlen=n)
+        self._mag: deque[float] = deque(maxlen=n)  # |force| of each tick, computed once
         self._height: deque[float] = deque(maxlen=n)
         self._tilt: deque[float] = deque(maxlen=n)
 
     def reset(self) -> None:
         self._force.clear()
+        self._mag.clear()
         self._height.clear()
         self._tilt.clear()
 
     def update(self, ft_force_n: np.ndarray, height_above_target_m: float, grip_tilt_deg: float = 0.0) -> Failure | None:
-        self._force.append(np.asarray(ft_force_n, dtype=float).copy())
+        force = np.asarray(ft_force_n, dtype=float).copy()
+        self._force.append(force)
+        self._mag.append(float(np.linalg.norm(force)))
         self._height.append(float(height_above_target_m))
         self._tilt.append(float(grip_tilt_deg))
         p = self.p
         if len(self._force) >= p.jam_window_ticks:
-            recent = list(self._force)[-p.jam_window_ticks :]
-            mags = [float(np.linalg.norm(f)) for f in recent]
+            mags = list(self._mag)[-p.jam_window_ticks :]
             h = list(self._height)[-p.jam_window_ticks :]
             if min(mags) > p.jam_contact_n and h[0] - min(h) < p.jam_min_descent_m:
                 return Failure.JAM
         if len(self._force) >= p.hover_window_ticks:
-            recent = list(self._force)[-p.hover_window_ticks :]
             h = list(self._height)[-p.hover_window_ticks :]
-            no_contact = max(float(np.linalg.norm(f)) for f in recent) < p.hover_contact_n
+            no_contact = max(list(self._mag)[-p.hover_window_ticks :]) < p.hover_contact_n
             no_progress = h[0] - min(h) < p.hover_min_progress_m
             if no_contact and no_progress and min(h) > p.hover_min_height_m:
                 return Failure.HOVER
