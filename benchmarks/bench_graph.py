@@ -13,9 +13,10 @@ In one run on this machine:
 2. Real time: the split graph with ``clock: realtime``, a slip disturbance and the
    supervisor answering every recovery decision after a deliberate 3 s delay, run until
    ``--realtime-ticks`` ticks: tick period p50/p99/max, missed deadlines (target 0),
-   how many of them fell while a decision was pending, and the physics time of the ticks
-   around each miss (a tick whose physics alone takes longer than the period cannot meet
-   its deadline).
+   how many of them fell while a decision was pending, the physics and control times of
+   the ticks just before each miss, and the overruns: ticks whose physics left the control
+   node less than its share of the period (``forgeplus_sim.realtime``), after which the
+   sim waited and fell behind the wall clock (how far, in total, is printed).
 
     .venv/bin/python benchmarks/bench_graph.py [--episodes 4] [--realtime-ticks 10000] [--out results/bench_graph]
 """
@@ -88,7 +89,7 @@ def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
     periods: list[float] = []
     physics: list[float] = []
     control: list[float] = []
-    missed, missed_pending, decisions, episodes = 0, 0, 0, 0
+    missed, missed_pending, decisions, episodes, overruns, behind_ms = 0, 0, 0, 0, 0, 0.0
     around_ms: list[float] = []  # the longest physics among the ticks just before each miss
     around_control_ms: list[float] = []  # the longest control-node time among the ticks just before each miss
     by_phase: dict[str, int] = {}
@@ -106,6 +107,8 @@ def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
             physics += rt["physics_ms"]
             control += rt["control_ms"]
             missed += rt["missed_deadlines"]
+            overruns += rt["overruns"]
+            behind_ms += rt["behind_ms"]
             for tick in rt["missed_at_tick"]:
                 phase = _phase_at(c["phase_log"], tick)
                 by_phase[phase] = by_phase.get(phase, 0) + 1
@@ -117,7 +120,7 @@ def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
                 around_control_ms.append(max(rt["control_ms"][lo:hi], default=0.0))
             pending = _pending_s(c["phase_log"])
             print(f"  real time: episode {episodes} (seed {seed}): {len(rt['periods_ms']) + 1} ticks, "
-                  f"{rt['missed_deadlines']} missed, decisions {[d['action'] for d in c['decisions']]} "
+                  f"{rt['missed_deadlines']} missed, {rt['overruns']} overruns, decisions {[d['action'] for d in c['decisions']]} "
                   f"(pending {[round(v, 2) for v in pending]} s of sim time); {len(periods)} ticks so far", flush=True)
             seed += 1
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
@@ -125,6 +128,7 @@ def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
         "episodes": episodes, "ticks": len(periods), "decisions": decisions,
         "period_p50_ms": float(np.percentile(p, 50)), "period_p99_ms": float(np.percentile(p, 99)),
         "period_max_ms": float(p.max()), "missed_deadlines": missed, "missed_while_decision_pending": missed_pending,
+        "overruns": overruns, "behind_ms": behind_ms,
         "physics_p50_ms": float(np.percentile(ph, 50)), "physics_p99_ms": float(np.percentile(ph, 99)),
         "physics_max_ms": float(ph.max()), "ticks_with_physics_over_period": int((ph > PERIOD_MS).sum()),
         "control_p50_ms": float(np.percentile(co, 50)), "control_p99_ms": float(np.percentile(co, 99)),
@@ -159,6 +163,8 @@ def _print_realtime(rt: dict[str, Any]) -> None:
     print(f"| {rt['ticks']} | {rt['period_p50_ms']:.2f} / {rt['period_p99_ms']:.2f} / {rt['period_max_ms']:.2f} | "
           f"{rt['missed_deadlines']} | {rt['missed_while_decision_pending']} | {rt['physics_p50_ms']:.2f} / "
           f"{rt['physics_p99_ms']:.2f} / {rt['physics_max_ms']:.2f} | {rt['ticks_with_physics_over_period']} |")
+    print(f"overruns (physics left the control node less than its share; the sim waited): {rt['overruns']}, "
+          f"setting the sim {rt['behind_ms']:.0f} ms behind the wall clock in all")
     print(f"control node from answer to next command p50 / p99 / max [ms]: {rt['control_p50_ms']:.2f} / "
           f"{rt['control_p99_ms']:.2f} / {rt['control_max_ms']:.2f}")
     print(f"{rt['decisions']} decisions in {rt['episodes']} episodes; missed by phase: {rt['missed_by_phase']}; "

@@ -5,9 +5,13 @@ float64[] pre_state
 float64[] post_state
 bool tick_done
 ContactReport report
-# Real time only: ticks that had no fresh command by their wall-clock deadline (since the
-# clock started), the wall time since the previous tick started [s], and the wall time
-# this tick's physics took [s].
+# Real time only, counted since the clock started: ticks that had no fresh command by
+# their wall-clock deadline; overruns (ticks whose physics left the control node less
+# than its share of the period, so the next tick waited) and how far the sim fell behind
+# the wall clock [s]; then, of this tick, the wall time since the previous tick started
+# [s] and the wall time its physics took [s].
 uint32 missed_deadlines
+uint32 overruns
+float64 behind_s
 float64 period_s
 float64 step_s

@@ -5,11 +5,19 @@ steps every control period of wall time, as a robot does, whatever the controlle
 managed: with the latest command if it came in time (computed on the state of the last
 tick: then the tick is exactly the lockstep one), else the previous controls held on its
 own state, and that tick is a *missed deadline*. A command that comes late (computed on
-an older state) gives its controls only. A tick that starts late (the previous one's
-physics overran the period) re-anchors the schedule: the sim falls behind the wall clock
-rather than racing through ticks the control node could not answer. The clock starts with the first command of an
-episode and stops at ``idle``; while stopped, the first command's state is taken whole
-(the control node's reset and staging placements travel with it).
+an older state) gives its controls only.
+
+The period is shared: the sim's physics, then the control node's answer to it. The
+control node is owed at least ``control_share`` of a period after each tick's answer;
+a tick whose physics leaves it less (a contact-heavy tick on a loaded host) is an
+*overrun*: the next tick waits until the control node has had its share, so the sim
+falls behind the wall clock instead of charging its own slowness to the controller.
+Overruns and the time lost to them are counted apart from missed deadlines; a missed
+deadline is then always the control node's (or its host's) lateness. A tick that starts
+late for any other reason (the host did not run the sim in time) re-anchors the schedule
+in the same way. The clock starts with the first command of an episode and stops at
+``idle``; while stopped, the first command's state is taken whole (the control node's
+reset and staging placements travel with it).
 """
 from __future__ import annotations
 
@@ -23,9 +31,10 @@ import numpy as np
 from .physics import PhysicsServer, get_state, set_state
 from .sensing import ContactReport
 
-__all__ = ["LATE_S", "Command", "RealtimeTick", "RealtimeServer"]
+__all__ = ["CONTROL_SHARE", "LATE_S", "Command", "RealtimeTick", "RealtimeServer"]
 
 LATE_S = 0.0005  # a tick that starts this much after its deadline re-anchors the schedule
+CONTROL_SHARE = 0.5  # of a period: the control node's time at least, from a tick's answer to the next tick
 
 
 @dataclass(frozen=True)
@@ -46,6 +55,7 @@ class RealtimeTick:
     period_s: float  # wall time since the previous tick started (0 for the first)
     step_s: float  # wall time of this tick's physics
     missed: bool  # no fresh command on the last tick's state by this tick's deadline
+    overrun: bool  # its physics left the control node less than its share: the next tick waits
 
 
 class RealtimeServer:
@@ -53,13 +63,19 @@ class RealtimeServer:
 
     KINDS = ("hold", "drive")
 
-    def __init__(self, server: PhysicsServer, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, server: PhysicsServer, clock: Callable[[], float] = time.monotonic,
+                 control_share: float = CONTROL_SHARE) -> None:
+        if not 0.0 <= control_share < 1.0:
+            raise ValueError(f"control_share is a fraction of the period in [0, 1), not {control_share!r}")
         self.server = server
         self.period_s = server.world.config.ctrl_dt_s
+        self.control_share_s = control_share * self.period_s
         self._now = clock
         self.latest: Command | None = None
         self.running = False
         self.missed_deadlines = 0  # since the clock last started
+        self.overruns = 0  # since the clock last started
+        self.behind_s = 0.0  # how far overruns and late starts set the sim behind the wall clock
         self._used_seq: int | None = None
         self._next_s = 0.0
         self._last_start_s: float | None = None
@@ -73,7 +89,7 @@ class RealtimeServer:
         if not self.running:
             self.running, self._whole_state = True, True
             self._next_s, self._last_start_s = self._now(), None
-            self.missed_deadlines = 0
+            self.missed_deadlines, self.overruns, self.behind_s = 0, 0, 0.0
 
     def idle(self) -> None:
         """Stop the clock (the episode is over); the next command starts it again."""
@@ -100,12 +116,21 @@ class RealtimeServer:
             self.missed_deadlines += 1
         pre, post, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
         assert report is not None
-        step = self._now() - start
+        end = self._now()
         period = 0.0 if self._last_start_s is None else start - self._last_start_s
         self._last_start_s, self._used_seq, self._whole_state = start, cmd.seq, False
-        # The next deadline is a period after this one; a tick that started late (its
-        # physics or the host overran) moves the schedule instead: ticks back to back to
-        # catch up would each come before the control node could answer.
-        late = start - self._next_s > LATE_S
-        self._next_s = (start if late else self._next_s) + self.period_s
-        return RealtimeTick(cmd, pre, post, report, period, step, not on_time)
+        # The next deadline is a period after this one; a tick that started late moves
+        # the schedule instead: ticks back to back to catch up would each come before
+        # the control node could answer. So does an overrun, to give the control node
+        # its share after this tick's answer.
+        late = start - self._next_s
+        if late > LATE_S:
+            self.behind_s += late
+            self._next_s = start
+        self._next_s += self.period_s
+        overrun = end + self.control_share_s > self._next_s
+        if overrun:
+            self.overruns += 1
+            self.behind_s += end + self.control_share_s - self._next_s
+            self._next_s = end + self.control_share_s
+        return RealtimeTick(cmd, pre, post, report, period, end - start, not on_time, overrun)

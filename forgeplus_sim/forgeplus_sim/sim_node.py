@@ -106,6 +106,8 @@ class SimNode(Node):
         reply.post_state = doubles(post)
         if self.realtime is not None:
             reply.missed_deadlines = self.realtime.missed_deadlines
+            reply.overruns = self.realtime.overruns
+            reply.behind_s = self.realtime.behind_s
         if report is not None:
             report_to_msg(report, reply.report)
             reply.report.tick = self.server.ticks

@@ -1,0 +1,107 @@
+"""The real-time schedule of the sim (ROS-free): deadlines, missed deadlines, overruns.
+
+The server's clock is scripted: every call to it returns the next scripted time, so a
+test says when a tick starts and when its physics ends (a tick reads the clock twice).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forgeplus_sim import default_config
+from forgeplus_sim.physics import PhysicsServer, get_state
+from forgeplus_sim.realtime import Command, RealtimeServer
+
+PERIOD_S = 1.0 / 120.0
+
+
+class ScriptedClock:
+    def __init__(self) -> None:
+        self.times: list[float] = [0.0]  # the first: the clock starting with the first command
+
+    def then(self, *times_s: float) -> None:
+        self.times.extend(times_s)
+
+    def __call__(self) -> float:
+        assert self.times, "the server read the clock more often than the test scripted"
+        return self.times.pop(0)
+
+
+@pytest.fixture(scope="module")
+def server() -> PhysicsServer:
+    return PhysicsServer(default_config("gear", "franka_hand"))
+
+
+def _command(server: PhysicsServer, seq: int, base_tick: int) -> Command:
+    d = server.world.data
+    return Command(seq, base_tick, "hold", get_state(server.world.model, d), np.zeros(0))
+
+
+def _realtime(server: PhysicsServer, clock: ScriptedClock) -> RealtimeServer:
+    rt = RealtimeServer(server, clock=clock)
+    rt.command(_command(server, 1, server.ticks))
+    return rt
+
+
+def test_fresh_commands_keep_every_deadline(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    for k in range(3):
+        start = k * PERIOD_S
+        clock.then(start, start + 0.002)  # 2 ms of physics: the control node has the rest
+        tick = rt.tick()
+        assert not tick.missed and not tick.overrun
+        assert tick.step_s == pytest.approx(0.002)
+        clock.then(start + 0.003)
+        assert rt.seconds_to_next() == pytest.approx(start + PERIOD_S - (start + 0.003))
+        rt.command(_command(server, 2 + k, server.ticks))  # answered on the tick's state
+    assert rt.missed_deadlines == 0 and rt.overruns == 0 and rt.behind_s == 0.0
+
+
+def test_no_fresh_command_is_a_missed_deadline_and_the_controls_are_held(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    clock.then(0.0, 0.002)
+    rt.tick()
+    clock.then(PERIOD_S, PERIOD_S + 0.002)  # the control node did not answer
+    assert rt.tick().missed
+    rt.command(_command(server, 7, server.ticks - 1))  # computed on an older state: late
+    clock.then(2 * PERIOD_S, 2 * PERIOD_S + 0.002)
+    assert rt.tick().missed
+    rt.command(_command(server, 8, server.ticks))
+    clock.then(3 * PERIOD_S, 3 * PERIOD_S + 0.002)
+    assert not rt.tick().missed
+    assert rt.missed_deadlines == 2 and rt.overruns == 0
+
+
+def test_an_overrun_waits_for_the_control_share_and_is_not_a_missed_deadline(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    share_s = rt.control_share_s
+    clock.then(0.0, 0.010)  # physics longer than a period
+    tick = rt.tick()
+    assert tick.overrun and not tick.missed
+    clock.then(0.010)
+    assert rt.seconds_to_next() == pytest.approx(share_s)  # the next tick waits for the control node
+    assert rt.behind_s == pytest.approx(0.010 + share_s - PERIOD_S)
+    rt.command(_command(server, 2, server.ticks))
+    clock.then(0.010 + share_s, 0.012 + share_s)
+    tick = rt.tick()
+    assert not tick.missed and not tick.overrun
+    assert tick.period_s == pytest.approx(0.010 + share_s)
+    assert rt.missed_deadlines == 0 and rt.overruns == 1
+
+
+def test_a_late_start_moves_the_schedule_instead_of_ticking_back_to_back(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    clock.then(0.005, 0.006)  # the host ran the sim 5 ms late
+    rt.tick()
+    clock.then(0.006)
+    assert rt.seconds_to_next() == pytest.approx(0.005 + PERIOD_S - 0.006)
+    assert rt.behind_s == pytest.approx(0.005)
+
+
+def test_the_control_share_is_a_fraction_of_the_period(server: PhysicsServer):
+    with pytest.raises(ValueError, match=r"fraction of the period in \[0, 1\)"):
+        RealtimeServer(server, control_share=1.0)
