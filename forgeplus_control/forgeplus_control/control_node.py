@@ -34,7 +34,7 @@ from forgeplus_interfaces.srv import EncodeSignature, RunEpisode, SelectRecovery
 from forgeplus_sim import World, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.intra import IntraProcessBus, publish
-from forgeplus_sim.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink, doubles
+from forgeplus_sim.lockstep import CLOCKS, RECORDED_QOS, PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
 from forgeplus_sim.node_main import run_node
 
@@ -119,8 +119,8 @@ class ControlNode(Node):
             io, timeout_s=30.0, realtime=self.settings.decision_clock == "realtime")))(self.io)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
         self._encode = self.io.create_client(EncodeSignature, ENCODE_SIGNATURE)
-        self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, 10)
-        self._commands = self.create_publisher(ClampedCommand, COMMAND, 10)
+        self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, RECORDED_QOS)
+        self._commands = self.create_publisher(ClampedCommand, COMMAND, RECORDED_QOS)
         self._command = ClampedCommand()  # refilled every tick
         self._episodes = 0
         self.create_service(RunEpisode, RUN_EPISODE, self._on_run)

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
 from forgeplus_sim.intra import IntraProcessBus
+from forgeplus_sim.lockstep import RECORDED_QOS
 from forgeplus_sim.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
 from forgeplus_sim.node_main import run_node
 
@@ -47,7 +48,7 @@ RECORDED_TOPICS: dict[str, tuple[str, type]] = {
     COMMAND: ("forgeplus_interfaces/msg/ClampedCommand", ClampedCommand),
     CLOCK: ("rosgraph_msgs/msg/Clock", Clock),
 }
-_END_WAIT_S = 5.0  # how long an ended episode waits for the sim's last contact report
+_END_WAIT_S = 30.0  # how long an ended episode waits for the sim's last contact report (a backlog here)
 
 
 class EvaluatorNode(Node):
@@ -68,7 +69,7 @@ class EvaluatorNode(Node):
             if bus is not None:
                 bus.subscribe(topic, callback)
             else:
-                self.high_rate_subscriptions.append(self.create_subscription(cls, topic, callback, 100, raw=True))
+                self.high_rate_subscriptions.append(self.create_subscription(cls, topic, callback, RECORDED_QOS, raw=True))
         self.create_timer(0.05, self._check_end)
         self.get_logger().info(f"evaluator up: recording to {out_dir}")
 

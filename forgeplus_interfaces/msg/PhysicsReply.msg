@@ -1,8 +1,10 @@
 # Lockstep physics, sim -> control: the state before the last physics step and after
-# it; at the end of a tick, the tick's contact report.
+# it, and that step's sensor readings (mjData.sensordata); at the end of a tick, the
+# tick's contact report.
 uint64 seq
 float64[] pre_state
 float64[] post_state
+float64[] sensordata
 bool tick_done
 ContactReport report
 # Real time only, counted since the clock started: ticks that had no fresh command by

@@ -31,13 +31,18 @@ if TYPE_CHECKING:
     from .sim_node import SimNode
     from .world import World
 
-__all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
+__all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "RECORDED_QOS", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
            "doubles", "report_to_msg", "report_from_msg"]
 
 CLOCKS = ("lockstep", "realtime")
 REQUEST_TOPIC, REPLY_TOPIC = SIM_REQUEST, SIM_REPLY
 _RESEND_S = 1.0
 LOCKSTEP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# The per-tick topics the evaluator records: a lockstep graph ticks as fast as sim and
+# control can, and the evaluator (another process, the lowest priority in real time) may
+# fall behind for a while on a loaded host; writer and reader keep this many samples each,
+# ~15 s of ticks at lockstep speed, so that nothing is dropped while it catches up.
+RECORDED_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
 def doubles(values: np.ndarray) -> array.array:
@@ -169,7 +174,7 @@ class RosPhysicsLink:
         elif msg.seq == self._seq:
             self._reply = msg  # lockstep, or the acknowledgement of an idle request
 
-    def __call__(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
+    def __call__(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, ContactReport | None]:
         if self._answered_at is not None and request[0] != "substep":
             self.compute_s.append(time.monotonic() - self._answered_at)
         r = self._request(*request)
@@ -184,7 +189,8 @@ class RosPhysicsLink:
                 self.missed_at.append(self.last_tick - self._first_tick)
             self.missed_deadlines = int(r.missed_deadlines)
             self.overruns, self.behind_s = int(r.overruns), float(r.behind_s)
-        return np.frombuffer(r.pre_state).copy(), np.frombuffer(r.post_state).copy(), report
+        return (np.frombuffer(r.pre_state).copy(), np.frombuffer(r.post_state).copy(), np.frombuffer(r.sensordata).copy(),
+                report)
 
     def _request(self, kind: str, state: np.ndarray, substep: int, substeps: int, params: np.ndarray) -> PhysicsReply:
         self._seq += 1

@@ -89,8 +89,10 @@ class LocalPhysics:
 
 
 # A request to the server and its answer: (kind, state, substep, substeps, params) ->
-# (state before the last step, state after it, the tick's report or None mid-tick).
-Link = Callable[[tuple[Any, ...]], tuple[np.ndarray, np.ndarray, ContactReport | None]]
+# (state before the last step, state after it, the sensor readings of the last step, the
+# tick's report or None mid-tick).
+Answer = tuple[np.ndarray, np.ndarray, np.ndarray, ContactReport | None]
+Link = Callable[[tuple[Any, ...]], Answer]
 
 
 class RemotePhysics:
@@ -106,20 +108,20 @@ class RemotePhysics:
         if hold:
             mujoco.mj_step1(m, d)  # the law sees the kinematics of the current state
             world.apply_torque(torque_law)
-            pre, post, report = self.link(("hold", get_state(m, d), 0, n, _NO_PARAMS))
-            _adopt(m, d, pre, post)
+            pre, post, sensors, report = self.link(("hold", get_state(m, d), 0, n, _NO_PARAMS))
+            _adopt(m, d, pre, post, sensors)
         else:
             for i in range(n):
                 world.apply_torque(torque_law)
-                pre, post, report = self.link(("substep", get_state(m, d), i, n, _NO_PARAMS))
-                _adopt(m, d, pre, post)
+                pre, post, sensors, report = self.link(("substep", get_state(m, d), i, n, _NO_PARAMS))
+                _adopt(m, d, pre, post, sensors)
         return _reported(report)
 
     def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport:
         m, d = world.model, world.data
         world.apply_torque(lambda w: joint_drive_torque(w, q_ref))  # the first substep, as the local loop
-        pre, post, report = self.link(("drive", get_state(m, d), 0, world.config.substeps, q_ref))
-        _adopt(m, d, pre, post)
+        pre, post, sensors, report = self.link(("drive", get_state(m, d), 0, world.config.substeps, q_ref))
+        _adopt(m, d, pre, post, sensors)
         return _reported(report)
 
 
@@ -132,9 +134,19 @@ def _reported(report: ContactReport | None) -> ContactReport:
     return report
 
 
-def _adopt(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np.ndarray) -> None:
+def _adopt(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np.ndarray,
+           sensors: np.ndarray) -> None:
+    """Leave ``data`` as the server's ``mj_step`` left its own: the post state, with what
+    the control side reads of the pre state's forward pass recomputed (kinematics, com
+    frames, bias forces: the same functions on the same inputs, so the same bits) and
+    the sensors taken from the server (they need the constraint solve, which is not
+    repeated here: in contact-heavy ticks it costs as much as a physics substep)."""
     set_state(model, data, pre)
-    mujoco.mj_forward(model, data)  # what mj_step computed before integrating
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_comVel(model, data)
+    mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+    data.sensordata[:] = sensors
     set_state(model, data, post)
 
 
@@ -147,11 +159,11 @@ class PhysicsServer:
         self.world = World(config)
         self.ticks = 0  # ticks completed (the sim's tick number)
 
-    def handle(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
+    def handle(self, request: tuple[Any, ...]) -> Answer:
         pre, post, report = self._step(request)
         if report is not None:
             self.ticks += 1
-        return pre, post, report
+        return pre, post, self.world.data.sensordata.copy(), report
 
     def _step(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
         kind, state, substep, substeps, params = request

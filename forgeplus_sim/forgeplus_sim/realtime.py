@@ -51,6 +51,7 @@ class RealtimeTick:
     command: Command  # the command whose controls this tick held
     pre: np.ndarray
     post: np.ndarray
+    sensors: np.ndarray  # the sensor readings of its last physics step
     report: ContactReport
     period_s: float  # wall time since the previous tick started (0 for the first)
     step_s: float  # wall time of this tick's physics
@@ -114,7 +115,7 @@ class RealtimeServer:
                 d.ctrl[:] = self._scratch.ctrl
             state = get_state(m, d)  # else the controls last applied stay held
             self.missed_deadlines += 1
-        pre, post, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
+        pre, post, sensors, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
         assert report is not None
         end = self._now()
         period = 0.0 if self._last_start_s is None else start - self._last_start_s
@@ -133,4 +134,4 @@ class RealtimeServer:
             self.overruns += 1
             self.behind_s += end + self.control_share_s - self._next_s
             self._next_s = end + self.control_share_s
-        return RealtimeTick(cmd, pre, post, report, period, end - start, not on_time, overrun)
+        return RealtimeTick(cmd, pre, post, sensors, report, period, end - start, not on_time, overrun)

@@ -29,7 +29,7 @@ from .config import default_config
 from .errors import ForgeplusError
 from .intra import IntraProcessBus, publish
 from .lean_spin import LeanSpin
-from .lockstep import CLOCKS, LOCKSTEP_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
+from .lockstep import CLOCKS, LOCKSTEP_QOS, RECORDED_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
 from .models.panda import JOINT_NAMES
 from .names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
 from .node_main import run_node
@@ -61,11 +61,11 @@ class SimNode(Node):
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
             self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS)]
-        self._wrench = self.create_publisher(WrenchStamped, WRENCH, 10)
-        self._contact = self.create_publisher(ContactReportMsg, CONTACT, 10)
-        self._joints = self.create_publisher(JointState, JOINT_STATES, 10)
-        self._pose = self.create_publisher(PoseStamped, PART_POSE, 10)
-        self._clock = self.create_publisher(Clock, CLOCK, 10)
+        self._wrench = self.create_publisher(WrenchStamped, WRENCH, RECORDED_QOS)
+        self._contact = self.create_publisher(ContactReportMsg, CONTACT, RECORDED_QOS)
+        self._joints = self.create_publisher(JointState, JOINT_STATES, RECORDED_QOS)
+        self._pose = self.create_publisher(PoseStamped, PART_POSE, RECORDED_QOS)
+        self._clock = self.create_publisher(Clock, CLOCK, RECORDED_QOS)
         self._msgs = _TickMessages()
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow}), "
                                f"clock {p['clock']}")
@@ -95,15 +95,16 @@ class SimNode(Node):
         if self.realtime is not None:
             self._on_realtime_request(msg)
             return
-        pre, post, report = self.server.handle((msg.kind, np.frombuffer(msg.state), msg.substep, msg.substeps,
-                                                np.frombuffer(msg.params)))
-        self._reply(msg.seq, pre, post, report)
+        pre, post, sensors, report = self.server.handle((msg.kind, np.frombuffer(msg.state), msg.substep,
+                                                         msg.substeps, np.frombuffer(msg.params)))
+        self._reply(msg.seq, pre, post, sensors, report)
 
-    def _reply(self, seq: int, pre: np.ndarray, post: np.ndarray, report: ContactReport | None,
+    def _reply(self, seq: int, pre: np.ndarray, post: np.ndarray, sensors: np.ndarray, report: ContactReport | None,
                period_s: float = 0.0, step_s: float = 0.0) -> None:
         reply = PhysicsReply(seq=seq, tick_done=report is not None, period_s=period_s, step_s=step_s)
         reply.pre_state = doubles(pre)
         reply.post_state = doubles(post)
+        reply.sensordata = doubles(sensors)
         if self.realtime is not None:
             reply.missed_deadlines = self.realtime.missed_deadlines
             reply.overruns = self.realtime.overruns
@@ -121,7 +122,7 @@ class SimNode(Node):
         assert self.realtime is not None
         if msg.kind == "idle":
             self.realtime.idle()
-            self._reply(msg.seq, np.zeros(0), np.zeros(0), None)
+            self._reply(msg.seq, np.zeros(0), np.zeros(0), np.zeros(0), None)
             return
         try:
             self.realtime.command(Command(msg.seq, msg.base_tick, msg.kind, np.frombuffer(msg.state).copy(),
@@ -146,7 +147,7 @@ class SimNode(Node):
                 continue
             lean.take_ready()  # a command that came at the deadline still counts
             t = rt.tick()
-            self._reply(t.command.seq, t.pre, t.post, t.report, t.period_s, t.step_s)
+            self._reply(t.command.seq, t.pre, t.post, t.sensors, t.report, t.period_s, t.step_s)
 
     def publish_tick(self, contact: ContactReportMsg) -> None:
         """The tick's topics: /clock, contact (``contact``, its tick set), wrench, joints, pose.
