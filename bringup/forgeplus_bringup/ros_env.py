@@ -8,6 +8,7 @@ that parallel runs (test workers, two sweeps) never see each other.
 """
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Mapping
 
@@ -26,9 +27,13 @@ UNSET: tuple[str, ...] = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "
 _DOMAIN_LO, _DOMAIN_HI = 10, 101  # well inside Fast DDS's valid range (0..232)
 
 
+_runs = itertools.count()
+
+
 def domain_id_for_run(seed: int | None = None) -> int:
-    """A domain id for one run: from ``seed`` if given, else from this process id."""
-    key = os.getpid() if seed is None else seed
+    """A domain id for one run: from ``seed`` if given, else from this process id and
+    how many runs it has had (two graphs up at once in one process stay apart)."""
+    key = os.getpid() + 37 * next(_runs) if seed is None else seed
     return _DOMAIN_LO + key % (_DOMAIN_HI - _DOMAIN_LO)
 
 
