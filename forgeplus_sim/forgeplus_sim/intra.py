@@ -9,8 +9,10 @@ their own (else they would get everything twice).
 """
 from __future__ import annotations
 
+import time
 from collections import defaultdict
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from rclpy.publisher import Publisher
@@ -23,8 +25,14 @@ LocalCallback = Callable[[bytes, Any], None]
 
 
 class IntraProcessBus:
-    def __init__(self) -> None:
+    """``recheck_s``: how often a publisher's DDS matches are looked up again (a lookup
+    costs more than the rest of a publish; a subscriber from outside that matches meanwhile
+    gets the topic from the next lookup on, as DDS gives a late joiner no past samples)."""
+
+    def __init__(self, recheck_s: float = 0.25) -> None:
         self._subscribers: dict[str, list[LocalCallback]] = defaultdict(list)
+        self._recheck_s = recheck_s
+        self._routes: dict[int, _Route] = {}  # by publisher
 
     def subscribe(self, topic: str, callback: LocalCallback) -> None:
         self._subscribers[topic].append(callback)
@@ -33,13 +41,27 @@ class IntraProcessBus:
         return bool(self._subscribers.get(topic))
 
     def publish(self, publisher: Publisher, msg: Any) -> None:
-        local = self._subscribers.get(publisher.topic_name)
+        route = self._routes.get(id(publisher))
+        if route is None:
+            route = self._routes[id(publisher)] = _Route(publisher.topic_name)
+        local = self._subscribers.get(route.topic)
         if local:
             data = serialize_message(msg)
             for callback in local:
                 callback(data, msg)
-        if publisher.get_subscription_count() > 0:  # matched outside this process
+        now = time.monotonic()
+        if now >= route.next_check_s:
+            route.external = publisher.get_subscription_count() > 0  # matched outside this process
+            route.next_check_s = now + self._recheck_s
+        if route.external:
             publisher.publish(msg)
+
+
+@dataclass
+class _Route:
+    topic: str
+    external: bool = False
+    next_check_s: float = 0.0
 
 
 def publish(bus: IntraProcessBus | None, publisher: Publisher, msg: Any) -> None:
