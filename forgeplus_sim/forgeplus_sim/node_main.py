@@ -8,9 +8,12 @@ A node with ``members`` (a composed process) has them spun on the same executor.
 """
 from __future__ import annotations
 
+import cProfile
 import gc
+import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -24,7 +27,10 @@ __all__ = ["run_node"]
 def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refused: tuple[type[Exception], ...] = (),
              executor: Callable[[], Executor] = SingleThreadedExecutor,
              on_exit: Callable[[Node], None] | None = None) -> int:
-    """Run the node ``build`` makes; 2 (with the reason on stderr) if it raises one of ``refused``."""
+    """Run the node ``build`` makes; 2 (with the reason on stderr) if it raises one of ``refused``.
+
+    With ``FORGEPLUS_PROFILE_DIR`` set, the node's loop runs under cProfile and its
+    statistics go to ``<dir>/<node name>.prof`` when it stops (``python -m pstats``)."""
     rclpy.init(args=argv if argv is not None else sys.argv)
     try:
         node = build()
@@ -40,6 +46,10 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
         ex.add_node(member)
     high_rate = getattr(node, "high_rate_subscriptions", None)
     lean = LeanSpin(node, high_rate) if high_rate else None
+    profile_dir = os.environ.get("FORGEPLUS_PROFILE_DIR")
+    profiler = cProfile.Profile() if profile_dir else None
+    if profiler is not None:
+        profiler.enable()
     try:
         run = getattr(node, "run", None)
         if lean is not None and run is not None:
@@ -51,6 +61,10 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if profiler is not None:
+            profiler.disable()
+            Path(str(profile_dir)).mkdir(parents=True, exist_ok=True)
+            profiler.dump_stats(str(Path(str(profile_dir)) / f"{node.get_name()}.prof"))
         if on_exit is not None:
             on_exit(node)
         if lean is not None:
