@@ -9,7 +9,9 @@ In one run on this machine:
    - composed: sim, control and evaluator in one process (the supervisor apart).
    The graph's time is the ``run_episode`` service call (the verdict comes after).
    Targets of issue 5: split >= 50% of in-process, composed >= 80%. The three must give
-   the same episodes (checked and printed).
+   the same episodes (checked and printed). Both graphs are up at once and the modes take
+   turns episode by episode (in-process, split, composed, next seed), so that a host whose
+   speed drifts (a shared VM) slows all three alike; each episode's rates are printed.
 2. Real time: the split graph with ``clock: realtime``, a slip disturbance and the
    supervisor answering every recovery decision after a deliberate 3 s delay, run until
    ``--realtime-ticks`` ticks: tick period p50/p99/max, missed deadlines (target 0),
@@ -41,32 +43,20 @@ PERIOD_MS = 1000.0 / 120.0
 _SAME_KEYS = ("seated", "ticks", "staging_ticks", "peak_contact_n", "peak_command_n", "final_tilt_deg")
 
 
-def _in_process(seeds: list[int]) -> tuple[float, list[dict[str, Any]]]:
+def _in_process(seed: int) -> tuple[int, float, dict[str, Any]]:
+    """One episode in this process: its ticks, wall time [s] and record."""
     config = default_config("gear", "franka_hand")
-    f_max = default_budget_n(config.object_class)
-    ticks, wall, records = 0, 0.0, []
-    for seed in seeds:
-        world = World(config)
-        start = time.perf_counter()
-        r = run_episode(world, seed, f_max, None)
-        wall += time.perf_counter() - start
-        ticks += r.ticks + r.staging_ticks
-        records.append({k: getattr(r, k) for k in _SAME_KEYS})
-    return ticks / wall, records
+    world = World(config)
+    start = time.perf_counter()
+    r = run_episode(world, seed, default_budget_n(config.object_class), None)
+    return r.ticks + r.staging_ticks, time.perf_counter() - start, {k: getattr(r, k) for k in _SAME_KEYS}
 
 
-def _on_graph(seeds: list[int], out: Path, compose: bool) -> tuple[float, list[dict[str, Any]]]:
-    config = GraphConfig(recovery="none", compose=compose, out_dir=str(out))
-    ticks, wall, records = 0, 0.0, []
-    with Graph(config) as graph:
-        graph.run_episode(seeds[0])  # warm-up: DDS matching, first-call costs
-        for seed in seeds:
-            rec = graph.run_episode(seed)
-            c = rec["control"]
-            ticks += c["ticks"] + c["staging_ticks"]
-            wall += rec["episode_wall_s"]
-            records.append({k: c[k] for k in _SAME_KEYS})
-    return ticks / wall, records
+def _on_graph(graph: Graph, seed: int) -> tuple[int, float, dict[str, Any]]:
+    """One episode on ``graph``: its ticks, wall time [s] (the run_episode call) and record."""
+    rec = graph.run_episode(seed)
+    c = rec["control"]
+    return c["ticks"] + c["staging_ticks"], rec["episode_wall_s"], {k: c[k] for k in _SAME_KEYS}
 
 
 def _phase_at(phase_log: list[list[Any]], tick: int) -> str:
@@ -139,22 +129,41 @@ def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
 
 
 def _lockstep(seeds: list[int], out: Path) -> dict[str, Any]:
-    print(f"lockstep, {len(seeds)} episodes per mode (gear, franka_hand, abs_gear, no disturbance)", flush=True)
-    rate_in, rec_in = _in_process(seeds)
-    print(f"  in-process: {rate_in:.0f} ticks/s", flush=True)
-    rate_split, rec_split = _on_graph(seeds, out / "split", compose=False)
-    print(f"  split graph: {rate_split:.0f} ticks/s", flush=True)
-    rate_comp, rec_comp = _on_graph(seeds, out / "composed", compose=True)
-    print(f"  composed: {rate_comp:.0f} ticks/s", flush=True)
-    same = rec_in == rec_split == rec_comp
+    print(f"lockstep, {len(seeds)} episodes per mode (gear, franka_hand, abs_gear, no disturbance), "
+          "the modes taking turns", flush=True)
+    modes = ("in-process", "split", "composed")
+    ticks = dict.fromkeys(modes, 0)
+    wall = dict.fromkeys(modes, 0.0)
+    records: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}
+    shares: dict[str, list[float]] = {"split": [], "composed": []}  # per seed, of the in-process rate
+    with Graph(GraphConfig(recovery="none", compose=False, out_dir=str(out / "split"))) as split, \
+            Graph(GraphConfig(recovery="none", compose=True, out_dir=str(out / "composed"))) as composed:
+        split.run_episode(seeds[0])  # warm-up: DDS matching, first-call costs
+        composed.run_episode(seeds[0])
+        for seed in seeds:
+            runs = {"in-process": _in_process(seed), "split": _on_graph(split, seed),
+                    "composed": _on_graph(composed, seed)}
+            for mode, (n, s, rec) in runs.items():
+                ticks[mode] += n
+                wall[mode] += s
+                records[mode].append(rec)
+            for mode in ("split", "composed"):
+                shares[mode].append((runs[mode][0] / runs[mode][1]) / (runs["in-process"][0] / runs["in-process"][1]))
+            print(f"  seed {seed}: " + ", ".join(f"{m} {n / s:.0f} ticks/s" for m, (n, s, _) in runs.items()),
+                  flush=True)
+    rate_in, rate_split, rate_comp = (ticks[m] / wall[m] for m in modes)
+    same = records["in-process"] == records["split"] == records["composed"]
     print("\n| mode | ticks/s | share of in-process | target |\n|---|---|---|---|")
     print(f"| in-process gate | {rate_in:.0f} | 100% | |")
     print(f"| split graph (4 processes) | {rate_split:.0f} | {rate_split / rate_in:.0%} | >= 50% |")
     print(f"| composed (sim+control+evaluator, supervisor apart) | {rate_comp:.0f} | {rate_comp / rate_in:.0%} | >= 80% |")
+    print("median over seeds of the share of that seed's in-process rate: "
+          f"split {np.median(shares['split']):.0%}, composed {np.median(shares['composed']):.0%}")
     print(f"same episodes in all three modes: {'yes' if same else 'NO'}")
     return {"episodes": len(seeds), "in_process_ticks_per_s": rate_in, "split_ticks_per_s": rate_split,
             "composed_ticks_per_s": rate_comp, "split_share": rate_split / rate_in,
-            "composed_share": rate_comp / rate_in, "same_episodes": same}
+            "composed_share": rate_comp / rate_in, "split_share_median": float(np.median(shares["split"])),
+            "composed_share_median": float(np.median(shares["composed"])), "same_episodes": same}
 
 
 def _print_realtime(rt: dict[str, Any]) -> None:
