@@ -154,9 +154,16 @@ def test_real_time_ticks_on_while_a_slow_decision_is_pending(tmp_path: Path):
     rt = control["realtime"]
     assert control["clock"] == "realtime" and control["decisions"][0]["source"] == "reasoned"
     log = control["phase_log"]
-    pending = [nxt[0] - cur[0] for cur, nxt in zip(log, log[1:]) if cur[1] == "await_decision"]
-    # the arm held under the clamp, one tick after another, for the whole delay
-    assert len(pending) == 1 and pending[0] >= 0.9 * delay_s * 120
+    pending = [(cur[0], nxt[0]) for cur, nxt in zip(log, log[1:]) if cur[1] == "await_decision"]
+    # the arm held under the clamp, one tick after another, for the whole delay: no
+    # period anywhere near the delay (periods_ms[i] is the period before episode tick
+    # i + 2). On a loaded host overruns make the sim fall behind the wall clock, so the
+    # delay may hold fewer than delay x 120 ticks, but never a gap.
+    assert len(pending) == 1
+    first, last = pending[0]
+    held = rt["periods_ms"][max(0, first - 2):last - 2]
+    assert len(held) >= 0.25 * delay_s * 120 and max(held) < 0.25 * delay_s * 1e3
+    assert sum(held) >= 0.9 * delay_s * 1e3  # the decision took its delay of wall time, ticking
     assert control["peak_command_n"] <= control["f_max_n"] + 1e-9
     assert rt["ticks"] == control["staging_ticks"] + control["ticks"]
     assert len(rt["periods_ms"]) == len(rt["physics_ms"]) == rt["ticks"] - 1
