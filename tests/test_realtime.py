@@ -105,3 +105,28 @@ def test_a_late_start_moves_the_schedule_instead_of_ticking_back_to_back(server:
 def test_the_control_share_is_a_fraction_of_the_period(server: PhysicsServer):
     with pytest.raises(ValueError, match=r"fraction of the period in \[0, 1\)"):
         RealtimeServer(server, control_share=1.0)
+
+
+def test_with_a_tick_of_latency_a_command_one_tick_old_is_on_time_two_are_missed(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = RealtimeServer(server, clock=clock, latency_ticks=1)
+    rt.command(_command(server, 1, server.ticks))
+    assert rt.control_share_s == 0.0  # the control node computes while the sim steps
+    clock.then(0.0, 0.002)
+    rt.tick()
+    rt.command(_command(server, 2, server.ticks - 1))  # computed on the state before the last tick
+    clock.then(PERIOD_S, PERIOD_S + 0.002)
+    assert not rt.tick().missed  # its controls, one tick late: allowed
+    clock.then(2 * PERIOD_S, 2 * PERIOD_S + 0.002)
+    assert rt.tick().missed  # the same command again: now two ticks old
+    rt.command(_command(server, 3, server.ticks))  # on the current state: the lockstep tick
+    clock.then(3 * PERIOD_S, 3 * PERIOD_S + 0.002)
+    assert not rt.tick().missed
+    clock.then(4 * PERIOD_S, 4 * PERIOD_S + 0.002)
+    assert not rt.tick().missed  # held one tick: still within the latency
+    assert rt.missed_deadlines == 1
+    clock.then(5 * PERIOD_S, 5 * PERIOD_S + 0.010)  # physics longer than the period
+    tick = rt.tick()
+    assert tick.overrun and tick.missed
+    clock.then(5 * PERIOD_S + 0.010)
+    assert rt.seconds_to_next() == pytest.approx(0.0)  # the next tick right away: no share to wait for

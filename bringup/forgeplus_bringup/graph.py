@@ -57,6 +57,7 @@ class GraphConfig:
     compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
     allow_force_escalation: bool = False  # the press_harder baseline's cell alone
     clock: str = "lockstep"  # or realtime: the sim ticks on the wall clock (split graph only)
+    realtime_latency_ticks: int = 0  # real time: how many ticks old a command may be (forgeplus_sim.realtime)
 
 
 def load_config(path: Path) -> GraphConfig:
@@ -106,7 +107,8 @@ class Graph:
             self.nodes = {
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
                                          evaluator, background=behind),
-                "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir, cell),
+                "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir,
+                                   {**cell, "realtime_latency_ticks": int(c.realtime_latency_ticks)}),
                 "encoder": NodeProcess("encoder", "forgeplus_llm.encoder_node", self.env, self.log_dir,
                                        background=behind),
                 "supervisor": self._supervisor(c.backend, c.backend_options, background=behind),

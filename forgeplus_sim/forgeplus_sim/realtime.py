@@ -18,6 +18,13 @@ late for any other reason (the host did not run the sim in time) re-anchors the 
 in the same way. The clock starts with the first command of an episode and stops at
 ``idle``; while stopped, the first command's state is taken whole (the control node's
 reset and staging placements travel with it).
+
+``latency_ticks`` (default 0) lets a command be that many ticks old, as a robot's
+controller whose command takes effect a cycle after the measurement it was computed
+on: a command on the current state is still taken whole (the lockstep tick), one up to
+``latency_ticks`` older gives its controls to the tick and is no missed deadline. The
+control node then computes while the sim steps, on the other core, and is owed no share
+of the period (an overrun is then physics longer than the period).
 """
 from __future__ import annotations
 
@@ -65,12 +72,15 @@ class RealtimeServer:
     KINDS = ("hold", "drive")
 
     def __init__(self, server: PhysicsServer, clock: Callable[[], float] = time.monotonic,
-                 control_share: float = CONTROL_SHARE) -> None:
+                 control_share: float = CONTROL_SHARE, latency_ticks: int = 0) -> None:
         if not 0.0 <= control_share < 1.0:
             raise ValueError(f"control_share is a fraction of the period in [0, 1), not {control_share!r}")
+        if latency_ticks < 0:
+            raise ValueError(f"latency_ticks is a number of ticks >= 0, not {latency_ticks!r}")
         self.server = server
         self.period_s = server.world.config.ctrl_dt_s
-        self.control_share_s = control_share * self.period_s
+        self.latency_ticks = latency_ticks
+        self.control_share_s = control_share * self.period_s if latency_ticks == 0 else 0.0
         self._now = clock
         self.latest: Command | None = None
         self.running = False
@@ -105,15 +115,17 @@ class RealtimeServer:
         assert cmd is not None and self.running, "the clock runs only with a command"
         start = self._now()
         fresh = cmd.seq != self._used_seq
-        on_time = fresh and (self._whole_state or cmd.base_tick == self.server.ticks)
+        whole = fresh and (self._whole_state or cmd.base_tick == self.server.ticks)  # the lockstep tick
         m, d = self.server.world.model, self.server.world.data
-        if on_time:
+        if whole:
             state = cmd.state
         else:
-            if fresh:  # late: computed on an older state; its controls on ours
+            if fresh:  # computed on an older state: its controls on ours
                 set_state(m, self._scratch, cmd.state)
                 d.ctrl[:] = self._scratch.ctrl
             state = get_state(m, d)  # else the controls last applied stay held
+        on_time = whole or (fresh or self.latency_ticks > 0) and cmd.base_tick >= self.server.ticks - self.latency_ticks
+        if not on_time:
             self.missed_deadlines += 1
         pre, post, sensors, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
         assert report is not None

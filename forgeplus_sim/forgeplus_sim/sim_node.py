@@ -56,7 +56,10 @@ class SimNode(Node):
                                 disturbance=p["disturbance"])
         self.server = PhysicsServer(config)
         self.world = self.server.world  # the world whose topics it publishes
-        self.realtime = RealtimeServer(self.server) if p["clock"] == "realtime" else None
+        latency = int(self.declare_parameter("realtime_latency_ticks", 0).value)
+        if latency < 0:
+            raise ForgeplusError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
+        self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p["clock"] == "realtime" else None
         self._last: PhysicsReply | None = None
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
@@ -68,7 +71,8 @@ class SimNode(Node):
         self._clock = self.create_publisher(Clock, CLOCK, RECORDED_QOS)
         self._msgs = _TickMessages()
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow}), "
-                               f"clock {p['clock']}")
+                               f"clock {p['clock']}" + (f", commands up to {latency} tick(s) old"
+                                                        if self.realtime is not None and latency else ""))
 
     @property
     def ticks(self) -> int:
@@ -146,6 +150,8 @@ class SimNode(Node):
                     lean.housekeep(executor)
                 continue
             lean.take_ready()  # a command that came at the deadline still counts
+            if not rt.running:  # ... and so does the episode's end (idle)
+                continue
             t = rt.tick()
             self._reply(t.command.seq, t.pre, t.post, t.sensors, t.report, t.period_s, t.step_s)
 
