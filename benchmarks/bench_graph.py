@@ -18,9 +18,13 @@ In one run on this machine:
    how many of them fell while a decision was pending, the physics and control times of
    the ticks just before each miss, and the overruns: ticks whose physics left the control
    node less than its share of the period (``forgeplus_sim.realtime``), after which the
-   sim waited and fell behind the wall clock (how far, in total, is printed).
+   sim waited and fell behind the wall clock (how far, in total, is printed). With
+   ``--realtime-latency-ticks 0 1`` it runs once per value: 0, the command must answer
+   the last tick (the serial share); 1, a command may be one tick old (the control node
+   computes while the sim steps), as ``forgeplus_sim.realtime`` describes.
 
-    .venv/bin/python benchmarks/bench_graph.py [--episodes 4] [--realtime-ticks 10000] [--out results/bench_graph]
+    .venv/bin/python benchmarks/bench_graph.py [--episodes 6] [--realtime-ticks 10000] [--realtime-latency-ticks 0 1]
+        [--out results/bench_graph]
 """
 from __future__ import annotations
 
@@ -73,9 +77,10 @@ def _pending_s(phase_log: list[list[Any]]) -> list[float]:
     return [(nxt[0] - cur[0]) / 120.0 for cur, nxt in zip(phase_log, phase_log[1:]) if cur[1] == "await_decision"]
 
 
-def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
+def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any]:
     config = GraphConfig(recovery="supervisor", disturbance="slip", clock="realtime", out_dir=str(out),
-                         backend="reasoned", backend_options={"delay_s": 3.0}, decision_timeout_s=10.0)
+                         backend="reasoned", backend_options={"delay_s": 3.0}, decision_timeout_s=10.0,
+                         realtime_latency_ticks=latency_ticks)
     periods: list[float] = []
     physics: list[float] = []
     control: list[float] = []
@@ -115,7 +120,7 @@ def _realtime(target_ticks: int, out: Path) -> dict[str, Any]:
             seed += 1
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
-        "episodes": episodes, "ticks": len(periods), "decisions": decisions,
+        "latency_ticks": latency_ticks, "episodes": episodes, "ticks": len(periods), "decisions": decisions,
         "period_p50_ms": float(np.percentile(p, 50)), "period_p99_ms": float(np.percentile(p, 99)),
         "period_max_ms": float(p.max()), "missed_deadlines": missed, "missed_while_decision_pending": missed_pending,
         "overruns": overruns, "behind_ms": behind_ms,
@@ -167,7 +172,8 @@ def _lockstep(seeds: list[int], out: Path) -> dict[str, Any]:
 
 
 def _print_realtime(rt: dict[str, Any]) -> None:
-    print(f"\n| ticks | period p50 / p99 / max [ms] | missed deadlines | while a decision was pending | "
+    print(f"\ncommands up to {rt['latency_ticks']} tick(s) old allowed")
+    print(f"| ticks | period p50 / p99 / max [ms] | missed deadlines | while a decision was pending | "
           f"physics p50 / p99 / max [ms] | ticks whose physics > {PERIOD_MS:.2f} ms |\n|---|---|---|---|---|---|")
     print(f"| {rt['ticks']} | {rt['period_p50_ms']:.2f} / {rt['period_p99_ms']:.2f} / {rt['period_max_ms']:.2f} | "
           f"{rt['missed_deadlines']} | {rt['missed_while_decision_pending']} | {rt['physics_p50_ms']:.2f} / "
@@ -182,8 +188,10 @@ def _print_realtime(rt: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=4, help="lockstep episodes per mode (0: skip)")
+    p.add_argument("--episodes", type=int, default=6, help="lockstep episodes per mode (0: skip)")
     p.add_argument("--realtime-ticks", type=int, default=10_000, help="real-time ticks to run (0: skip)")
+    p.add_argument("--realtime-latency-ticks", type=int, nargs="+", default=[0, 1],
+                   help="one real-time run per value: how many ticks old a command may be")
     p.add_argument("--out", type=Path, default=Path("results/bench_graph"), help="bags, logs and bench.json")
     args = p.parse_args(argv)
     if args.out.exists():
@@ -192,9 +200,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes > 0:
         report["lockstep"] = _lockstep(list(range(args.episodes)), args.out)
     if args.realtime_ticks > 0:
-        print(f"\nreal time, until {args.realtime_ticks} ticks (slip, supervisor 'reasoned' with a 3 s delay)", flush=True)
-        report["realtime"] = _realtime(args.realtime_ticks, args.out / "realtime")
-        _print_realtime(report["realtime"])
+        report["realtime"] = []
+        for latency in args.realtime_latency_ticks:
+            print(f"\nreal time, until {args.realtime_ticks} ticks (slip, supervisor 'reasoned' with a 3 s delay), "
+                  f"commands up to {latency} tick(s) old", flush=True)
+            report["realtime"].append(_realtime(args.realtime_ticks, args.out / f"realtime_latency{latency}", latency))
+        for rt in report["realtime"]:
+            _print_realtime(rt)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench.json").write_text(json.dumps(report, indent=2))
     print(f"\nwritten: {args.out / 'bench.json'}")
