@@ -27,13 +27,14 @@ def levelling_rotvec(up: np.ndarray, max_rad: float) -> np.ndarray:
     return axis / s * min(float(np.arctan2(s, float(up[2]))), max_rad)
 
 
-def rotation_error(r_goal: np.ndarray, r_now: np.ndarray) -> np.ndarray:
-    """Rotation vector (world frame) [rad] that turns ``r_now`` into ``r_goal``."""
+def rotation_error(r_goal: np.ndarray, r_now: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Rotation vector (world frame) [rad] that turns ``r_now`` into ``r_goal``, into
+    ``out`` (a contiguous 3-vector) if given."""
     r_err = np.empty((3, 3))
     mujoco.mju_mulMatMatT(r_err, np.ascontiguousarray(r_goal), np.ascontiguousarray(r_now))
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, r_err.reshape(-1))
-    v = np.empty(3)
+    v = np.empty(3) if out is None else out
     mujoco.mju_quat2Vel(v, q, 1.0)
     return v
 
@@ -82,7 +83,6 @@ def solve_tcp_ik(
     jac = np.zeros((6, 7))
     e = np.zeros(6)
     e_pos, e_rot = e[:3], e[3:]
-    r_err, quat = np.zeros((3, 3)), np.zeros(4)
     a_damped = np.zeros((6, 6))
     a_exact = np.zeros((6, 6))
     y = np.zeros(6)
@@ -92,9 +92,7 @@ def solve_tcp_ik(
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         mujoco.mju_sub3(e_pos, pos_goal, site_pos)
-        mujoco.mju_mulMatMatT(r_err, rot_goal, site_mat)  # = rotation_error, without allocating
-        mujoco.mju_mat2Quat(quat, r_err.reshape(9))
-        mujoco.mju_quat2Vel(e_rot, quat, 1.0)
+        rotation_error(rot_goal, site_mat, out=e_rot)
         err_p, err_r = mujoco.mju_norm3(e_pos), mujoco.mju_norm3(e_rot)
         if err_p < tol_m and err_r < tol_rad:
             return q

@@ -28,6 +28,7 @@ from .sensing import ContactReport
 
 if TYPE_CHECKING:
     from .config import WorldConfig
+    from .physics import Answer
     from .sim_node import SimNode
     from .world import World
 
@@ -174,7 +175,7 @@ class RosPhysicsLink:
         elif msg.seq == self._seq:
             self._reply = msg  # lockstep, or the acknowledgement of an idle request
 
-    def __call__(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, ContactReport | None]:
+    def __call__(self, request: tuple[Any, ...]) -> Answer:
         if self._answered_at is not None and request[0] != "substep":
             self.compute_s.append(time.monotonic() - self._answered_at)
         r = self._request(*request)

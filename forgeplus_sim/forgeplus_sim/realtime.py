@@ -62,7 +62,7 @@ class RealtimeTick:
     report: ContactReport
     period_s: float  # wall time since the previous tick started (0 for the first)
     step_s: float  # wall time of this tick's physics
-    missed: bool  # no fresh command on the last tick's state by this tick's deadline
+    missed: bool  # the command in hand was computed on a state more than latency_ticks ticks old
     overrun: bool  # its physics left the control node less than its share: the next tick waits
 
 
@@ -124,7 +124,7 @@ class RealtimeServer:
                 set_state(m, self._scratch, cmd.state)
                 d.ctrl[:] = self._scratch.ctrl
             state = get_state(m, d)  # else the controls last applied stay held
-        on_time = whole or (fresh or self.latency_ticks > 0) and cmd.base_tick >= self.server.ticks - self.latency_ticks
+        on_time = whole or cmd.base_tick >= self.server.ticks - self.latency_ticks  # at most latency_ticks old
         if not on_time:
             self.missed_deadlines += 1
         pre, post, sensors, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
