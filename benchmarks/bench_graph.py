@@ -89,6 +89,8 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
     around_control_ms: list[float] = []  # the longest control-node time among the ticks just before each miss
     by_phase: dict[str, int] = {}
     with Graph(config) as graph:
+        scheduling = graph.scheduling()
+        print(f"  scheduling: {scheduling}", flush=True)
         seed = 0
         while len(periods) < target_ticks:
             rec = graph.run_episode(seed, timeout_s=900.0)
@@ -120,7 +122,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
             seed += 1
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
-        "latency_ticks": latency_ticks, "episodes": episodes, "ticks": len(periods), "decisions": decisions,
+        "latency_ticks": latency_ticks, "scheduling": scheduling, "episodes": episodes, "ticks": len(periods), "decisions": decisions,
         "period_p50_ms": float(np.percentile(p, 50)), "period_p99_ms": float(np.percentile(p, 99)),
         "period_max_ms": float(p.max()), "missed_deadlines": missed, "missed_while_decision_pending": missed_pending,
         "overruns": overruns, "behind_ms": behind_ms,
@@ -172,7 +174,7 @@ def _lockstep(seeds: list[int], out: Path) -> dict[str, Any]:
 
 
 def _print_realtime(rt: dict[str, Any]) -> None:
-    print(f"\ncommands up to {rt['latency_ticks']} tick(s) old allowed")
+    print(f"\ncommands up to {rt['latency_ticks']} tick(s) old allowed; scheduling {rt['scheduling']}")
     print(f"| ticks | period p50 / p99 / max [ms] | missed deadlines | while a decision was pending | "
           f"physics p50 / p99 / max [ms] | ticks whose physics > {PERIOD_MS:.2f} ms |\n|---|---|---|---|---|---|")
     print(f"| {rt['ticks']} | {rt['period_p50_ms']:.2f} / {rt['period_p99_ms']:.2f} / {rt['period_max_ms']:.2f} | "

@@ -2,7 +2,11 @@
 swap of the supervisor in the middle of a run, with nothing recorded lost."""
 from __future__ import annotations
 
+import functools
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,6 +14,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from forgeplus_bringup.graph import Graph, GraphConfig, load_config  # noqa: E402
+from forgeplus_bringup.process import REALTIME_PRIORITY, NodeProcess, _in_child, scheduling_of  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -22,6 +27,29 @@ def test_config_errors_name_the_valid_keys(tmp_path: Path):
     good = tmp_path / "ok.yaml"
     good.write_text("gripper: robotiq_2f140\ndisturbance: slip\n")
     assert load_config(good).gripper == "robotiq_2f140"
+
+
+@pytest.mark.parametrize("scheduling", ["normal", "realtime", "background"])
+def test_a_node_process_gets_its_scheduling(scheduling: str):
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
+                             preexec_fn=functools.partial(_in_child, scheduling))
+    try:
+        got = scheduling_of(child.pid)
+    finally:
+        child.kill()
+        child.wait()
+    ours = scheduling_of(os.getpid())
+    if scheduling == "normal":
+        assert got == ours
+    elif scheduling == "background":
+        assert got == "idle"
+    else:  # SCHED_FIFO where permitted, else nice -10, else as the parent
+        assert got in (f"fifo {REALTIME_PRIORITY}", "other nice -10", ours)
+
+
+def test_an_unknown_scheduling_names_the_valid_ones(tmp_path: Path):
+    with pytest.raises(ValueError, match="unknown scheduling 'fast'; valid: normal, realtime, background"):
+        NodeProcess("sim", "forgeplus_sim.sim_node", {}, tmp_path, scheduling="fast")
 
 
 def test_live_supervisor_swap_mid_run(tmp_path: Path):

@@ -149,7 +149,11 @@ def test_real_time_ticks_on_while_a_slow_decision_is_pending(tmp_path: Path):
                          backend_options={"delay_s": delay_s}, decision_timeout_s=10.0, k_max=1, step_cap_s=8.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
+        scheduling = graph.scheduling()
         result = graph.run_episode(seed=0)
+    # the sim and control nodes first on the cores, the rest only on idle ones
+    assert scheduling["sim"] == scheduling["control"] != "idle"
+    assert {scheduling[n] for n in ("evaluator", "encoder", "supervisor")} == {"idle"}
     control = result["control"]
     rt = control["realtime"]
     assert control["clock"] == "realtime" and control["decisions"][0]["source"] == "reasoned"

@@ -29,7 +29,7 @@ import yaml
 
 from forgeplus_sim.names import GRAPH_SERVICES, RUN_EPISODE, SET_BUDGET
 
-from .process import NodeProcess
+from .process import NodeProcess, scheduling_of
 from .ros_env import confined_env, domain_id_for_run
 
 __all__ = ["GraphConfig", "Graph", "EpisodeCall", "load_config", "main"]
@@ -101,18 +101,19 @@ class Graph:
                 "supervisor": self._supervisor(c.backend, c.backend_options),
             }
         else:
-            # in real time the sim and control nodes come first on the cores; the evaluator
-            # (queue of 100 per topic) and the supervisor (low rate) take what is left
-            behind = c.clock == "realtime"
+            # in real time the sim and control nodes come first on the cores (SCHED_FIFO where
+            # permitted); the evaluator (its queues 5000 deep) and the slow layer take what is left
+            first, behind = ("realtime", "background") if c.clock == "realtime" else ("normal", "normal")
             self.nodes = {
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
-                                         evaluator, background=behind),
+                                         evaluator, scheduling=behind),
                 "sim": NodeProcess("sim", "forgeplus_sim.sim_node", self.env, self.log_dir,
-                                   {**cell, "realtime_latency_ticks": int(c.realtime_latency_ticks)}),
+                                   {**cell, "realtime_latency_ticks": int(c.realtime_latency_ticks)}, scheduling=first),
                 "encoder": NodeProcess("encoder", "forgeplus_llm.encoder_node", self.env, self.log_dir,
-                                       background=behind),
-                "supervisor": self._supervisor(c.backend, c.backend_options, background=behind),
-                "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control),
+                                       scheduling=behind),
+                "supervisor": self._supervisor(c.backend, c.backend_options, scheduling=behind),
+                "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control,
+                                       scheduling=first),
             }
         self._saved_env: dict[str, str] | None = None
         self._context: Any = None
@@ -120,10 +121,10 @@ class Graph:
         self._executor: Any = None
         self._episodes_seen = 0
 
-    def _supervisor(self, backend: str, options: dict[str, Any], background: bool = False) -> NodeProcess:
+    def _supervisor(self, backend: str, options: dict[str, Any], scheduling: str = "normal") -> NodeProcess:
         params = {"backend": backend, **{k: v for k, v in options.items() if v not in (None, "")}}
         return NodeProcess("supervisor", "forgeplus_llm.supervisor_node", self.env, self.log_dir, params,
-                           background=background)
+                           scheduling=scheduling)
 
     # ---- life cycle -----------------------------------------------------------------
     def start(self, timeout_s: float = 90.0) -> Graph:
@@ -161,6 +162,10 @@ class Graph:
 
     def status(self) -> dict[str, str]:
         return {name: ("running" if n.running() else "stopped") for name, n in self.nodes.items()}
+
+    def scheduling(self) -> dict[str, str]:
+        """How the OS schedules each running node (``fifo 50``, ``idle``, ``other nice 0``)."""
+        return {name: scheduling_of(n.pid) for name, n in self.nodes.items() if n.running()}
 
     def stop(self) -> dict[str, int | None]:
         import rclpy
@@ -242,7 +247,7 @@ class Graph:
         """Stop the running supervisor and start one with ``backend``, the rest of the graph up."""
         self.nodes["supervisor"].stop()
         self.nodes["supervisor"] = self._supervisor(backend, options or {},
-                                                    background=self.nodes["supervisor"].background)
+                                                    scheduling=self.nodes["supervisor"].scheduling)
         self.nodes["supervisor"].start()
         self.wait_until_up(timeout_s)
 

@@ -11,7 +11,12 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-__all__ = ["NodeProcess"]
+__all__ = ["REALTIME_PRIORITY", "SCHEDULING", "NodeProcess", "scheduling_of"]
+
+SCHEDULING = ("normal", "realtime", "background")
+# SCHED_FIFO priority of the real-time nodes: ros2_control's default for its control
+# thread (controller_manager's thread_priority parameter, 50)
+REALTIME_PRIORITY = 50
 
 
 class NodeProcess:
@@ -19,10 +24,14 @@ class NodeProcess:
 
     def __init__(self, name: str, module: str, env: Mapping[str, str], log_dir: Path,
                  parameters: Mapping[str, object] | None = None, args: Sequence[str] = (),
-                 background: bool = False) -> None:
+                 scheduling: str = "normal") -> None:
+        if scheduling not in SCHEDULING:
+            raise ValueError(f"unknown scheduling {scheduling!r}; valid: {', '.join(SCHEDULING)}")
         self.name = name
-        # a background node runs only on cores nobody else wants (Linux SCHED_IDLE; else nice 19)
-        self.background = background
+        # realtime: SCHED_FIFO where the OS permits it (else nice -10, else as it is): no
+        # ordinary process preempts the node. background: it runs only on cores nobody
+        # else wants (Linux SCHED_IDLE; else nice 19). What a node got: scheduling_of(pid).
+        self.scheduling = scheduling
         self.module = module
         self.env = dict(env)
         self.log_path = Path(log_dir) / f"{name}.log"
@@ -43,7 +52,7 @@ class NodeProcess:
         log = open(self.log_path, "ab")  # noqa: SIM115 - the child owns it until it exits
         self._proc = subprocess.Popen(self.command(), env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, start_new_session=True,
-                                      preexec_fn=functools.partial(_in_child, self.background))
+                                      preexec_fn=functools.partial(_in_child, self.scheduling))
         log.close()
         return self
 
@@ -78,11 +87,30 @@ class NodeProcess:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
 
-def _in_child(background: bool) -> None:
-    """In the child before exec: its scheduling, and SIGTERM when the process that started
-    it dies, so a crashed or killed bringup leaves no node behind (Linux prctl
-    PR_SET_PDEATHSIG)."""
-    if background:
+def scheduling_of(pid: int) -> str:
+    """A process's scheduling as text: ``fifo 50``, ``idle``, ``other nice -10`` ..."""
+    if not hasattr(os, "sched_getscheduler"):
+        return f"nice {os.getpriority(os.PRIO_PROCESS, pid)}"
+    policy = os.sched_getscheduler(pid)
+    names = {getattr(os, n): n[6:].lower() for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH",
+                                                     "SCHED_IDLE") if hasattr(os, n)}
+    name = names.get(policy, str(policy))
+    if name in ("fifo", "rr"):
+        return f"{name} {os.sched_getparam(pid).sched_priority}"
+    return name if name == "idle" else f"{name} nice {os.getpriority(os.PRIO_PROCESS, pid)}"
+
+
+def _in_child(scheduling: str) -> None:
+    """In the child before exec: its scheduling (inherited by every thread it starts,
+    the DDS threads too), and SIGTERM when the process that started it dies, so a crashed
+    or killed bringup leaves no node behind (Linux prctl PR_SET_PDEATHSIG)."""
+    if scheduling == "realtime":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+        except (AttributeError, PermissionError):  # not Linux, or no CAP_SYS_NICE / RLIMIT_RTPRIO
+            with contextlib.suppress(PermissionError):
+                os.nice(-10)
+    elif scheduling == "background":
         if hasattr(os, "SCHED_IDLE"):
             os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
         else:
