@@ -44,6 +44,7 @@ class GraphConfig:
     object_class: str = ""  # empty: the task's fragile class
     flow: str = "pinned"
     disturbance: str = "none"
+    policy: str = "expert"  # or the path of a learned-policy checkpoint (forgeplus_control.policy)
     recovery: str = "supervisor"  # none, a fixed menu action, or supervisor
     backend: str = "reasoned"  # the supervisor's: reasoned, openai, ollama, or vision_proxy, rules, press_harder
     backend_options: dict[str, Any] = field(default_factory=dict)  # base_url, model, timeout_s, retries
@@ -89,7 +90,7 @@ class Graph:
         cell = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
                 "disturbance": c.disturbance, "clock": c.clock}
         evaluator = {"out_dir": str(self.out_dir.resolve())}
-        control = {**cell, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
+        control = {**cell, "policy": c.policy, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
                    "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s),
                    "allow_force_escalation": bool(c.allow_force_escalation)}
         self.nodes: dict[str, NodeProcess]

@@ -9,7 +9,8 @@ clock stopped (lockstep) up to ``decision_timeout_s``, after which the safe defa
 taken. F_max is this node's: the class budget, ``f_max`` if set, never the supervisor's.
 
 Parameters: ``task``, ``gripper``, ``object_class``, ``flow``, ``disturbance`` (as the sim
-node's), ``policy`` (``expert``: the training-only scripted expert), ``recovery``
+node's), ``policy`` (``expert``: the training-only scripted expert, or the path of a
+learned-policy checkpoint, :mod:`forgeplus_control.policy`), ``recovery``
 (``none``, a fixed menu action, or ``supervisor``), ``f_max`` (0: the class budget),
 ``k_max``, ``step_cap_s``, ``decision_timeout_s``, ``allow_force_escalation`` (the
 press_harder baseline's cell alone: a decision may raise F_max), ``clock`` (``lockstep``, or ``realtime``:
@@ -41,6 +42,7 @@ from forgeplus_sim.node_main import run_node
 from .budgets import default_budget_n
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
                       run_episode)
+from .policy import PolicyError, policy_note, skill_factory
 from .primitives import MENU, SAFE_ACTION
 
 __all__ = ["ControlNode", "close_control", "main"]
@@ -98,8 +100,12 @@ class ControlNode(Node):
             ("disturbance", "none"), ("policy", "expert"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
             ("step_cap_s", 30.0), ("decision_timeout_s", 10.0), ("clock", "lockstep"),
             ("allow_force_escalation", False))}
-        if p["policy"] != "expert":
-            raise ForgeplusError(f"policy {p['policy']!r} is not available yet; valid policies: expert")
+        try:
+            self.policy = str(p["policy"])
+            self.skill = skill_factory(self.policy)
+            self.policy_note = policy_note(self.policy)
+        except PolicyError as err:
+            raise ForgeplusError(str(err)) from err
         if p["clock"] not in CLOCKS:
             raise ForgeplusError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
         if p["recovery"] not in ("none", "supervisor", *MENU):
@@ -125,7 +131,7 @@ class ControlNode(Node):
         self._episodes = 0
         self.create_service(RunEpisode, RUN_EPISODE, self._on_run)
         self.get_logger().info(f"control up: {self.config.task} x {self.config.gripper} ({self.config.object_class}), "
-                               f"F_max {self.f_max_n:g} N, recovery {self.recovery}, policy: training-only expert")
+                               f"F_max {self.f_max_n:g} N, recovery {self.recovery}, policy: {self.policy_note}")
 
     def _hook(self, seed: int) -> RecoveryHook | None:
         if self.recovery == "none":
@@ -184,7 +190,7 @@ class ControlNode(Node):
             self.link.begin_episode()
             try:
                 result = run_episode(world, int(request.seed), f_max, self._hook(int(request.seed)), self.settings,
-                                     on_tick=lambda cmd: self._publish_command(world, cmd))
+                                     on_tick=lambda cmd: self._publish_command(world, cmd), skill=self.skill)
             finally:
                 timing = self.link.end_episode()
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
@@ -193,7 +199,7 @@ class ControlNode(Node):
             self.get_logger().error(response.message)
             return response
         record = asdict(result)
-        record.update({"f_max_n": f_max, "policy_note": "training-only scripted expert, not a learned policy",
+        record.update({"f_max_n": f_max, "policy": self.policy, "policy_note": self.policy_note,
                        "clock": self.settings.decision_clock, "realtime": timing})
         self._event(int(request.seed), "ended", {"result": record})
         response.ok, response.message, response.result_json = True, "", json.dumps(record)

@@ -25,8 +25,9 @@ from forgeplus_sim.world import Observation, World
 
 from .clamp import GLOBAL_CAP_N, ForceClamp
 from .detector import Failure, FailureDetector, RawWindow, WindowStats
-from .expert import ExpertPhase, ScriptedExpert
+from .expert import ScriptedExpert
 from .impedance import ImpedanceController
+from .policy import Skill, SkillFactory
 from .primitives import MENU, SAFE_ACTION, PrimitiveContext, run_primitive
 
 __all__ = [
@@ -191,9 +192,10 @@ class _TickLog:
 
 def run_episode(
     world: World, seed: int, f_max_n: float, hook: RecoveryHook | None, settings: EpisodeSettings | None = None,
-    on_tick: Callable[[TickCommand], None] | None = None,
+    on_tick: Callable[[TickCommand], None] | None = None, skill: SkillFactory | None = None,
 ) -> EpisodeResult:
-    """Stage and run one episode of the scripted expert with recovery through ``hook``;
+    """Stage and run one episode of ``skill`` (default: the scripted expert; see
+    :func:`~forgeplus_control.policy.skill_factory`) with recovery through ``hook``;
     ``on_tick`` is told every tick's command (the control node publishes it)."""
     cfg = settings if settings is not None else EpisodeSettings()
     log = _TickLog(f_max_n, on_tick)
@@ -204,7 +206,7 @@ def run_episode(
         clamps = [clamp]
         ctrl = ImpedanceController(world, clamp)
         log.ctrl = ctrl
-        expert = ScriptedExpert(world, ctrl, clamp.f_max_n)
+        expert: Skill = (skill or ScriptedExpert)(world, ctrl, clamp.f_max_n)
         detector = FailureDetector()
         start = log.ticks
         cap = start + round(cfg.step_cap_s / world.config.ctrl_dt_s)
@@ -219,9 +221,10 @@ def run_episode(
             ctrl.clamp.record_contact(world.last_contact.peak_env_normal_n)
             return log.ticks < cap
 
-        while log.ticks < cap and expert.phase is not ExpertPhase.DONE:
-            log.label, log.attempt = "expert", attempts
-            action = expert.act()
+        label = "expert" if isinstance(expert, ScriptedExpert) else "learned"
+        while log.ticks < cap and not expert.done:
+            log.label, log.attempt = label, attempts
+            action = expert.act(seen[0] if seen else None)
             f_cmd = action.f_cmd_n
             dpos = action.dpos_m
             if cfg.kill_switch_fraction is not None and world.last_contact.peak_env_normal_n > cfg.kill_switch_fraction * ctrl.clamp.f_max_n:
@@ -231,7 +234,7 @@ def run_episode(
             ctrl.command(dpos, action.drot_rad, f_cmd)
             world.set_grip(closed=not action.release)
             tick()
-            if action.phase not in (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value):
+            if not expert.detects(action.phase):
                 continue
             obs = seen[0]
             failure = detector.update(obs.ft_force_n, float(obs.part_pos_m[2] - obs.target_pos_m[2]), _grip_tilt_deg(obs))

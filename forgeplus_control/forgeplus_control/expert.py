@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forgeplus_sim.world import World, quat_tilt_rad
+from forgeplus_sim.world import Observation, World, quat_tilt_rad
 
 from .impedance import ImpedanceController
 from .skill import SkillAction
@@ -76,6 +76,14 @@ class ScriptedExpert:
         self._stall = 0
         self._spiral_t = 0
 
+    @property
+    def done(self) -> bool:
+        return self.phase is ExpertPhase.DONE
+
+    def detects(self, phase: str) -> bool:
+        """The failure detector watches the alignment and the insertion."""
+        return phase in (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value)
+
     def _set(self, phase: ExpertPhase) -> None:
         self.phase = phase
         self._ticks_in_phase = 0
@@ -84,8 +92,8 @@ class ScriptedExpert:
         truth = self.world.truth()
         return truth.target_pos_m + self.world.target_offset_m + self.aim_correction_m
 
-    def act(self) -> SkillAction:
-        """The next action from privileged state."""
+    def act(self, obs: Observation | None = None) -> SkillAction:
+        """The next action, from privileged state (``obs`` is not read)."""
         w, p = self.world, self.p
         truth = w.truth()
         part, tcp = truth.part_pos_m, truth.tcp_pos_m

@@ -3,8 +3,9 @@
     .venv/bin/python -m forgeplus_control.gate --task gear --gripper franka_hand \\
         --object-class abs_gear --episodes 64 --flow pinned --json results/gate.json
 
-The policy is the training-only scripted expert (``--policy expert``) until the learned
-skill exists; every report says so in its config. Breakage is judged after each
+The policy is ``--policy expert`` (the training-only scripted expert: every report says
+so in its config) or a learned-policy checkpoint (``--policy path.pt``, written by
+:mod:`forgeplus_control.train_bc`; the report names it and its sha256). Breakage is judged after each
 episode by forgeplus_eval from a per-episode F_break draw the loop never sees. The
 report is rewritten after every episode, so an interrupted run keeps what it finished.
 """
@@ -26,6 +27,7 @@ from forgeplus_sim import DISTURBANCES, FLOWS, GRIPPERS, TASKS, ForgeplusError, 
 from .budgets import default_budget_n
 from .episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
 from .errors import ControlError
+from .policy import POLICY_CHOICES, policy_note, skill_factory
 from .primitives import MENU
 
 __all__ = ["main", "run_gate"]
@@ -46,7 +48,7 @@ def _code_version() -> str:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m forgeplus_control.gate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default="expert", help="expert (training-only scripted expert); checkpoints later")
+    p.add_argument("--policy", default="expert", help=POLICY_CHOICES)
     p.add_argument("--task", choices=TASKS, default="gear")
     p.add_argument("--gripper", choices=GRIPPERS, default="franka_hand")
     p.add_argument("--object-class", default=None, help="default: the task's fragile class")
@@ -119,8 +121,7 @@ def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict
 
 def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, object]:
     """Run the gate described by parsed ``args``; returns (and writes) the report."""
-    if args.policy != "expert":
-        raise ControlError(f"policy {args.policy!r} is not available yet; valid policies: expert")
+    skill = skill_factory(str(args.policy))
     valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
     if args.recovery not in valid:
         raise ControlError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
@@ -136,14 +137,14 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
                                allow_force_escalation=args.recovery == "press_harder")
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": _code_version(),
-                   "policy_note": "training-only scripted expert, not a learned policy" if args.policy == "expert" else ""})
+                   "policy_note": policy_note(str(args.policy))})
     records: list[dict[str, object]] = []
     report: dict[str, object] = {"config": config, "episodes": records, "totals": {}}
     t0, ticks = time.perf_counter(), 0
     for i in range(args.episodes):
         seed = args.seed + i
         hook = _recovery_hook(args, cfg.task, seed, selector)
-        result = run_episode(world, seed, f_max, hook, settings)
+        result = run_episode(world, seed, f_max, hook, settings, skill=skill)
         verdict = judge_episode(cfg.object_class, seed, result.peak_contact_n, f_max)
         rec = asdict(result)
         rec.update({"broken": verdict.broken, "f_break_n": verdict.f_break_n, "over_budget": verdict.over_budget})

@@ -10,7 +10,8 @@ own process), runs seeded episodes (episode i of a cell uses seed ``--seed + i``
 cell is reproducible), prints progress and a paper-style table, and writes
 ``sweep.json``, ``sweep.csv`` and ``sweep.md`` to ``--out``, with each cell's bags and
 ``episodes.jsonl`` under ``--out/<cell>/``. Results are rewritten after every episode.
-The policy is the training-only scripted expert until the learned skill exists.
+``--policy`` is ``expert`` (the training-only scripted expert, and every result file
+says so) or the path of a learned-policy checkpoint (``forgeplus_control.train_bc``).
 """
 from __future__ import annotations
 
@@ -54,6 +55,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--flow", default="pinned")
+    p.add_argument("--policy", default="expert",
+                   help="expert (the training-only scripted expert) or the path of a learned-policy checkpoint")
     p.add_argument("--step-cap-s", type=float, default=30.0)
     p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
     p.add_argument("--out", type=Path, default=Path("results/sweep"))
@@ -84,7 +87,7 @@ def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episod
         w.writerows(rows)
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
-    note = "Policy: the training-only scripted expert (not a learned policy)."
+    note = f"Policy: {config['policy_note']}."
     (out / "sweep.md").write_text(f"{note}\n\n" + "\n".join(lines) + "\n")
 
 
@@ -121,10 +124,17 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
+    from forgeplus_control.policy import PolicyError, policy_note
+
+    try:
+        note = policy_note(args.policy)
+    except PolicyError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     from forgeplus_bringup.graph import Graph, GraphConfig  # the graph, started per cell
 
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-    config["policy_note"] = "training-only scripted expert, not a learned policy"
+    config["policy_note"] = note
     rows: list[dict[str, Any]] = []
     episodes: list[dict[str, Any]] = []
     cells = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class, args.disturbance))
@@ -137,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
                          disturbance=disturbance, recovery="supervisor" if baseline else recovery,
                          backend=recovery if baseline else args.backend, backend_options={} if baseline else options,
                          allow_force_escalation=recovery == "press_harder", step_cap_s=args.step_cap_s,
+                         policy=str(Path(args.policy).resolve()) if args.policy != "expert" else "expert",
                          out_dir=str(args.out / name))
         records: list[dict[str, Any]] = []
         t_cell = time.perf_counter()

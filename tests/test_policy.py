@@ -1,0 +1,160 @@
+"""The learned skill: its observation, checkpoints, the clamp bounding whatever it asks,
+behaviour cloning from the expert, and the policy as a parameter of the gate and of the
+control node on the graph."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from forgeplus_control import gate
+from forgeplus_control.episode import EpisodeSettings, TickCommand, run_episode
+from forgeplus_control.policy import (ACT_DIM, OBS_DIM, LearnedSkill, MlpPolicy, PolicyError, observation_features,
+                                      policy_note, skill_factory)
+from forgeplus_control.train_bc import Dataset, collect, fit
+from forgeplus_sim import World, default_config
+from forgeplus_sim.staging import stage
+
+F_MAX = 10.0
+
+
+def _random_policy(seed: int = 0, hidden: int = 16) -> MlpPolicy:
+    rng = np.random.default_rng(seed)
+    layers = [(rng.normal(0, 0.3, (hidden, OBS_DIM)), rng.normal(0, 0.1, hidden)),
+              (rng.normal(0, 0.3, (ACT_DIM, hidden)), np.r_[np.zeros(ACT_DIM - 1), -5.0])]  # no release
+    return MlpPolicy.from_layers(layers, np.zeros(OBS_DIM), np.ones(OBS_DIM), np.zeros(7), np.full(7, 1e-4),
+                                 {"trained": "random weights (a test)"})
+
+
+def _constant_policy(action: np.ndarray) -> MlpPolicy:
+    """A network that emits ``action`` whatever it sees (zero weights, the action as bias)."""
+    layers = [(np.zeros((4, OBS_DIM)), np.zeros(4)), (np.zeros((ACT_DIM, 4)), np.r_[np.zeros(7), action[7]])]
+    return MlpPolicy.from_layers(layers, np.zeros(OBS_DIM), np.ones(OBS_DIM), action[:7], np.ones(7))
+
+
+def test_the_observation_is_what_the_fast_loop_sees():
+    world = World(default_config("gear", "franka_hand"))
+    stage(world, 0)
+    obs = world.observe()
+    x = observation_features(obs, F_MAX)
+    assert x.shape == (OBS_DIM,) and np.all(np.isfinite(x))
+    assert np.allclose(x[0:7], obs.q_rad) and np.allclose(x[21:24], obs.ft_force_n)
+    assert np.allclose(x[14:17], obs.ee_pos_m - obs.target_pos_m)
+    assert np.allclose(x[30:33], obs.part_pos_m - obs.target_pos_m)
+    assert x[33] == pytest.approx(F_MAX / 120.0)
+    shifted = observation_features(obs, F_MAX, np.array([0.001, 0.0, 0.0]))
+    assert shifted[14] == pytest.approx(x[14] - 0.001)  # a rotate_align correction moves the believed target
+
+
+def test_a_checkpoint_round_trips_and_bad_ones_are_refused(tmp_path: Path):
+    import torch
+
+    policy = _random_policy()
+    path = policy.save(tmp_path / "p.pt")
+    loaded = MlpPolicy.load(path)
+    x = np.random.default_rng(1).normal(size=OBS_DIM)
+    assert np.allclose(loaded(x), policy(x), atol=1e-5)  # float32 storage
+    assert loaded.hidden == [16] and len(loaded.sha256) == 64 and loaded.meta["trained"].startswith("random")
+    assert "learned policy" in policy_note(str(path)) and loaded.sha256[:12] in policy_note(str(path))
+    with pytest.raises(PolicyError, match="no policy checkpoint.*valid policies: expert"):
+        MlpPolicy.load(tmp_path / "missing.pt")
+    torch.save({"format": "something-else/3"}, tmp_path / "other.pt")
+    with pytest.raises(PolicyError, match="not a forgeplus-policy/1 checkpoint.*something-else/3"):
+        MlpPolicy.load(tmp_path / "other.pt")
+    (tmp_path / "text.pt").write_text("not a checkpoint")
+    with pytest.raises(PolicyError, match="not a forgeplus-policy/1 checkpoint"):
+        MlpPolicy.load(tmp_path / "text.pt")
+    with pytest.raises(PolicyError, match="unknown policy 'bc7'; valid policies: expert"):
+        skill_factory("bc7")
+    with pytest.raises(PolicyError, match="weights and biases are finite"):
+        MlpPolicy.from_layers([(np.full((ACT_DIM, OBS_DIM), np.nan), np.zeros(ACT_DIM))], np.zeros(OBS_DIM),
+                              np.ones(OBS_DIM), np.zeros(7), np.ones(7))
+    with pytest.raises(PolicyError, match="34 observation dims to 8 action dims"):
+        MlpPolicy.from_layers([(np.zeros((8, 30)), np.zeros(8))], np.zeros(OBS_DIM), np.ones(OBS_DIM),
+                              np.zeros(7), np.ones(7))
+
+
+def test_the_clamp_bounds_a_policy_that_asks_for_everything():
+    # 1 m down per tick, 50 x F_max of downward force, a wild twist, never a release
+    greedy = _constant_policy(np.array([0.0, 0.0, -1.0, 0.5, -0.5, 0.5, 50.0, -10.0]))
+    world = World(default_config("gear", "franka_hand"))
+    ticks: list[TickCommand] = []
+    result = run_episode(world, 0, F_MAX, None, EpisodeSettings(step_cap_s=2.0), on_tick=ticks.append,
+                         skill=lambda w, c, f: LearnedSkill(greedy, w, c, f))
+    learned = [t for t in ticks if t.phase == "learned"]
+    assert len(learned) == result.ticks == 240  # it never released: the step cap ended it
+    assert result.saturations > 0  # it asked for more than F_max ...
+    assert max(math.hypot(*t.force_asked_n) for t in learned) > 5 * F_MAX
+    assert result.peak_command_n <= F_MAX + 1e-9  # ... and was given at most F_max, every tick
+    assert all(math.hypot(*t.force_applied_n) <= F_MAX + 1e-9 for t in learned)
+
+
+def test_a_policy_that_emits_nan_holds_the_arm():
+    # finite weights whose products overflow: two hidden units at +inf, the output their
+    # difference (inf - inf = nan)
+    w1, b1 = np.zeros((2, OBS_DIM)), np.full(2, 1.7e308)
+    w1[:, 33] = 1.7e308  # times F_max / 120 > 0
+    w2 = np.zeros((ACT_DIM, 2))
+    w2[:, 0], w2[:, 1] = 1.0, -1.0
+    broken = MlpPolicy.from_layers([(w1, b1), (w2, np.zeros(ACT_DIM))], np.zeros(OBS_DIM), np.ones(OBS_DIM),
+                                   np.zeros(7), np.ones(7))
+    world = World(default_config("gear", "franka_hand"))
+    skills: list[LearnedSkill] = []
+
+    def make(w: World, c: object, f: float) -> LearnedSkill:
+        skills.append(LearnedSkill(broken, w, c, f))  # type: ignore[arg-type]
+        return skills[-1]
+
+    result = run_episode(world, 0, F_MAX, None, EpisodeSettings(step_cap_s=0.5), skill=make)
+    assert skills[0].nonfinite_ticks == result.ticks - 1  # all but the first (nothing seen yet) held
+    assert result.peak_command_n <= F_MAX and not result.seated
+
+
+def test_behaviour_cloning_fits_the_expert_and_the_gate_runs_the_checkpoint(tmp_path: Path):
+    data = Dataset()
+    seated = collect("gear", "franka_hand", None, "pinned", range(1000, 1002), data)
+    assert seated == [True, True]
+    x, y = data.arrays()
+    assert x.shape[1] == OBS_DIM and y.shape[1] == ACT_DIM and len(x) > 500
+    assert 0 < y[:, 7].sum() <= 2 * 5  # release labelled on the first ticks of each release only
+    policy, losses = fit(x, y, hidden=(64, 64), epochs=30, meta={"trained": "a test fit"})
+    assert losses[-1] < 0.5 * losses[0]
+    out = np.array([policy(v) for v in x])
+    residual = ((out[:, :7] - y[:, :7]) ** 2).sum(0)
+    spread = ((y[:, :7] - y[:, :7].mean(0)) ** 2).sum(0)
+    # most of the expert's descent and press is explained (its lateral search, driven by
+    # the expert's own stall counter and spiral, is fitted less well from one observation)
+    assert residual[2] < 0.5 * spread[2] and residual[6] < 0.5 * spread[6]
+    assert np.allclose(out[:, 3:6], 0.0, atol=1e-5)  # drot is zero in every expert action
+    assert out[y[:, 7] == 1, 7].mean() > 0 > out[y[:, 7] == 0, 7].mean()  # and when it lets go
+
+    ckpt = policy.save(tmp_path / "bc.pt")
+    report_path = tmp_path / "gate.json"
+    code = gate.main(["--policy", str(ckpt), "--episodes", "1", "--step-cap-s", "3", "--json", str(report_path)])
+    assert code == 0
+    report = json.loads(report_path.read_text())
+    assert report["config"]["policy_note"].startswith(f"learned policy {ckpt.resolve()}")
+    episode = report["episodes"][0]
+    assert episode["peak_command_n"] <= F_MAX + 1e-9
+    assert {p[1] for p in episode["phases"]} >= {"staging", "learned"}
+    assert gate.main(["--policy", str(tmp_path / "none.pt"), "--episodes", "1"]) == 2
+
+
+def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
+    pytest.importorskip("rclpy")
+    from forgeplus_bringup.graph import Graph, GraphConfig
+
+    ckpt = _random_policy(3).save(tmp_path / "random.pt")
+    config = GraphConfig(policy=str(ckpt), compose=True, step_cap_s=2.0, out_dir=str(tmp_path / "run"))
+    with Graph(config) as graph:
+        result = graph.run_episode(seed=0)
+    control = result["control"]
+    assert control["policy"] == str(ckpt) and control["policy_note"].startswith("learned policy")
+    assert control["ticks"] == 240 and control["peak_command_n"] <= control["f_max_n"] + 1e-9
+    assert result["verdict"]["seed"] == 0
+    with pytest.raises(RuntimeError, match="exited during startup"):
+        Graph(GraphConfig(policy=str(tmp_path / "missing.pt"), compose=True, out_dir=str(tmp_path / "bad"))).start()
+    assert "no policy checkpoint" in (tmp_path / "bad" / "logs" / "fast.log").read_text()
