@@ -14,6 +14,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from forgeplus_bringup.graph import Graph, GraphConfig, load_config  # noqa: E402
+from forgeplus_eval import replay  # noqa: E402
 from forgeplus_bringup.process import REALTIME_PRIORITY, NodeProcess, _in_child, scheduling_of  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
@@ -79,3 +80,16 @@ def test_live_supervisor_swap_mid_run(tmp_path: Path):
     logs = tmp_path / "run" / "logs"
     assert {p.stem for p in logs.glob("*.log")} == {"evaluator", "sim", "encoder", "supervisor", "control"}
     assert "backend openai" in (logs / "supervisor.log").read_text()  # the log kept both supervisors
+
+    # replayed from the bags alone: complete, the verdicts agree, the decisions are the episodes'
+    assert replay.main([str(tmp_path / "run"), "--out", str(tmp_path / "replay"), "--series"]) == 0
+    replayed = json.loads((tmp_path / "replay" / "replay.json").read_text())
+    assert [r["seed"] for r in replayed] == [0, 1] and all(r["ok"] and len(r["checks"]) == 4 for r in replayed)
+    for r, episode in zip(replayed, (first, second)):
+        control = episode["control"]
+        assert r["ticks"] == control["ticks"] + control["staging_ticks"]
+        assert r["decisions"] == [d["action"] for d in control["decisions"]]
+        assert r["peak_contact_n"] == episode["verdict"]["peak_contact_n"] and r["broken"] is False
+        assert r["peak_command_n"] <= r["f_max_n"] + 1e-9 and r["phase_ticks"]["expert"] > 0
+    series = (tmp_path / "replay" / "series" / f"{Path(replayed[0]['bag']).name}_ticks.csv").read_text().splitlines()
+    assert len(series) == replayed[0]["ticks"] + 1 and series[0].startswith("tick,time_s,phase")

@@ -97,3 +97,28 @@ def test_recorder_errors_name_the_problem(tmp_path: Path):
         rec.write_cdr("/x", "nope_msgs/msg/Nope", 0, b"")
     with pytest.raises(Exception, match="still being recorded"):
         rec.begin("ep_0001")
+
+
+def test_replay_flags_a_bag_whose_record_disagrees(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    from forgeplus_eval import replay
+
+    rec = EpisodeRecorder(tmp_path / "run")
+    ts = rec.typestore
+    Event = ts.types["forgeplus_interfaces/msg/EpisodeEvent"]
+    rec.begin("ep_0001_seed4")
+    rec.write_message("/forgeplus/episode_events", "forgeplus_interfaces/msg/EpisodeEvent", 0,
+                      Event(header=ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](
+                          sec=0, nanosec=0), frame_id=""), episode=1, seed=4, event="started", tick=0, attempt=0,
+                          detail_json=json.dumps({"object_class": "abs_gear", "f_max_n": 10.0})))
+    rec.write_private(1, {"seed": 4, "object_class": "abs_gear", "f_break_n": 3.5})
+    rec.end()  # no contact reports, no end event, no verdict
+    record_episode(rec, "ep_0002_seed5", 6, 3.5)  # peaks up to 5 N against a 3.5 N draw
+    assert replay.main([str(tmp_path / "run"), "--out", str(tmp_path / "r")]) == 1
+    replayed = {Path(r["bag"]).name: r for r in json.loads((tmp_path / "r" / "replay.json").read_text())}
+    assert not replayed["ep_0001_seed4"]["ok"] and replayed["ep_0001_seed4"]["seed"] == 4
+    assert any("no 'ended' event" in p for p in replayed["ep_0001_seed4"]["problems"])
+    assert any("no verdict" in p for p in replayed["ep_0002_seed5"]["problems"])
+    assert replayed["ep_0002_seed5"]["peak_contact_n"] == 5.0 and replayed["ep_0002_seed5"]["ticks"] == 6
+    assert "FAILED" in (tmp_path / "r" / "replay.md").read_text()
+    assert replay.main([str(tmp_path / "empty")]) == 2
+    assert "no such folder" in capsys.readouterr().err

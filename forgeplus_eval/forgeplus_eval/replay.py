@@ -1,0 +1,252 @@
+"""Replay analysis of recorded episodes: what happened, from the bags alone.
+
+    .venv/bin/python -m forgeplus_eval.replay results/quick --out results/quick/replay --series
+
+Finds every episode bag (a folder with ``metadata.yaml``) under the given folders (a
+graph's ``out_dir`` or a whole sweep), reads it with ``rosbags`` (the message types come
+from the bag itself: no ROS install needed) and recomputes from the recorded topics:
+ticks, the peak contact force on the part, the ticks whose contact exceeded F_max, the
+peak commanded force after the clamp and the saturated ticks, the wrist's peak force,
+the time in each phase, the attempts, and the recovery decisions; next to the
+evaluator's private records (the ``F_break`` draw and the verdict). Each episode is then
+checked: its contact reports are complete (one per tick the control node counted, none
+missing), the recorded verdict's peak
+is the replayed one, the breakage re-judged from the replayed peak and the recorded draw
+is the recorded verdict, and no commanded force went above F_max. Writes
+``replay.json``, ``replay.csv`` and ``replay.md`` to ``--out`` and, with ``--series``,
+one CSV per episode with every tick (to plot). Exit code 1 if any check fails.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .recording import PRIVATE_TOPIC
+
+__all__ = ["EpisodeReplay", "find_bags", "main", "replay_bag"]
+
+CONTACT, COMMAND, WRENCH, EVENTS, POSE = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/wrench",
+                                          "/forgeplus/episode_events", "/forgeplus/part_pose")
+SERIES_COLUMNS = ("tick", "time_s", "phase", "attempt", "contact_peak_n", "contact_single_peak_n", "grip_normal_n",
+                  "command_applied_n", "command_asked_n", "saturated", "f_max_n", "wrist_fx_n", "wrist_fy_n",
+                  "wrist_fz_n", "part_z_m")
+TABLE_COLUMNS = ("bag", "seed", "object_class", "gripper", "disturbance", "recovery", "ticks", "seated", "broken",
+                 "f_break_n", "peak_contact_n", "ticks_over_f_max", "peak_command_n", "f_max_n", "saturated_ticks",
+                 "attempts", "decisions", "checks")
+
+
+@dataclass
+class EpisodeReplay:
+    """One episode as its bag tells it (forces [N], times [s] of sim time)."""
+
+    bag: str
+    seed: int = -1
+    object_class: str = ""
+    task: str = ""
+    gripper: str = ""
+    disturbance: str = ""
+    recovery: str = ""
+    policy: str = ""
+    ticks: int = 0  # contact reports
+    duration_s: float = 0.0
+    seated: bool | None = None
+    broken: bool | None = None  # the recorded verdict
+    f_break_n: float = math.nan  # the recorded draw
+    peak_contact_n: float = 0.0  # replayed from the contact reports
+    ticks_over_f_max: int = 0
+    peak_command_n: float = 0.0  # replayed from the commands, after the clamp
+    saturated_ticks: int = 0
+    f_max_n: float = 0.0
+    peak_wrist_n: float = 0.0
+    attempts: int = 0
+    decisions: list[str] = field(default_factory=list)
+    phase_ticks: dict[str, int] = field(default_factory=dict)
+    checks: dict[str, bool] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(self.checks.values()) and not self.problems
+
+
+def find_bags(folders: Iterable[Path]) -> list[Path]:
+    """Every episode bag under ``folders`` (a folder holding ``metadata.yaml``), sorted."""
+    bags: set[Path] = set()
+    for folder in folders:
+        folder = Path(folder)
+        if (folder / "metadata.yaml").is_file():
+            bags.add(folder)
+        bags.update(p.parent for p in folder.rglob("metadata.yaml"))
+    return sorted(bags)
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _norm(v: Any) -> float:
+    return math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
+
+
+def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
+    """Replay one bag; with ``series``, write its per-tick CSV there."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    r = EpisodeReplay(bag=str(bag))
+    contacts: dict[int, Any] = {}
+    commands: dict[int, Any] = {}
+    wrenches: dict[int, Any] = {}
+    poses: dict[int, float] = {}
+    private: list[dict[str, Any]] = []
+    events: list[tuple[str, dict[str, Any]]] = []
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        wanted = [c for c in reader.connections if c.topic in (CONTACT, COMMAND, WRENCH, EVENTS, POSE, PRIVATE_TOPIC)]
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        for conn, _, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == CONTACT:
+                contacts[int(msg.tick)] = msg
+            elif conn.topic == COMMAND:
+                commands[int(msg.tick)] = msg
+            elif conn.topic == WRENCH:
+                wrenches[_stamp_ns(msg.header)] = msg.wrench.force
+            elif conn.topic == POSE:
+                poses[_stamp_ns(msg.header)] = float(msg.pose.position.z)
+            elif conn.topic == EVENTS:
+                events.append((str(msg.event), json.loads(msg.detail_json or "{}")))
+            else:
+                private.append(json.loads(msg.data))
+    started = next((d for e, d in events if e == "started"), {})
+    ended = next((d for e, d in events if e == "ended"), None)
+    result = (ended or {}).get("result", {})
+    draw = next((p for p in private if "f_break_n" in p and "verdict" not in p), {})
+    verdict = next((p["verdict"] for p in private if "verdict" in p), None)
+    r.seed = int(draw.get("seed", (verdict or {}).get("seed", -1)))
+    r.object_class = str(started.get("object_class", draw.get("object_class", "")))
+    for key in ("task", "gripper", "disturbance", "recovery"):
+        setattr(r, key, str(started.get(key, "")))
+    r.policy = str(result.get("policy", "expert" if result else ""))
+    r.f_break_n = float(draw.get("f_break_n", math.nan))
+    r.seated = result.get("seated")
+    r.attempts = int(result.get("attempts", 0))
+    r.decisions = [str(d.get("action")) for d in result.get("decisions", [])]
+
+    ticks = sorted(contacts)
+    r.ticks = len(ticks)
+    if ticks:
+        r.duration_s = (_stamp_ns(contacts[ticks[-1]].header) - _stamp_ns(contacts[ticks[0]].header)) / 1e9
+    f_max_by_tick = {t: float(c.f_max_n) for t, c in commands.items()}
+    r.f_max_n = max(f_max_by_tick.values(), default=float(started.get("f_max_n", 0.0)))
+    default_f_max = float(started.get("f_max_n", r.f_max_n))
+    for t in ticks:
+        peak = float(contacts[t].peak_env_normal_n)
+        r.peak_contact_n = max(r.peak_contact_n, peak)
+        if peak > f_max_by_tick.get(t, default_f_max):
+            r.ticks_over_f_max += 1
+    for t, c in commands.items():
+        r.peak_command_n = max(r.peak_command_n, _norm(c.force_applied_n))
+        r.saturated_ticks += bool(c.saturated)
+        r.phase_ticks[str(c.phase)] = r.phase_ticks.get(str(c.phase), 0) + 1
+    r.peak_wrist_n = max((_norm(f) for f in wrenches.values()), default=0.0)
+
+    # the checks
+    if ended is None:
+        r.problems.append("no 'ended' event: the episode did not finish in this bag")
+    if verdict is None:
+        r.problems.append("no verdict among the evaluator's private records")
+    if ticks:  # every tick of the episode, staging included, as the control node counted them
+        expected = int(result.get("ticks", 0)) + int(result.get("staging_ticks", 0)) if result else len(ticks)
+        r.checks["contact_reports_complete"] = ticks == list(range(ticks[0], ticks[-1] + 1)) and (
+            counts.get(CONTACT, 0) == len(ticks) == expected)
+    if verdict is not None:
+        r.broken = bool(verdict["broken"])
+        r.checks["verdict_peak_is_the_replayed_peak"] = math.isclose(float(verdict["peak_contact_n"]),
+                                                                    r.peak_contact_n, rel_tol=1e-12, abs_tol=1e-12)
+        r.checks["breakage_rejudged_agrees"] = (r.peak_contact_n > r.f_break_n) == r.broken
+    if commands:
+        r.checks["command_within_f_max"] = all(_norm(c.force_applied_n) <= float(c.f_max_n) + 1e-9
+                                               for c in commands.values())
+    if series is not None:
+        _write_series(series / f"{Path(bag).name}_ticks.csv", ticks, contacts, commands, wrenches, poses)
+    return r
+
+
+def _write_series(path: Path, ticks: list[int], contacts: dict[int, Any], commands: dict[int, Any],
+                  wrenches: dict[int, Any], poses: dict[int, float]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(SERIES_COLUMNS)
+        for t in ticks:
+            c, cmd = contacts[t], commands.get(t)
+            stamp = _stamp_ns(c.header)
+            force = wrenches.get(stamp)
+            w.writerow([t, f"{stamp / 1e9:.6f}", cmd.phase if cmd else "", cmd.attempt if cmd else "",
+                        c.peak_env_normal_n, c.peak_single_env_normal_n, c.grip_normal_n,
+                        _norm(cmd.force_applied_n) if cmd else "", _norm(cmd.force_asked_n) if cmd else "",
+                        int(cmd.saturated) if cmd else "", cmd.f_max_n if cmd else "",
+                        *((force.x, force.y, force.z) if force is not None else ("", "", "")),
+                        poses.get(stamp, "")])
+
+
+def _row(r: EpisodeReplay) -> dict[str, Any]:
+    row = {k: getattr(r, k) for k in TABLE_COLUMNS if k not in ("decisions", "checks", "bag")}
+    row["bag"] = Path(r.bag).name
+    row["decisions"] = " ".join(r.decisions) or "-"
+    row["checks"] = "ok" if r.ok else "FAILED: " + ", ".join([k for k, v in r.checks.items() if not v] + r.problems)
+    for key in ("f_break_n", "peak_contact_n", "peak_command_n", "f_max_n"):
+        row[key] = round(float(row[key]), 3)
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.replay", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("folders", type=Path, nargs="+", help="a graph's out_dir, a sweep's --out, or bags")
+    p.add_argument("--out", type=Path, default=None, help="where replay.{json,csv,md} go (default: the first folder)")
+    p.add_argument("--series", action="store_true", help="also one per-tick CSV per episode (under --out/series)")
+    args = p.parse_args(argv)
+    missing = [str(f) for f in args.folders if not f.exists()]
+    if missing:
+        print(f"error: no such folder: {', '.join(missing)}", file=sys.stderr)
+        return 2
+    bags = find_bags(args.folders)
+    if not bags:
+        print(f"error: no episode bags (folders with metadata.yaml) under {', '.join(map(str, args.folders))}",
+              file=sys.stderr)
+        return 2
+    out = args.out or args.folders[0]
+    replays = []
+    for i, bag in enumerate(bags, 1):
+        try:
+            replays.append(replay_bag(bag, out / "series" if args.series else None))
+        except Exception as err:  # noqa: BLE001 - an unreadable bag is reported, the rest replayed
+            replays.append(EpisodeReplay(bag=str(bag), problems=[f"unreadable: {type(err).__name__}: {err}"]))
+        print(f"[{i}/{len(bags)}] {bag}: {_row(replays[-1])['checks']}", file=sys.stderr, flush=True)
+    rows = [_row(r) for r in replays]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "replay.json").write_text(json.dumps([asdict(r) | {"ok": r.ok} for r in replays], indent=1))
+    with open(out / "replay.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=TABLE_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "---|" * len(TABLE_COLUMNS)]
+    lines += ["| " + " | ".join(str(row[c]) for c in TABLE_COLUMNS) + " |" for row in rows]
+    (out / "replay.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    failed = sum(not r.ok for r in replays)
+    print(f"replay: {len(replays)} episode(s), {failed} with a failed check; results in {out}/replay.{{json,csv,md}}"
+          + (f", per-tick series in {out}/series" if args.series else ""), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
