@@ -264,6 +264,8 @@ def policy_note(policy: str) -> str:
     if policy == "expert":
         return EXPERT_NOTE
     loaded = MlpPolicy.load(policy)
-    trained = loaded.meta.get("trained", "")
-    return (f"learned policy {loaded.path} (sha256 {loaded.sha256[:12]}, hidden {loaded.hidden}"
-            + (f", {trained}" if trained else "") + ")")
+    m = loaded.meta
+    cell = " x ".join(str(m[k]) for k in ("task", "gripper", "object_class", "flow") if m.get(k))
+    facts = [f"sha256 {loaded.sha256[:12]}", f"hidden {loaded.hidden}"] + [f for f in (
+        str(m.get("trained", "")), f"trained on {cell}" if cell else "") if f]
+    return f"learned policy {loaded.path} ({', '.join(facts)})"

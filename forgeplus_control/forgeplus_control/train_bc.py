@@ -215,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
                              args.beta, args.step_cap_s, progress=True)
             x, y = data.arrays()
             meta = {"trained": f"BC + {r} DAgger round(s) on {len(x)} expert-labelled states",
-                    "task": args.task, "gripper": args.gripper, "object_class": args.object_class or "",
+                    "task": args.task, "gripper": args.gripper,
+                    "object_class": args.object_class or default_config(args.task, args.gripper).object_class,
                     "flow": args.flow, "rounds": r, "samples": len(x), "seeds": [args.seed, seeds.stop]}
             learner, losses = fit(x, y, tuple(args.hidden), args.epochs, args.lr, seed=r, meta=meta)
             rounds.append({"round": r, "driver": who, "seated": sum(seated), "episodes": len(seated),
