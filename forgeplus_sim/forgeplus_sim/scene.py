@@ -37,7 +37,7 @@ def scene_xml(task: TaskModel, gripper: GripperModel, timestep_s: float = MODEL_
   <asset>{task.asset_xml}</asset>
   <worldbody>
     <light pos="0.5 0 1.5" dir="0 0 -1"/>
-    <geom name="table" class="world_static" type="plane" size="1.5 1.5 0.05" rgba="0.8 0.78 0.74 1"/>
+    <geom name="table" class="support" type="plane" size="1.5 1.5 0.05" rgba="0.8 0.78 0.74 1"/>
     {arm_body_xml(tool)}
     {task.fixtures_xml}
     {task.part_xml}

@@ -9,6 +9,13 @@ The bore is a ring of boxes (exact flats at the bore radius, no convex decomposi
 that would close the gap), the shaft a cylinder with a convex frustum tip. Bore and
 shaft use margin 0 and the stiff contact of DESIGN.md (solref 0.004 1, solimp
 0.95 0.99 0.001).
+
+The bore's boxes do not touch the supports (the base plate, the table): a gear resting
+on one would make 4 contacts per box, 96 in all, and a tick of it costs 12-20 ms of
+physics. Its footprint instead is a ring of 8 small spheres (radius 1 mm, outer edge
+0.2 mm inside the hub) at its bottom face, which touch the supports alone: 8 contacts.
+The clean, table-pick, slip and steel gates give the same outcomes as with the boxes
+(all seated, no break) at about half the wall time.
 """
 from __future__ import annotations
 
@@ -40,6 +47,9 @@ BORE_RADIUS_M = 0.00515
 HUB_RADIUS_M = 0.03550 / 2
 GEAR_HEIGHT_M = 0.025
 BORE_SEGMENTS = 24
+FOOT_SPHERES = 8
+FOOT_RADIUS_M = 0.001
+FOOT_RING_M = HUB_RADIUS_M - 0.0012  # the spheres' outer edge 0.2 mm inside the hub
 NEIGHBOUR_RADIUS_M = {"small": 0.0095, "large": 0.0295}
 NEIGHBOUR_HEIGHT_M = 0.010
 
@@ -67,9 +77,16 @@ def _gear_part(mass_kg: float) -> str:
         q = quat_axis_angle((0.0, 0.0, 1.0), a)
         pos = (centre_r * math.cos(a), centre_r * math.sin(a), GEAR_HEIGHT_M / 2)
         geoms.append(
-            f'<geom name="gear_seg{k}" class="part" type="box" {_TIGHT} '
+            f'<geom name="gear_seg{k}" class="part" contype="64" type="box" {_TIGHT} '
             f'size="{radial_half:.9g} {tangential_half:.9g} {GEAR_HEIGHT_M / 2}" '
             f'pos="{vec(pos)}" quat="{vec(q)}" rgba="0.85 0.55 0.15 1"/>'
+        )
+    for k in range(FOOT_SPHERES):
+        a = 2 * math.pi * (k + 0.5) / FOOT_SPHERES
+        pos = (FOOT_RING_M * math.cos(a), FOOT_RING_M * math.sin(a), FOOT_RADIUS_M)
+        geoms.append(
+            f'<geom name="gear_foot{k}" class="part" contype="128" conaffinity="16" type="sphere" {_TIGHT} '
+            f'size="{FOOT_RADIUS_M}" pos="{vec(pos)}" rgba="0.85 0.55 0.15 1" group="3"/>'
         )
     r2 = BORE_RADIUS_M**2 + HUB_RADIUS_M**2
     izz = mass_kg * r2 / 2
@@ -95,7 +112,7 @@ def gear_task(part_mass_kg: float) -> TaskModel:
     )
     fixtures = (
         f'<body name="gear_base" pos="{bx} {by} {bz}">'
-        f'<geom name="base_plate" class="world_static" type="box" size="0.07 0.04 {PLATE_THICKNESS_M / 2}" '
+        f'<geom name="base_plate" class="support" type="box" size="0.07 0.04 {PLATE_THICKNESS_M / 2}" '
         f'pos="0 0 {PLATE_THICKNESS_M / 2}" rgba="0.35 0.35 0.4 1"/>'
         + _shaft("small", SHAFT_X_M["small"])
         + _shaft("medium", SHAFT_X_M["medium"])

@@ -1,0 +1,48 @@
+"""``sweep``: bad cells refused naming the valid choices; a small sweep on the graph
+writes its table, its files and the bags of each cell, and says which policy ran."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from forgeplus_eval import sweep  # noqa: E402
+
+pytestmark = pytest.mark.xdist_group("ros_graph")
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--budget", "generous"], "unknown budget 'generous'; valid: default"),
+    (["--recovery", "pray"], "unknown recovery 'pray'; valid: supervisor, none"),
+    (["--gripper", "suction"], "suction"),
+    (["--policy", "missing.pt"], "no policy checkpoint at missing.pt; valid policies: expert"),
+])
+def test_bad_cells_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str):
+    assert sweep.main([*args, "--out", str(tmp_path / "out")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing started
+
+
+def test_a_small_sweep_writes_its_table_and_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "sweep"
+    code = sweep.main(["--disturbance", "none", "slip", "--recovery", "none", "--episodes", "1", "--seed", "3",
+                       "--step-cap-s", "6", "--out", str(out)])
+    assert code == 0
+    printed = capsys.readouterr()
+    assert "default-none-franka_hand-abs_gear-none" in printed.out and "episode 1/1 seed 3" in printed.err
+    result = json.loads((out / "sweep.json").read_text())
+    assert [c["cell"] for c in result["cells"]] == ["default-none-franka_hand-abs_gear-none",
+                                                    "default-none-franka_hand-abs_gear-slip"]
+    assert "training-only scripted expert" in result["config"]["policy_note"]
+    clean, slip = result["cells"]
+    assert clean["success"] == 1 and clean["breaks"] == 0 and slip["success"] == 0  # slip: the tilt is refused
+    with open(out / "sweep.csv") as f:
+        assert [row["cell"] for row in csv.DictReader(f)] == [clean["cell"], slip["cell"]]
+    assert (out / "sweep.md").read_text().startswith("Policy: training-only scripted expert")
+    for cell in result["cells"]:
+        index = [json.loads(x) for x in (out / cell["cell"] / "episodes.jsonl").read_text().splitlines()]
+        assert [i["seed"] for i in index] == [3] and (out / cell["cell"] / index[0]["bag"] / "metadata.yaml").exists()
