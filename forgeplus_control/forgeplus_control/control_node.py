@@ -37,7 +37,7 @@ from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.intra import IntraProcessBus, publish
 from forgeplus_sim.lockstep import CLOCKS, RECORDED_QOS, PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
-from forgeplus_sim.node_main import run_node
+from forgeplus_sim.node_main import pause_gc, resume_gc, run_node
 
 from .budgets import default_budget_n
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
@@ -188,11 +188,16 @@ class ControlNode(Node):
             self._event(int(request.seed), "started", started)
             world = self.link.make_world(self.config)
             self.link.begin_episode()
+            realtime = self.settings.decision_clock == "realtime"
+            if realtime:
+                pause_gc()  # no collection pauses a tick of the wall clock
             try:
                 result = run_episode(world, int(request.seed), f_max, self._hook(int(request.seed)), self.settings,
                                      on_tick=lambda cmd: self._publish_command(world, cmd), skill=self.skill)
             finally:
                 timing = self.link.end_episode()
+                if realtime:
+                    timing["gc_collected_after"] = resume_gc()
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
             response.ok, response.message = False, f"{type(err).__name__}: {err}"
             self._event(int(request.seed), "ended", {"error": response.message})

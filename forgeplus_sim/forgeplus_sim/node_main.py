@@ -21,7 +21,23 @@ from rclpy.node import Node
 
 from .lean_spin import LeanSpin
 
-__all__ = ["run_node"]
+__all__ = ["pause_gc", "resume_gc", "run_node"]
+
+
+def pause_gc() -> None:
+    """No garbage collection from now on (a real-time episode: a full collection of a node
+    took 30-45 ms on this machine, four or five ticks; reference counting still frees
+    everything that is not in a cycle)."""
+    gc.disable()
+
+
+def resume_gc() -> int:
+    """Collect what the paused stretch left (cycles), freeze the survivors, and collect
+    automatically again; how many objects were collected."""
+    gc.enable()
+    collected = gc.collect()
+    gc.freeze()
+    return collected
 
 
 def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refused: tuple[type[Exception], ...] = (),

@@ -32,7 +32,7 @@ from .lean_spin import LeanSpin
 from .lockstep import CLOCKS, LOCKSTEP_QOS, RECORDED_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
 from .models.panda import JOINT_NAMES
 from .names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
-from .node_main import run_node
+from .node_main import pause_gc, resume_gc, run_node
 from .physics import PhysicsServer
 from .realtime import Command, RealtimeServer
 from .sensing import ContactReport
@@ -125,9 +125,14 @@ class SimNode(Node):
     def _on_realtime_request(self, msg: PhysicsRequest) -> None:
         assert self.realtime is not None
         if msg.kind == "idle":
+            was_running = self.realtime.running
             self.realtime.idle()
             self._reply(msg.seq, np.zeros(0), np.zeros(0), np.zeros(0), None)
+            if was_running:  # the clock has stopped: now the garbage of the episode may go
+                self.get_logger().info(f"real-time episode over: {resume_gc()} objects collected")
             return
+        if not self.realtime.running:
+            pause_gc()  # the clock starts with this command: no collection pauses a tick
         try:
             self.realtime.command(Command(msg.seq, msg.base_tick, msg.kind, np.frombuffer(msg.state).copy(),
                                           np.frombuffer(msg.params).copy()))
