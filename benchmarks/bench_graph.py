@@ -21,7 +21,8 @@ In one run on this machine:
    sim waited and fell behind the wall clock (how far, in total, is printed). With
    ``--realtime-latency-ticks 0 1`` it runs once per value: 0, the command must answer
    the last tick (the serial share); 1, a command may be one tick old (the control node
-   computes while the sim steps), as ``forgeplus_sim.realtime`` describes.
+   computes while the sim steps), as ``forgeplus_sim.realtime`` describes. The scheduling
+   each node got (SCHED_FIFO for sim and control where permitted) is printed with it.
 
     .venv/bin/python benchmarks/bench_graph.py [--episodes 6] [--realtime-ticks 10000] [--realtime-latency-ticks 0 1]
         [--out results/bench_graph]
