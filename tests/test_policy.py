@@ -158,3 +158,14 @@ def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
     with pytest.raises(RuntimeError, match="exited during startup"):
         Graph(GraphConfig(policy=str(tmp_path / "missing.pt"), compose=True, out_dir=str(tmp_path / "bad"))).start()
     assert "no policy checkpoint" in (tmp_path / "bad" / "logs" / "fast.log").read_text()
+
+
+def test_the_shipped_checkpoint_seats_a_clean_gear():
+    path = Path(__file__).resolve().parents[1] / "checkpoints" / "gear_franka_abs.pt"
+    policy = MlpPolicy.load(path)
+    assert policy.meta["task"] == "gear" and policy.meta["gripper"] == "franka_hand"
+    world = World(default_config("gear", "franka_hand"))
+    result = run_episode(world, 0, F_MAX, None, EpisodeSettings(step_cap_s=15.0),
+                         skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
+    assert result.seated and result.peak_command_n <= F_MAX + 1e-9
+    assert {p[1] for p in result.phase_log} >= {"staging", "learned"}
