@@ -91,5 +91,5 @@ def test_live_supervisor_swap_mid_run(tmp_path: Path):
         assert r["decisions"] == [d["action"] for d in control["decisions"]]
         assert r["peak_contact_n"] == episode["verdict"]["peak_contact_n"] and r["broken"] is False
         assert r["peak_command_n"] <= r["f_max_n"] + 1e-9 and r["phase_ticks"]["expert"] > 0
-    series = (tmp_path / "replay" / "series" / f"{Path(replayed[0]['bag']).name}_ticks.csv").read_text().splitlines()
+    series = (tmp_path / "replay" / "series" / f"run__{Path(replayed[0]['bag']).name}_ticks.csv").read_text().splitlines()
     assert len(series) == replayed[0]["ticks"] + 1 and series[0].startswith("tick,time_s,phase")

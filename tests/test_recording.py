@@ -120,5 +120,11 @@ def test_replay_flags_a_bag_whose_record_disagrees(tmp_path: Path, capsys: pytes
     assert any("no verdict" in p for p in replayed["ep_0002_seed5"]["problems"])
     assert replayed["ep_0002_seed5"]["peak_contact_n"] == 5.0 and replayed["ep_0002_seed5"]["ticks"] == 6
     assert "FAILED" in (tmp_path / "r" / "replay.md").read_text()
+    # two runs with bags of the same name (a sweep's cells): their series stay apart
+    record_episode(EpisodeRecorder(tmp_path / "cell2"), "ep_0002_seed5", 4, 3.5)
+    assert replay.main([str(tmp_path / "run"), str(tmp_path / "cell2"), "--out", str(tmp_path / "r2"), "--series"]) == 1
+    assert sorted(p.name for p in (tmp_path / "r2" / "series").iterdir()) == [
+        "cell2__ep_0002_seed5_ticks.csv", "run__ep_0001_seed4_ticks.csv", "run__ep_0002_seed5_ticks.csv"]
+    assert "| cell2/ep_0002_seed5 |" in (tmp_path / "r2" / "replay.md").read_text()
     assert replay.main([str(tmp_path / "empty")]) == 2
     assert "no such folder" in capsys.readouterr().err

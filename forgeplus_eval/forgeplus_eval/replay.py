@@ -14,7 +14,7 @@ missing), the recorded verdict's peak
 is the replayed one, the breakage re-judged from the replayed peak and the recorded draw
 is the recorded verdict, and no commanded force went above F_max. Writes
 ``replay.json``, ``replay.csv`` and ``replay.md`` to ``--out`` and, with ``--series``,
-one CSV per episode with every tick (to plot). Exit code 1 if any check fails.
+one CSV per episode with every tick (to plot), ``series/<run>__<bag>_ticks.csv``. Exit code 1 if any check fails.
 """
 from __future__ import annotations
 
@@ -175,7 +175,8 @@ def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
         r.checks["command_within_f_max"] = all(_norm(c.force_applied_n) <= float(c.f_max_n) + 1e-9
                                                for c in commands.values())
     if series is not None:
-        _write_series(series / f"{Path(bag).name}_ticks.csv", ticks, contacts, commands, wrenches, poses)
+        _write_series(series / f"{_label(Path(bag)).replace('/', '__')}_ticks.csv", ticks, contacts, commands,
+                      wrenches, poses)
     return r
 
 
@@ -197,9 +198,14 @@ def _write_series(path: Path, ticks: list[int], contacts: dict[int, Any], comman
                         poses.get(stamp, "")])
 
 
+def _label(bag: Path) -> str:
+    """A bag's name with its run's (a sweep's cells hold bags of the same names)."""
+    return f"{bag.parent.name}/{bag.name}"
+
+
 def _row(r: EpisodeReplay) -> dict[str, Any]:
     row = {k: getattr(r, k) for k in TABLE_COLUMNS if k not in ("decisions", "checks", "bag")}
-    row["bag"] = Path(r.bag).name
+    row["bag"] = _label(Path(r.bag))
     row["decisions"] = " ".join(r.decisions) or "-"
     row["checks"] = "ok" if r.ok else "FAILED: " + ", ".join([k for k, v in r.checks.items() if not v] + r.problems)
     for key in ("f_break_n", "peak_contact_n", "peak_command_n", "f_max_n"):
