@@ -32,7 +32,7 @@ from rclpy.node import Node
 
 from forgeplus_interfaces.msg import ClampedCommand, EpisodeEvent
 from forgeplus_interfaces.srv import EncodeSignature, RunEpisode, SelectRecovery
-from forgeplus_sim import World, default_config
+from forgeplus_sim import World, cdr, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.intra import IntraProcessBus, publish
 from forgeplus_sim.lockstep import CLOCKS, RECORDED_QOS, PhysicsLink, RosPhysicsLink, doubles
@@ -127,7 +127,6 @@ class ControlNode(Node):
         self._encode = self.io.create_client(EncodeSignature, ENCODE_SIGNATURE)
         self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, RECORDED_QOS)
         self._commands = self.create_publisher(ClampedCommand, COMMAND, RECORDED_QOS)
-        self._command = ClampedCommand()  # refilled every tick
         self._episodes = 0
         self.create_service(RunEpisode, RUN_EPISODE, self._on_run)
         self.get_logger().info(f"control up: {self.config.task} x {self.config.gripper} ({self.config.object_class}), "
@@ -151,16 +150,13 @@ class ControlNode(Node):
         return hook
 
     def _publish_command(self, world: World, cmd: TickCommand) -> None:
-        """The tick's command after the ForceClamp, on /forgeplus/command (stamped in sim time)."""
-        m = self._command
+        """The tick's command after the ForceClamp, on /forgeplus/command (stamped in sim
+        time; written as CDR directly, :mod:`forgeplus_sim.cdr`)."""
         t = float(world.data.time)
-        m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t - int(t)) * 1e9)) % 1_000_000_000
-        m.tick, m.grip_closed, m.f_max_n, m.saturated = self.link.last_tick, cmd.grip_closed, cmd.f_max_n, cmd.saturated
-        m.joint_torque_nm = cmd.joint_torque_nm
-        m.force_asked_n.x, m.force_asked_n.y, m.force_asked_n.z = cmd.force_asked_n
-        m.force_applied_n.x, m.force_applied_n.y, m.force_applied_n.z = cmd.force_applied_n
-        m.phase, m.attempt = cmd.phase, cmd.attempt
-        publish(self.bus, self._commands, m)
+        sec, nsec = int(t), int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        publish(self.bus, self._commands, cdr.clamped_command(
+            sec, nsec, "", self.link.last_tick, cmd.joint_torque_nm, cmd.grip_closed, 0.0, cmd.force_asked_n,
+            cmd.force_applied_n, cmd.f_max_n, cmd.saturated, cmd.phase, cmd.attempt))
 
     def _wait_for_listener(self, timeout_s: float) -> None:
         """Give the evaluator's reader time to match ours: an event published before that is lost."""

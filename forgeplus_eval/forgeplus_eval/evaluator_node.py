@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
+from forgeplus_sim.cdr import contact_tick_and_peak
 from forgeplus_sim.intra import IntraProcessBus
 from forgeplus_sim.lockstep import RECORDED_QOS
 from forgeplus_sim.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
@@ -81,10 +82,9 @@ class EvaluatorNode(Node):
             if self.recorder.recording:
                 self.recorder.write_cdr(topic, type_name, now, data)
                 if topic == CONTACT and self._episode is not None:
-                    msg = msg if msg is not None else deserialize_message(data, cls)
-                    self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]),
-                                                          float(msg.peak_env_normal_n))
-                    self._episode["last_tick"] = int(msg.tick)
+                    tick, peak = contact_tick_and_peak(data)
+                    self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]), peak)
+                    self._episode["last_tick"] = tick
 
         return callback
 

@@ -20,7 +20,7 @@ from rclpy.serialization import serialize_message
 
 __all__ = ["LocalCallback", "IntraProcessBus", "publish"]
 
-# (CDR bytes, the message) -> None
+# (CDR bytes, the message or None when it was published as bytes) -> None
 LocalCallback = Callable[[bytes, Any], None]
 
 
@@ -46,9 +46,10 @@ class IntraProcessBus:
             route = self._routes[id(publisher)] = _Route(publisher.topic_name)
         local = self._subscribers.get(route.topic)
         if local:
-            data = serialize_message(msg)
+            raw = isinstance(msg, bytes)  # already CDR (forgeplus_sim.cdr): no object to hand on
+            data = msg if raw else serialize_message(msg)
             for callback in local:
-                callback(data, msg)
+                callback(data, None if raw else msg)
         now = time.monotonic()
         if now >= route.next_check_s:
             route.external = publisher.get_subscription_count() > 0  # matched outside this process
@@ -65,7 +66,8 @@ class _Route:
 
 
 def publish(bus: IntraProcessBus | None, publisher: Publisher, msg: Any) -> None:
-    """``msg`` on ``publisher``'s topic: through ``bus`` if composed, else on DDS."""
+    """``msg`` (a message, or its CDR bytes) on ``publisher``'s topic: through ``bus`` if
+    composed, else on DDS."""
     if bus is None:
         publisher.publish(msg)
     else:

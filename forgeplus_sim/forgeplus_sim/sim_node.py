@@ -15,7 +15,6 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -27,6 +26,7 @@ from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .config import default_config
 from .errors import ForgeplusError
+from . import cdr
 from .intra import IntraProcessBus, publish
 from .lean_spin import LeanSpin
 from .lockstep import CLOCKS, LOCKSTEP_QOS, RECORDED_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
@@ -69,7 +69,6 @@ class SimNode(Node):
         self._joints = self.create_publisher(JointState, JOINT_STATES, RECORDED_QOS)
         self._pose = self.create_publisher(PoseStamped, PART_POSE, RECORDED_QOS)
         self._clock = self.create_publisher(Clock, CLOCK, RECORDED_QOS)
-        self._msgs = _TickMessages()
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow}), "
                                f"clock {p['clock']}" + (f", commands up to {latency} tick(s) old"
                                                         if self.realtime is not None and latency else ""))
@@ -84,9 +83,7 @@ class SimNode(Node):
 
         def on_tick(w: World) -> None:
             self.server.ticks += 1
-            msg = report_to_msg(w.last_contact)
-            msg.tick = self.server.ticks
-            self.publish_tick(msg)
+            self.publish_tick(w.last_contact, self.server.ticks)
 
         self.world = world
         world.tick_observers.append(on_tick)
@@ -119,7 +116,7 @@ class SimNode(Node):
         self._reply_pub.publish(reply)  # the control node goes on while the topics go out
         self._last = reply
         if report is not None:
-            self.publish_tick(reply.report)
+            self.publish_tick(report, self.server.ticks)
 
     # ---- real time ----------------------------------------------------------------
     def _on_realtime_request(self, msg: PhysicsRequest) -> None:
@@ -160,47 +157,24 @@ class SimNode(Node):
             t = rt.tick()
             self._reply(t.command.seq, t.pre, t.post, t.sensors, t.report, t.period_s, t.step_s)
 
-    def publish_tick(self, contact: ContactReportMsg) -> None:
-        """The tick's topics: /clock, contact (``contact``, its tick set), wrench, joints, pose.
-
-        The messages are built once and refilled (publishing serializes them at once)."""
-        world, d, m = self.world, self.world.data, self._msgs
+    def publish_tick(self, report: ContactReport, tick: int) -> None:
+        """The tick's topics: /clock, contact (``report`` as tick ``tick``), wrench, joints,
+        pose; written as CDR directly (:mod:`.cdr`), no message objects."""
+        world, d, bus = self.world, self.world.data, self.bus
         t = float(d.time)
-        stamp = Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
-        m.clock.clock = stamp
-        publish(self.bus, self._clock, m.clock)
-        contact.header.stamp = stamp
-        publish(self.bus, self._contact, contact)
+        sec, nsec = int(t), int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        publish(bus, self._clock, cdr.clock(sec, nsec))
+        r = report
+        publish(bus, self._contact, cdr.contact_report(
+            sec, nsec, "", tick, r.peak_env_normal_n, r.mean_env_normal_n, r.peak_single_env_normal_n,
+            r.final_env_normal_n, r.grip_normal_n, r.pads_touching, r.touching, r.tool_env_normal_n))
         force, torque = world.ft_external()
-        w = m.wrench
-        w.header.stamp = stamp
-        f, tq = w.wrench.force, w.wrench.torque
-        f.x, f.y, f.z = force.tolist()
-        tq.x, tq.y, tq.z = torque.tolist()
-        publish(self.bus, self._wrench, w)
-        js = m.joints
-        js.header.stamp = stamp
-        js.position = doubles(d.qpos[world.arm_qpos_adr])
-        js.velocity = doubles(d.qvel[world.arm_dof_adr])
-        publish(self.bus, self._joints, js)
-        pose = m.pose
-        pose.header.stamp = stamp
-        p, q = pose.pose.position, pose.pose.orientation
-        p.x, p.y, p.z = d.xpos[world.part_body_id].tolist()
-        q.w, q.x, q.y, q.z = d.xquat[world.part_body_id].tolist()
-        publish(self.bus, self._pose, pose)
+        publish(bus, self._wrench, cdr.wrench_stamped(sec, nsec, "world", force.tolist(), torque.tolist()))
+        publish(bus, self._joints, cdr.joint_state(sec, nsec, "", JOINT_NAMES, d.qpos[world.arm_qpos_adr].tolist(),
+                                                   d.qvel[world.arm_dof_adr].tolist()))
+        publish(bus, self._pose, cdr.pose_stamped(sec, nsec, "world", d.xpos[world.part_body_id].tolist(),
+                                                  d.xquat[world.part_body_id].tolist()))
 
-
-class _TickMessages:
-    """The per-tick messages of the sim node, built once."""
-
-    def __init__(self) -> None:
-        self.clock = Clock()
-        self.wrench = WrenchStamped()
-        self.wrench.header.frame_id = "world"
-        self.joints = JointState(name=list(JOINT_NAMES))
-        self.pose = PoseStamped()
-        self.pose.header.frame_id = "world"
 
 def main(argv: list[str] | None = None) -> int:
     return run_node(SimNode, argv, refused=(ForgeplusError,))
