@@ -65,6 +65,8 @@ class EvaluatorNode(Node):
         self._episode: dict[str, object] | None = None
         self._ending: tuple[EpisodeEvent, float] | None = None
         self.high_rate_subscriptions = []
+        # the recorded topics are taken in batches: one wake-up per 10 ms, not one per message
+        self.high_rate_batch_s = 0.01
         for topic, (type_name, cls) in RECORDED_TOPICS.items():
             callback = self._make_callback(topic, type_name, cls)
             if bus is not None:

@@ -76,10 +76,13 @@ class LeanSpin:
             executor.spin_once(timeout_sec=0.0)
             self._last_housekeeping = now
 
-    def spin(self, executor: Executor) -> None:
-        """Until the context shuts down (SIGINT or SIGTERM)."""
+    def spin(self, executor: Executor, batch_s: float = 0.0) -> None:
+        """Until the context shuts down (SIGINT or SIGTERM). ``batch_s``: after a pass that
+        handled messages, let more gather this long before the next (a recorder: one
+        wake-up for many messages instead of one each, leaving the cores to the loop)."""
         while self.node.context.ok():
-            self.spin_once(executor)
+            if self.spin_once(executor) and batch_s > 0.0:
+                time.sleep(batch_s)
 
     def destroy(self) -> None:
         self._sigint.destroy()

@@ -71,7 +71,7 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
         if lean is not None and run is not None:
             run(ex, lean)
         elif lean is not None:
-            lean.spin(ex)
+            lean.spin(ex, float(getattr(node, "high_rate_batch_s", 0.0)))
         else:
             ex.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
