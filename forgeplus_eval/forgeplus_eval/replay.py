@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from .recording import PRIVATE_TOPIC
+from .tables import write_tables
 
 __all__ = ["EpisodeReplay", "find_bags", "main", "replay_bag"]
 
@@ -237,17 +238,9 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as err:  # noqa: BLE001 - an unreadable bag is reported, the rest replayed
             replays.append(EpisodeReplay(bag=str(bag), problems=[f"unreadable: {type(err).__name__}: {err}"]))
         print(f"[{i}/{len(bags)}] {bag}: {_row(replays[-1])['checks']}", file=sys.stderr, flush=True)
-    rows = [_row(r) for r in replays]
     out.mkdir(parents=True, exist_ok=True)
     (out / "replay.json").write_text(json.dumps([asdict(r) | {"ok": r.ok} for r in replays], indent=1))
-    with open(out / "replay.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=TABLE_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "---|" * len(TABLE_COLUMNS)]
-    lines += ["| " + " | ".join(str(row[c]) for c in TABLE_COLUMNS) + " |" for row in rows]
-    (out / "replay.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    print("\n".join(write_tables(out, "replay", TABLE_COLUMNS, [_row(r) for r in replays])))
     failed = sum(not r.ok for r in replays)
     print(f"replay: {len(replays)} episode(s), {failed} with a failed check; results in {out}/replay.{{json,csv,md}}"
           + (f", per-tick series in {out}/series" if args.series else ""), file=sys.stderr)

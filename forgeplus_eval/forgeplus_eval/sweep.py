@@ -16,7 +16,6 @@ says so) or the path of a learned-policy checkpoint (``forgeplus_control.train_b
 from __future__ import annotations
 
 import argparse
-import csv
 import itertools
 import json
 import sys
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .budgets import BUDGET_BASELINES, baseline_budget
+from .tables import write_tables
 
 __all__ = ["main", "BUDGETS"]
 
@@ -81,14 +81,7 @@ def _row(name: str, records: list[dict[str, Any]], wall_s: float) -> dict[str, A
 def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps({"config": config, "cells": rows, "episodes": episodes}, indent=1))
-    with open(out / "sweep.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
-    note = f"Policy: {config['policy_note']}."
-    (out / "sweep.md").write_text(f"{note}\n\n" + "\n".join(lines) + "\n")
+    write_tables(out, "sweep", COLUMNS, rows, preamble=f"Policy: {config['policy_note']}.")
 
 
 def _check(args: argparse.Namespace) -> str:
