@@ -42,7 +42,7 @@ from forgeplus_sim.node_main import pause_gc, resume_gc, run_node
 from .budgets import default_budget_n
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
                       run_episode)
-from .policy import PolicyError, policy_note, skill_factory
+from .policy import PolicyError, load_skill
 from .primitives import MENU, SAFE_ACTION
 
 __all__ = ["ControlNode", "close_control", "main"]
@@ -102,8 +102,7 @@ class ControlNode(Node):
             ("allow_force_escalation", False))}
         try:
             self.policy = str(p["policy"])
-            self.skill = skill_factory(self.policy)
-            self.policy_note = policy_note(self.policy)
+            self.skill, self.policy_note = load_skill(self.policy)
         except PolicyError as err:
             raise ForgeplusError(str(err)) from err
         if p["clock"] not in CLOCKS:
@@ -152,8 +151,7 @@ class ControlNode(Node):
     def _publish_command(self, world: World, cmd: TickCommand) -> None:
         """The tick's command after the ForceClamp, on /forgeplus/command (stamped in sim
         time; written as CDR directly, :mod:`forgeplus_sim.cdr`)."""
-        t = float(world.data.time)
-        sec, nsec = int(t), int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        sec, nsec = cdr.stamp(float(world.data.time))
         publish(self.bus, self._commands, cdr.clamped_command(
             sec, nsec, "", self.link.last_tick, cmd.joint_torque_nm, cmd.grip_closed, 0.0, cmd.force_asked_n,
             cmd.force_applied_n, cmd.f_max_n, cmd.saturated, cmd.phase, cmd.attempt))

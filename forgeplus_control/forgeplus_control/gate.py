@@ -27,7 +27,7 @@ from forgeplus_sim import DISTURBANCES, FLOWS, GRIPPERS, TASKS, ForgeplusError, 
 from .budgets import default_budget_n
 from .episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
 from .errors import ControlError
-from .policy import POLICY_CHOICES, policy_note, skill_factory
+from .policy import POLICY_CHOICES, load_skill
 from .primitives import MENU
 
 __all__ = ["main", "run_gate"]
@@ -121,7 +121,7 @@ def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict
 
 def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, object]:
     """Run the gate described by parsed ``args``; returns (and writes) the report."""
-    skill = skill_factory(str(args.policy))
+    skill, note = load_skill(str(args.policy))
     valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
     if args.recovery not in valid:
         raise ControlError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
@@ -137,7 +137,7 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
                                allow_force_escalation=args.recovery == "press_harder")
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": _code_version(),
-                   "policy_note": policy_note(str(args.policy))})
+                   "policy_note": note})
     records: list[dict[str, object]] = []
     report: dict[str, object] = {"config": config, "episodes": records, "totals": {}}
     t0, ticks = time.perf_counter(), 0

@@ -50,7 +50,8 @@ from .impedance import ImpedanceController
 from .skill import SkillAction
 
 __all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy", "PolicyError",
-           "Skill", "SkillFactory", "action_vector", "observation_features", "policy_note", "skill_factory"]
+           "Skill", "SkillFactory", "action_vector", "load_skill", "observation_features", "policy_note",
+           "skill_factory"]
 
 OBS_DIM = 34
 ACT_DIM = 8  # dpos (3), drot (3), downward force fraction of F_max (1), release logit (1)
@@ -249,21 +250,28 @@ class LearnedSkill:
         return SkillAction(a[0:3].copy(), a[3:6].copy(), np.array([0.0, 0.0, -down]), False, "policy")
 
 
-def skill_factory(policy: str) -> SkillFactory:
-    """The skill of ``policy``: ``expert``, or a checkpoint path (loaded once, here)."""
+def load_skill(policy: str) -> tuple[SkillFactory, str]:
+    """The skill of ``policy`` (``expert``, or a checkpoint path, loaded once, here) and
+    what every report says of it in its header."""
     if policy == "expert":
-        return lambda world, controller, f_max_n: ScriptedExpert(world, controller, f_max_n)
+        return (lambda world, controller, f_max_n: ScriptedExpert(world, controller, f_max_n)), EXPERT_NOTE
     if not policy or not (policy.endswith((".pt", ".pth")) or Path(policy).exists()):
         raise PolicyError(f"unknown policy {policy!r}; valid policies: {POLICY_CHOICES}")
     loaded = MlpPolicy.load(policy)
-    return lambda world, controller, f_max_n: LearnedSkill(loaded, world, controller, f_max_n)
+    return (lambda world, controller, f_max_n: LearnedSkill(loaded, world, controller, f_max_n)), _note(loaded)
+
+
+def skill_factory(policy: str) -> SkillFactory:
+    """The skill of ``policy`` (:func:`load_skill`)."""
+    return load_skill(policy)[0]
 
 
 def policy_note(policy: str) -> str:
-    """What every report says of its policy, in its header."""
-    if policy == "expert":
-        return EXPERT_NOTE
-    loaded = MlpPolicy.load(policy)
+    """What every report says of ``policy`` in its header (:func:`load_skill`)."""
+    return load_skill(policy)[1]
+
+
+def _note(loaded: MlpPolicy) -> str:
     m = loaded.meta
     cell = " x ".join(str(m[k]) for k in ("task", "gripper", "object_class", "flow") if m.get(k))
     facts = [f"sha256 {loaded.sha256[:12]}", f"hidden {loaded.hidden}"] + [f for f in (

@@ -15,13 +15,18 @@ import struct
 from collections.abc import Sequence
 
 __all__ = ["clamped_command", "clock", "contact_report", "contact_tick_and_peak", "joint_state", "pose_stamped",
-           "wrench_stamped"]
+           "stamp", "wrench_stamped"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
 _U32 = struct.Struct("<I")
 _I32 = struct.Struct("<i")
 _TIME = struct.Struct("<iI")
 _D = struct.Struct("<d")
+
+
+def stamp(time_s: float) -> tuple[int, int]:
+    """A time [s] (the sim's) as a stamp's ``sec`` and ``nanosec``."""
+    return int(time_s), int(round((time_s - int(time_s)) * 1e9)) % 1_000_000_000
 
 
 def _pad(buf: bytearray, n: int) -> None:

@@ -161,8 +161,7 @@ class SimNode(Node):
         """The tick's topics: /clock, contact (``report`` as tick ``tick``), wrench, joints,
         pose; written as CDR directly (:mod:`.cdr`), no message objects."""
         world, d, bus = self.world, self.world.data, self.bus
-        t = float(d.time)
-        sec, nsec = int(t), int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        sec, nsec = cdr.stamp(float(d.time))
         publish(bus, self._clock, cdr.clock(sec, nsec))
         r = report
         publish(bus, self._contact, cdr.contact_report(
