@@ -63,9 +63,10 @@ def test_no_fresh_command_is_a_missed_deadline_and_the_controls_are_held(server:
     rt = _realtime(server, clock)
     clock.then(0.0, 0.002)
     rt.tick()
-    clock.then(PERIOD_S, PERIOD_S + 0.002)  # the control node did not answer
+    late = _command(server, 7, server.ticks)  # computed on this tick's state ...
+    clock.then(PERIOD_S, PERIOD_S + 0.002)  # ... but not in time for the next
     assert rt.tick().missed
-    rt.command(_command(server, 7, server.ticks - 1))  # computed on an older state: late
+    rt.command(late)
     clock.then(2 * PERIOD_S, 2 * PERIOD_S + 0.002)
     assert rt.tick().missed
     rt.command(_command(server, 8, server.ticks))
@@ -130,3 +131,69 @@ def test_with_a_tick_of_latency_a_command_one_tick_old_is_on_time_two_are_missed
     assert tick.overrun and tick.missed
     clock.then(5 * PERIOD_S + 0.010)
     assert rt.seconds_to_next() == pytest.approx(0.0)  # the next tick right away: no share to wait for
+
+
+PLACED_AT_M = (0.4, 0.4, 1.0)  # in free air, clear of the arm, the fixture and the table
+
+
+def _placed(server: PhysicsServer, seq: int) -> Command:
+    """A command on the sim's current state with the part set at rest at PLACED_AT_M: a placement."""
+    w, m = server.world, server.world.model
+    state = get_state(m, w.data)
+    state[1 + w.part_qpos_adr:1 + w.part_qpos_adr + 3] = PLACED_AT_M  # the state's head: time, qpos, qvel
+    state[1 + m.nq + w.part_dof_adr:1 + m.nq + w.part_dof_adr + 6] = 0.0
+    return Command(seq, server.ticks, "hold", state, np.zeros(0))
+
+
+def _part_z_m(server: PhysicsServer) -> float:
+    return float(server.world.data.qpos[server.world.part_qpos_adr + 2])
+
+
+def test_a_late_placement_is_still_taken_whole(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    clock.then(0.0, 0.002)
+    rt.tick()
+    placement = _placed(server, 2)  # computed on this tick: comes a tick late
+    clock.then(PERIOD_S, PERIOD_S + 0.002)
+    assert rt.tick().missed  # no answer in time: the controls held
+    rt.command(placement)
+    clock.then(2 * PERIOD_S, 2 * PERIOD_S + 0.002)
+    tick = rt.tick()
+    assert tick.missed  # late, and counted so
+    assert tick.command.seq == 2 and rt.placements == 1
+    assert _part_z_m(server) == pytest.approx(PLACED_AT_M[2], abs=0.001)  # where it was placed, a tick of fall on
+
+
+def test_a_placement_is_taken_even_when_a_newer_command_came_before_the_tick(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    clock.then(0.0, 0.002)
+    rt.tick()
+    placement = _placed(server, 2)
+    clock.then(PERIOD_S, PERIOD_S + 0.002)
+    rt.tick()  # missed: the placement had not come
+    rt.command(placement)
+    rt.command(_command(server, 3, server.ticks))  # the answer to the tick the placement missed, on its state
+    clock.then(2 * PERIOD_S, 2 * PERIOD_S + 0.002)
+    assert rt.tick().command.seq == 2  # the placement first ...
+    assert _part_z_m(server) == pytest.approx(PLACED_AT_M[2], abs=0.001)
+    clock.then(3 * PERIOD_S, 3 * PERIOD_S + 0.002)
+    tick = rt.tick()
+    assert tick.command.seq == 3 and rt.placements == 1  # ... then the newer command's controls
+    assert _part_z_m(server) == pytest.approx(PLACED_AT_M[2], abs=0.002)  # on the placed state: not undone
+
+
+def test_a_late_command_on_the_sims_own_state_is_no_placement(server: PhysicsServer):
+    clock = ScriptedClock()
+    rt = _realtime(server, clock)
+    clock.then(0.0, 0.002)
+    rt.tick()
+    late = _command(server, 2, server.ticks)
+    clock.then(PERIOD_S, PERIOD_S + 0.002)
+    rt.tick()
+    after_s = float(server.world.data.time)
+    rt.command(late)
+    clock.then(2 * PERIOD_S, 2 * PERIOD_S + 0.002)
+    assert rt.tick().missed and rt.placements == 0
+    assert float(server.world.data.time) > after_s  # its controls on the sim's state: no step back

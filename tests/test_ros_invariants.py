@@ -156,8 +156,14 @@ def test_real_time_ticks_on_while_a_slow_decision_is_pending(tmp_path: Path):
     assert {scheduling[n] for n in ("evaluator", "encoder", "supervisor")} == {"idle"}
     control = result["control"]
     rt = control["realtime"]
-    assert control["clock"] == "realtime" and control["decisions"][0]["source"] == "reasoned"
     log = control["phase_log"]
+    # the staging's placements and the slip reach the sim however late the control node is
+    # (a late slip once dropped: the gear then seated with no failure to decide on)
+    assert rt["placements"] >= 1
+    assert control["clock"] == "realtime" and control["decisions"], (
+        f"no decision: seated {control['seated']}, detections {control['detections']}, phases {log[:8]}, "
+        f"missed {rt['missed_deadlines']} at {rt['missed_at_tick'][:20]}, placements {rt['placements']}")
+    assert control["decisions"][0]["source"] == "reasoned"
     pending = [(cur[0], nxt[0]) for cur, nxt in zip(log, log[1:]) if cur[1] == "await_decision"]
     # the arm held under the clamp, one tick after another, for the whole delay: no
     # period anywhere near the delay (periods_ms[i] is the period before episode tick

@@ -71,10 +71,10 @@ def report_from_msg(msg: ContactReportMsg) -> ContactReport:
 
 
 def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: list[float], missed_deadlines: int,
-                     missed_at: list[int], overruns: int = 0, behind_s: float = 0.0) -> dict[str, Any]:
+                     missed_at: list[int], overruns: int = 0, behind_s: float = 0.0, placements: int = 0) -> dict[str, Any]:
     """Tick period p50/p99/max [ms], missed deadlines (and the episode ticks after which
     they were found), overruns and how far they set the sim behind the wall clock [ms],
-    and per tick: the period, the physics time and the control node's time from the
+    the placements the sim took (:mod:`.realtime`), and per tick: the period, the physics time and the control node's time from the
     answer to its next command, of a real-time episode ({} in lockstep)."""
     if not periods_s:
         return {}
@@ -82,7 +82,8 @@ def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: li
     return {"ticks": len(p) + 1, "period_p50_ms": float(np.percentile(p, 50)),
             "period_p99_ms": float(np.percentile(p, 99)), "period_max_ms": float(p.max()),
             "missed_deadlines": int(missed_deadlines), "missed_at_tick": list(missed_at),
-            "overruns": int(overruns), "behind_ms": round(behind_s * 1e3, 3), "periods_ms": [round(float(v), 3) for v in p],
+            "overruns": int(overruns), "behind_ms": round(behind_s * 1e3, 3),
+            "placements": int(placements), "periods_ms": [round(float(v), 3) for v in p],
             "physics_ms": [round(float(v) * 1e3, 3) for v in steps_s],
             "control_ms": [round(float(v) * 1e3, 3) for v in compute_s]}
 
@@ -132,6 +133,7 @@ class RosPhysicsLink:
         self.missed_deadlines = 0
         self.overruns = 0  # real time: ticks whose physics left this side less than its share
         self.behind_s = 0.0
+        self.placements = 0  # real time: commands the sim took whole as placements
         self.missed_at: list[int] = []  # the episode ticks after which a deadline was found missed
         self._first_tick = 0
         self.steps_s: list[float] = []  # real time: the wall time of each tick's physics
@@ -140,7 +142,7 @@ class RosPhysicsLink:
 
     def begin_episode(self) -> None:
         self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at = [], [], [], 0, []
-        self.overruns, self.behind_s = 0, 0.0
+        self.overruns, self.behind_s, self.placements = 0, 0.0, 0
         self._answered_at = None
         self._first_tick = self.last_tick  # the episode's ticks count from here
 
@@ -150,7 +152,7 @@ class RosPhysicsLink:
             self._request("idle", np.zeros(0), 0, 0, np.zeros(0))
         self._answered_at = None
         return realtime_summary(self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at,
-                                self.overruns, self.behind_s)
+                                self.overruns, self.behind_s, self.placements)
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         """Block until the sim node is subscribed and its answers reach us."""
@@ -189,7 +191,7 @@ class RosPhysicsLink:
             if r.missed_deadlines > self.missed_deadlines:
                 self.missed_at.append(self.last_tick - self._first_tick)
             self.missed_deadlines = int(r.missed_deadlines)
-            self.overruns, self.behind_s = int(r.overruns), float(r.behind_s)
+            self.overruns, self.behind_s, self.placements = int(r.overruns), float(r.behind_s), int(r.placements)
         return (np.frombuffer(r.pre_state).copy(), np.frombuffer(r.post_state).copy(), np.frombuffer(r.sensordata).copy(),
                 report)
 

@@ -19,6 +19,15 @@ in the same way. The clock starts with the first command of an episode and stops
 ``idle``; while stopped, the first command's state is taken whole (the control node's
 reset and staging placements travel with it).
 
+A *placement* (the control node set its world's state outside physics: a reset, a staged
+part, the injected slip) is a command whose state differs from the sim's own state of
+the tick it was computed on (time, qpos, qvel, act; the sim keeps its recent ticks'
+states to compare). A placement is taken whole however late it comes, and even when a
+newer command came before the sim used it: else a late answer on a loaded host would
+silently drop the episode's disturbance. Taken late, it sets the sim back to the control
+node's placed state (the ticks since are stepped again from there, the wall clock going
+on), and is still counted as a missed deadline.
+
 ``latency_ticks`` (default 0) lets a command be that many ticks old, as a robot's
 controller whose command takes effect a cycle after the measurement it was computed
 on: a command on the current state is still taken whole (the lockstep tick), one up to
@@ -29,6 +38,7 @@ of the period (an overrun is then physics longer than the period).
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -38,9 +48,10 @@ import numpy as np
 from .physics import PhysicsServer, get_state, set_state
 from .sensing import ContactReport
 
-__all__ = ["CONTROL_SHARE", "LATE_S", "Command", "RealtimeTick", "RealtimeServer"]
+__all__ = ["CONTROL_SHARE", "HISTORY_TICKS", "LATE_S", "Command", "RealtimeTick", "RealtimeServer"]
 
 LATE_S = 0.0005  # a tick that starts this much after its deadline re-anchors the schedule
+HISTORY_TICKS = 240  # the sim's own states kept to recognise a placement [ticks: 2 s at 120 Hz]
 CONTROL_SHARE = 0.5  # of a period: the control node's time at least, from a tick's answer to the next tick
 
 
@@ -92,15 +103,28 @@ class RealtimeServer:
         self._last_start_s: float | None = None
         self._whole_state = True
         self._scratch = mujoco.MjData(server.world.model)
+        m = server.world.model
+        self._physics_len = 1 + m.nq + m.nv + m.na  # time, qpos, qvel, act: the head of an integration state
+        self._history: OrderedDict[int, np.ndarray] = OrderedDict()  # tick -> its post state's head
+        self._placement: Command | None = None  # a placement not yet used
+        self.placements = 0  # since the clock last started: placements taken
 
     def command(self, command: Command) -> None:
         if command.kind not in self.KINDS:
             raise ValueError(f"real time steps {', '.join(self.KINDS)} commands, not {command.kind!r}")
-        self.latest = command
         if not self.running:
-            self.running, self._whole_state = True, True
+            self.running, self._whole_state, self._placement = True, True, None
             self._next_s, self._last_start_s = self._now(), None
-            self.missed_deadlines, self.overruns, self.behind_s = 0, 0, 0.0
+            self.missed_deadlines, self.overruns, self.behind_s, self.placements = 0, 0, 0.0, 0
+        elif self._is_placement(command):
+            self._placement = command  # kept until a tick takes it, newer commands or not
+        self.latest = command
+
+    def _is_placement(self, command: Command) -> bool:
+        """The command's state is not the sim's own of the tick it was computed on. A
+        command older than the history is taken for the controller's own (not a placement)."""
+        own = self._history.get(command.base_tick)
+        return own is not None and not np.array_equal(command.state[:self._physics_len], own)
 
     def idle(self) -> None:
         """Stop the clock (the episode is over); the next command starts it again."""
@@ -111,11 +135,15 @@ class RealtimeServer:
 
     def tick(self) -> RealtimeTick:
         """Step the tick that is due (call when :meth:`seconds_to_next` <= 0)."""
-        cmd = self.latest
+        cmd = self.latest if self._placement is None else self._placement
         assert cmd is not None and self.running, "the clock runs only with a command"
         start = self._now()
         fresh = cmd.seq != self._used_seq
-        whole = fresh and (self._whole_state or cmd.base_tick == self.server.ticks)  # the lockstep tick
+        placed = cmd is self._placement
+        lockstep = fresh and (self._whole_state or cmd.base_tick == self.server.ticks)  # the lockstep tick
+        whole = lockstep or placed
+        self._placement = None
+        self.placements += placed
         m, d = self.server.world.model, self.server.world.data
         if whole:
             state = cmd.state
@@ -124,11 +152,14 @@ class RealtimeServer:
                 set_state(m, self._scratch, cmd.state)
                 d.ctrl[:] = self._scratch.ctrl
             state = get_state(m, d)  # else the controls last applied stay held
-        on_time = whole or cmd.base_tick >= self.server.ticks - self.latency_ticks  # at most latency_ticks old
+        on_time = lockstep or cmd.base_tick >= self.server.ticks - self.latency_ticks  # at most latency_ticks old
         if not on_time:
             self.missed_deadlines += 1
         pre, post, sensors, report = self.server.handle((cmd.kind, state, 0, self.server.world.config.substeps, cmd.params))
         assert report is not None
+        self._history[self.server.ticks] = post[:self._physics_len].copy()
+        while len(self._history) > HISTORY_TICKS:
+            self._history.popitem(last=False)
         end = self._now()
         period = 0.0 if self._last_start_s is None else start - self._last_start_s
         self._last_start_s, self._used_seq, self._whole_state = start, cmd.seq, False

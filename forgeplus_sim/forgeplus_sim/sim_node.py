@@ -110,6 +110,7 @@ class SimNode(Node):
             reply.missed_deadlines = self.realtime.missed_deadlines
             reply.overruns = self.realtime.overruns
             reply.behind_s = self.realtime.behind_s
+            reply.placements = self.realtime.placements
         if report is not None:
             report_to_msg(report, reply.report)
             reply.report.tick = self.server.ticks
