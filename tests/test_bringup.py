@@ -84,7 +84,7 @@ def test_live_supervisor_swap_mid_run(tmp_path: Path):
     # replayed from the bags alone: complete, the verdicts agree, the decisions are the episodes'
     assert replay.main([str(tmp_path / "run"), "--out", str(tmp_path / "replay"), "--series"]) == 0
     replayed = json.loads((tmp_path / "replay" / "replay.json").read_text())
-    assert [r["seed"] for r in replayed] == [0, 1] and all(r["ok"] and len(r["checks"]) == 4 for r in replayed)
+    assert [r["seed"] for r in replayed] == [0, 1] and all(r["ok"] and len(r["checks"]) == 5 for r in replayed)
     for r, episode in zip(replayed, (first, second)):
         control = episode["control"]
         assert r["ticks"] == control["ticks"] + control["staging_ticks"]

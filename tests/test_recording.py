@@ -119,6 +119,7 @@ def test_replay_flags_a_bag_whose_record_disagrees(tmp_path: Path, capsys: pytes
     assert any("no 'ended' event" in p for p in replayed["ep_0001_seed4"]["problems"])
     assert any("no verdict" in p for p in replayed["ep_0002_seed5"]["problems"])
     assert replayed["ep_0002_seed5"]["peak_contact_n"] == 5.0 and replayed["ep_0002_seed5"]["ticks"] == 6
+    assert replayed["ep_0002_seed5"]["checks"]["commands_complete"] is False  # contact reports, no commands
     assert "FAILED" in (tmp_path / "r" / "replay.md").read_text()
     # two runs with bags of the same name (a sweep's cells): their series stay apart
     record_episode(EpisodeRecorder(tmp_path / "cell2"), "ep_0002_seed5", 4, 3.5)

@@ -10,7 +10,7 @@ peak commanded force after the clamp and the saturated ticks, the wrist's peak f
 the time in each phase, the attempts, and the recovery decisions; next to the
 evaluator's private records (the ``F_break`` draw and the verdict). Each episode is then
 checked: its contact reports are complete (one per tick the control node counted, none
-missing), the recorded verdict's peak
+missing), so are its clamped commands (one per tick, the same ticks), the recorded verdict's peak
 is the replayed one, the breakage re-judged from the replayed peak and the recorded draw
 is the recorded verdict, and no commanded force went above F_max. Writes
 ``replay.json``, ``replay.csv`` and ``replay.md`` to ``--out`` and, with ``--series``,
@@ -167,6 +167,7 @@ def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
         expected = int(result.get("ticks", 0)) + int(result.get("staging_ticks", 0)) if result else len(ticks)
         r.checks["contact_reports_complete"] = ticks == list(range(ticks[0], ticks[-1] + 1)) and (
             counts.get(CONTACT, 0) == len(ticks) == expected)
+        r.checks["commands_complete"] = sorted(commands) == ticks and counts.get(COMMAND, 0) == len(ticks)
     if verdict is not None:
         r.broken = bool(verdict["broken"])
         r.checks["verdict_peak_is_the_replayed_peak"] = math.isclose(float(verdict["peak_contact_n"]),

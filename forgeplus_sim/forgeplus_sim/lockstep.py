@@ -5,13 +5,14 @@ over ROS 2: it publishes a ``PhysicsRequest`` and waits for the ``PhysicsReply``
 same sequence number (one round trip per control tick). :class:`SharedWorldLink` is the
 link when the sim node lives in the control node's process (composed): one world, shared
 by the two nodes as composed C++ nodes share memory, the sim node publishing its topics
-after every tick. :func:`report_to_msg` and :func:`report_from_msg` convert
-contact reports both ways.
+after every tick. The request and the reply travel as CDR bytes written and read
+directly (:mod:`.lockstep_cdr`).
 """
 from __future__ import annotations
 
 import array
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -19,12 +20,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from forgeplus_interfaces.msg import ContactReport as ContactReportMsg
 from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .lean_spin import LeanSpin
+from .lockstep_cdr import Reply, physics_request, read_physics_reply
 from .names import SIM_REPLY, SIM_REQUEST
-from .sensing import ContactReport
 
 if TYPE_CHECKING:
     from .config import WorldConfig
@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from .world import World
 
 __all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "RECORDED_QOS", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
-           "doubles", "report_to_msg", "report_from_msg"]
+           "doubles"]
 
 CLOCKS = ("lockstep", "realtime")
 REQUEST_TOPIC, REPLY_TOPIC = SIM_REQUEST, SIM_REPLY
@@ -49,25 +49,6 @@ RECORDED_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE, hi
 def doubles(values: np.ndarray) -> array.array:
     """A float64[] field's value from an array, without a Python list in between."""
     return array.array("d", np.ascontiguousarray(values, dtype=float).tobytes())
-
-
-def report_to_msg(report: ContactReport, msg: ContactReportMsg | None = None) -> ContactReportMsg:
-    out = ContactReportMsg() if msg is None else msg
-    out.peak_env_normal_n = report.peak_env_normal_n
-    out.mean_env_normal_n = report.mean_env_normal_n
-    out.peak_single_env_normal_n = report.peak_single_env_normal_n
-    out.final_env_normal_n = report.final_env_normal_n
-    out.grip_normal_n = report.grip_normal_n
-    out.pads_touching = report.pads_touching
-    out.touching = list(report.touching)
-    out.tool_env_normal_n = report.tool_env_normal_n
-    return out
-
-
-def report_from_msg(msg: ContactReportMsg) -> ContactReport:
-    return ContactReport(msg.peak_env_normal_n, msg.mean_env_normal_n, msg.peak_single_env_normal_n,
-                         msg.final_env_normal_n, msg.grip_normal_n, int(msg.pads_touching), tuple(msg.touching),
-                         msg.tool_env_normal_n)
 
 
 def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: list[float], missed_deadlines: int,
@@ -98,6 +79,10 @@ class PhysicsLink(Protocol):
     @property
     def last_tick(self) -> int: ...
 
+    def after_request(self, send: Callable[[], None]) -> None:
+        """Run ``send`` (a publish off the control loop's critical path) once the next
+        request has gone out, while the sim steps; at once where there is no round trip."""
+
     def begin_episode(self) -> None: ...
 
     def end_episode(self) -> dict[str, Any]: ...
@@ -121,13 +106,13 @@ class RosPhysicsLink:
         self.timeout_s = timeout_s
         self.realtime = realtime
         self._pub = node.create_publisher(PhysicsRequest, REQUEST_TOPIC, LOCKSTEP_QOS)
-        self._sub = node.create_subscription(PhysicsReply, REPLY_TOPIC, self._on_reply, LOCKSTEP_QOS)
+        self._sub = node.create_subscription(PhysicsReply, REPLY_TOPIC, self._on_reply, LOCKSTEP_QOS, raw=True)
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
         self._lean = LeanSpin(node, [self._sub])
         self._seq = time.time_ns()  # unique per link: the sim caches its last answer by sequence number
-        self._reply: PhysicsReply | None = None
-        self._newest: PhysicsReply | None = None  # real time: the newest tick the sim completed
+        self._reply: Reply | None = None
+        self._newest: Reply | None = None  # real time: the newest tick the sim completed
         self.last_tick = 0  # the sim's number of the last completed tick
         self.periods_s: list[float] = []  # real time: the wall period of each tick of the episode
         self.missed_deadlines = 0
@@ -139,6 +124,15 @@ class RosPhysicsLink:
         self.steps_s: list[float] = []  # real time: the wall time of each tick's physics
         self.compute_s: list[float] = []  # real time: this side's time from a tick's answer to the next request
         self._answered_at: float | None = None
+        self._after_request: list[Callable[[], None]] = []
+
+    def after_request(self, send: Callable[[], None]) -> None:
+        self._after_request.append(send)
+
+    def _send_deferred(self) -> None:
+        sends, self._after_request = self._after_request, []
+        for send in sends:
+            send()
 
     def begin_episode(self) -> None:
         self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at = [], [], [], 0, []
@@ -148,6 +142,7 @@ class RosPhysicsLink:
 
     def end_episode(self) -> dict[str, Any]:
         """Stop a real-time sim's clock; the episode's tick periods and missed deadlines."""
+        self._send_deferred()
         if self.periods_s:
             self._request("idle", np.zeros(0), 0, 0, np.zeros(0))
         self._answered_at = None
@@ -170,9 +165,10 @@ class RosPhysicsLink:
 
         return World(config, physics=RemotePhysics(self))
 
-    def _on_reply(self, msg: PhysicsReply) -> None:
+    def _on_reply(self, data: bytes) -> None:
+        msg = read_physics_reply(data)
         if self.realtime and msg.tick_done:
-            if self._newest is None or msg.report.tick > self._newest.report.tick:
+            if self._newest is None or msg.tick > self._newest.tick:
                 self._newest = msg  # whenever it came (also while the control node computed)
         elif msg.seq == self._seq:
             self._reply = msg  # lockstep, or the acknowledgement of an idle request
@@ -182,27 +178,26 @@ class RosPhysicsLink:
             self.compute_s.append(time.monotonic() - self._answered_at)
         r = self._request(*request)
         self._answered_at = time.monotonic() if r.period_s > 0.0 else None
-        report = report_from_msg(r.report) if r.tick_done else None
         if r.tick_done:
-            self.last_tick = int(r.report.tick)
+            self.last_tick = r.tick
             if r.period_s > 0.0:
                 self.periods_s.append(float(r.period_s))
                 self.steps_s.append(float(r.step_s))
             if r.missed_deadlines > self.missed_deadlines:
                 self.missed_at.append(self.last_tick - self._first_tick)
             self.missed_deadlines = int(r.missed_deadlines)
-            self.overruns, self.behind_s, self.placements = int(r.overruns), float(r.behind_s), int(r.placements)
-        return (np.frombuffer(r.pre_state).copy(), np.frombuffer(r.post_state).copy(), np.frombuffer(r.sensordata).copy(),
-                report)
+            self.overruns, self.behind_s, self.placements = r.overruns, r.behind_s, r.placements
+        return r.pre_state, r.post_state, r.sensordata, r.report
 
-    def _request(self, kind: str, state: np.ndarray, substep: int, substeps: int, params: np.ndarray) -> PhysicsReply:
+    def _request(self, kind: str, state: np.ndarray, substep: int, substeps: int, params: np.ndarray) -> Reply:
         self._seq += 1
         self._reply = None
-        msg = PhysicsRequest(seq=self._seq, base_tick=self.last_tick, kind=kind, substep=int(substep),
-                             substeps=int(substeps))
-        msg.state = doubles(state)
-        msg.params = doubles(params)
+        msg = physics_request(self._seq, self.last_tick, kind, int(substep), int(substeps), state, params)
         self._pub.publish(msg)
+        # while the sim steps: the deferred publishes, then the executor's other work if due
+        # (after the answer it would delay the next request)
+        self._send_deferred()
+        self._lean.housekeep(self.executor)
         start = time.monotonic()
         resend = start + _RESEND_S
         next_tick = self.realtime and kind != "idle"  # real time answers with the sim's next tick
@@ -218,9 +213,9 @@ class RosPhysicsLink:
         assert answer is not None
         return answer
 
-    def _newer_tick(self) -> PhysicsReply | None:
+    def _newer_tick(self) -> Reply | None:
         n = self._newest
-        return n if n is not None and n.report.tick > self.last_tick else None
+        return n if n is not None and n.tick > self.last_tick else None
 
     def close(self) -> None:
         self._lean.destroy()
@@ -241,6 +236,9 @@ class SharedWorldLink:
     @property
     def last_tick(self) -> int:
         return self.sim.ticks
+
+    def after_request(self, send: Callable[[], None]) -> None:
+        send()  # no round trip to hide it behind
 
     def make_world(self, config: WorldConfig) -> World:
         from .world import World
