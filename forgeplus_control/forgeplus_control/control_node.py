@@ -150,11 +150,13 @@ class ControlNode(Node):
 
     def _publish_command(self, world: World, cmd: TickCommand) -> None:
         """The tick's command after the ForceClamp, on /forgeplus/command (stamped in sim
-        time; written as CDR directly, :mod:`forgeplus_sim.cdr`)."""
+        time; written as CDR directly, :mod:`forgeplus_sim.cdr`), sent once the next
+        tick's request is out (:meth:`PhysicsLink.after_request`)."""
         sec, nsec = cdr.stamp(float(world.data.time))
-        publish(self.bus, self._commands, cdr.clamped_command(
+        data = cdr.clamped_command(
             sec, nsec, "", self.link.last_tick, cmd.joint_torque_nm, cmd.grip_closed, 0.0, cmd.force_asked_n,
-            cmd.force_applied_n, cmd.f_max_n, cmd.saturated, cmd.phase, cmd.attempt))
+            cmd.force_applied_n, cmd.f_max_n, cmd.saturated, cmd.phase, cmd.attempt)
+        self.link.after_request(lambda: publish(self.bus, self._commands, data))
 
     def _wait_for_listener(self, timeout_s: float) -> None:
         """Give the evaluator's reader time to match ours: an event published before that is lost."""

@@ -5,7 +5,11 @@ default) it steps one control tick whenever a ``PhysicsRequest`` arrives and ans
 with a ``PhysicsReply``; in ``realtime`` it steps every control period of wall time with
 the latest command (:mod:`.realtime`), each reply counting the missed deadlines. After
 every tick it publishes the wrist wrench, the contact report, the joint states, the
-part's pose and ``/clock`` (sim time). Parameters: ``task``, ``gripper``,
+part's pose and ``/clock`` (sim time). On its own (not composed), a tick's topics are
+written at the tick and sent when nothing else waits: a request that comes meanwhile is
+answered first (its round trip is the control loop's critical path; a DDS publish to
+another process costs 0.2 ms here), so the topics of a tick may go out after the next
+tick's answer, each topic still in tick order. Parameters: ``task``, ``gripper``,
 ``object_class`` (empty: the task's fragile class), ``flow``, ``disturbance``, ``clock``.
 
     .venv/bin/python -m forgeplus_sim.sim_node --ros-args -p task:=gear -p gripper:=franka_hand
@@ -13,11 +17,13 @@ part's pose and ``/clock`` (sim time). Parameters: ``task``, ``gripper``,
 from __future__ import annotations
 
 import sys
+from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -29,7 +35,8 @@ from .errors import ForgeplusError
 from . import cdr
 from .intra import IntraProcessBus, publish
 from .lean_spin import LeanSpin
-from .lockstep import CLOCKS, LOCKSTEP_QOS, RECORDED_QOS, REPLY_TOPIC, REQUEST_TOPIC, doubles, report_to_msg
+from .lockstep import CLOCKS, LOCKSTEP_QOS, RECORDED_QOS, REPLY_TOPIC, REQUEST_TOPIC
+from .lockstep_cdr import Request, physics_reply, read_physics_request
 from .models.panda import JOINT_NAMES
 from .names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
 from .node_main import pause_gc, resume_gc, run_node
@@ -39,6 +46,9 @@ from .sensing import ContactReport
 from .world import World
 
 __all__ = ["SimNode", "main"]
+
+_SEND_MARGIN_S = 0.001  # real time: a queued topic is sent only this long or more before the next tick
+_BACKLOG_MAX = 50  # lockstep: queued topics (ten ticks' worth) beyond which one is sent before a request
 
 
 class SimNode(Node):
@@ -56,14 +66,15 @@ class SimNode(Node):
                                 disturbance=p["disturbance"])
         self.server = PhysicsServer(config)
         self.world = self.server.world  # the world whose topics it publishes
+        self._backlog: deque[tuple[Publisher, bytes]] = deque()  # ticks' topics not yet sent (not composed)
         latency = int(self.declare_parameter("realtime_latency_ticks", 0).value)
         if latency < 0:
             raise ForgeplusError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
         self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p["clock"] == "realtime" else None
-        self._last: PhysicsReply | None = None
+        self._last: tuple[int, bytes] | None = None  # the last reply's sequence number and bytes
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
-            self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS)]
+            self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS, raw=True)]
         self._wrench = self.create_publisher(WrenchStamped, WRENCH, RECORDED_QOS)
         self._contact = self.create_publisher(ContactReportMsg, CONTACT, RECORDED_QOS)
         self._joints = self.create_publisher(JointState, JOINT_STATES, RECORDED_QOS)
@@ -89,38 +100,30 @@ class SimNode(Node):
         world.tick_observers.append(on_tick)
         return world
 
-    def _on_request(self, msg: PhysicsRequest) -> None:
-        if self._last is not None and self._last.seq == msg.seq:
-            self._reply_pub.publish(self._last)  # a repeated request: the same answer, no second step
+    def _on_request(self, data: bytes) -> None:
+        msg = read_physics_request(data)
+        if self._last is not None and self._last[0] == msg.seq:
+            self._reply_pub.publish(self._last[1])  # a repeated request: the same answer, no second step
             return
         if self.realtime is not None:
             self._on_realtime_request(msg)
             return
-        pre, post, sensors, report = self.server.handle((msg.kind, np.frombuffer(msg.state), msg.substep,
-                                                         msg.substeps, np.frombuffer(msg.params)))
+        pre, post, sensors, report = self.server.handle((msg.kind, msg.state, msg.substep, msg.substeps, msg.params))
         self._reply(msg.seq, pre, post, sensors, report)
 
     def _reply(self, seq: int, pre: np.ndarray, post: np.ndarray, sensors: np.ndarray, report: ContactReport | None,
                period_s: float = 0.0, step_s: float = 0.0) -> None:
-        reply = PhysicsReply(seq=seq, tick_done=report is not None, period_s=period_s, step_s=step_s)
-        reply.pre_state = doubles(pre)
-        reply.post_state = doubles(post)
-        reply.sensordata = doubles(sensors)
-        if self.realtime is not None:
-            reply.missed_deadlines = self.realtime.missed_deadlines
-            reply.overruns = self.realtime.overruns
-            reply.behind_s = self.realtime.behind_s
-            reply.placements = self.realtime.placements
-        if report is not None:
-            report_to_msg(report, reply.report)
-            reply.report.tick = self.server.ticks
-        self._reply_pub.publish(reply)  # the control node goes on while the topics go out
-        self._last = reply
+        rt = self.realtime
+        data = physics_reply(seq, pre, post, sensors, report, self.server.ticks,
+                             *((rt.missed_deadlines, rt.overruns, rt.behind_s, rt.placements) if rt else (0, 0, 0.0, 0)),
+                             period_s, step_s)
+        self._reply_pub.publish(data)  # the control node goes on while the topics go out
+        self._last = (seq, data)
         if report is not None:
             self.publish_tick(report, self.server.ticks)
 
     # ---- real time ----------------------------------------------------------------
-    def _on_realtime_request(self, msg: PhysicsRequest) -> None:
+    def _on_realtime_request(self, msg: Request) -> None:
         assert self.realtime is not None
         if msg.kind == "idle":
             was_running = self.realtime.running
@@ -132,8 +135,7 @@ class SimNode(Node):
         if not self.realtime.running:
             pause_gc()  # the clock starts with this command: no collection pauses a tick
         try:
-            self.realtime.command(Command(msg.seq, msg.base_tick, msg.kind, np.frombuffer(msg.state).copy(),
-                                          np.frombuffer(msg.params).copy()))
+            self.realtime.command(Command(msg.seq, msg.base_tick, msg.kind, msg.state, msg.params))
         except ValueError as err:
             self.get_logger().error(f"request {msg.seq} refused: {err}")
 
@@ -143,9 +145,17 @@ class SimNode(Node):
         rt = self.realtime
         while self.context.ok():
             if rt is None or not rt.running:
+                if self._backlog:  # a request first, then the next topic
+                    if len(self._backlog) > _BACKLOG_MAX or not lean.take_ready():
+                        self._send_one()
+                    continue
                 lean.spin_once(executor)
                 continue
             wait_s = rt.seconds_to_next()
+            if self._backlog and wait_s > _SEND_MARGIN_S:  # (a tick's physics leaves ample time for them)
+                if not lean.take_ready():
+                    self._send_one()
+                continue
             if wait_s > 0.0:
                 if lean.wait(min(wait_s, 0.05)):
                     lean.take_ready()
@@ -160,20 +170,31 @@ class SimNode(Node):
 
     def publish_tick(self, report: ContactReport, tick: int) -> None:
         """The tick's topics: /clock, contact (``report`` as tick ``tick``), wrench, joints,
-        pose; written as CDR directly (:mod:`.cdr`), no message objects."""
-        world, d, bus = self.world, self.world.data, self.bus
+        pose; written as CDR directly (:mod:`.cdr`), no message objects. Composed: handed
+        on at once; else queued for :meth:`run` to send between requests."""
+        world, d = self.world, self.world.data
         sec, nsec = cdr.stamp(float(d.time))
-        publish(bus, self._clock, cdr.clock(sec, nsec))
         r = report
-        publish(bus, self._contact, cdr.contact_report(
-            sec, nsec, "", tick, r.peak_env_normal_n, r.mean_env_normal_n, r.peak_single_env_normal_n,
-            r.final_env_normal_n, r.grip_normal_n, r.pads_touching, r.touching, r.tool_env_normal_n))
         force, torque = world.ft_external()
-        publish(bus, self._wrench, cdr.wrench_stamped(sec, nsec, "world", force.tolist(), torque.tolist()))
-        publish(bus, self._joints, cdr.joint_state(sec, nsec, "", JOINT_NAMES, d.qpos[world.arm_qpos_adr].tolist(),
-                                                   d.qvel[world.arm_dof_adr].tolist()))
-        publish(bus, self._pose, cdr.pose_stamped(sec, nsec, "world", d.xpos[world.part_body_id].tolist(),
-                                                  d.xquat[world.part_body_id].tolist()))
+        topics = (
+            (self._clock, cdr.clock(sec, nsec)),
+            (self._contact, cdr.contact_report(
+                sec, nsec, "", tick, r.peak_env_normal_n, r.mean_env_normal_n, r.peak_single_env_normal_n,
+                r.final_env_normal_n, r.grip_normal_n, r.pads_touching, r.touching, r.tool_env_normal_n)),
+            (self._wrench, cdr.wrench_stamped(sec, nsec, "world", force.tolist(), torque.tolist())),
+            (self._joints, cdr.joint_state(sec, nsec, "", JOINT_NAMES, d.qpos[world.arm_qpos_adr].tolist(),
+                                           d.qvel[world.arm_dof_adr].tolist())),
+            (self._pose, cdr.pose_stamped(sec, nsec, "world", d.xpos[world.part_body_id].tolist(),
+                                          d.xquat[world.part_body_id].tolist())))
+        if self.bus is not None:
+            for publisher, data in topics:
+                publish(self.bus, publisher, data)
+        else:
+            self._backlog.extend(topics)
+
+    def _send_one(self) -> None:
+        publisher, data = self._backlog.popleft()
+        publisher.publish(data)
 
 
 def main(argv: list[str] | None = None) -> int:
