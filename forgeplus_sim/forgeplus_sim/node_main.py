@@ -9,6 +9,7 @@ A node with ``members`` (a composed process) has them spun on the same executor.
 from __future__ import annotations
 
 import cProfile
+import faulthandler
 import gc
 import os
 import sys
@@ -46,7 +47,10 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
     """Run the node ``build`` makes; 2 (with the reason on stderr) if it raises one of ``refused``.
 
     With ``FORGEPLUS_PROFILE_DIR`` set, the node's loop runs under cProfile and its
-    statistics go to ``<dir>/<node name>.prof`` when it stops (``python -m pstats``)."""
+    statistics go to ``<dir>/<node name>.prof`` when it stops (``python -m pstats``). A
+    fatal signal (a crash in native code) prints every thread's Python stack to stderr,
+    the node's log."""
+    faulthandler.enable()
     rclpy.init(args=argv if argv is not None else sys.argv)
     try:
         node = build()
