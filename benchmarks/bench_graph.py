@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -64,6 +65,16 @@ def _on_graph(graph: Graph, seed: int) -> tuple[int, float, dict[str, Any]]:
     return c["ticks"] + c["staging_ticks"], rec["episode_wall_s"], {k: c[k] for k in _SAME_KEYS}
 
 
+def _steal_ms() -> float | None:
+    """CPU time the hypervisor took from this VM's cores since boot [ms], all cores summed
+    (``steal`` in /proc/stat); None where there is no such count."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        return float(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _phase_at(phase_log: list[list[Any]], tick: int) -> str:
     label = "staging"
     for first, name, _attempt in phase_log:
@@ -93,6 +104,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
         scheduling = graph.scheduling()
         print(f"  scheduling: {scheduling}", flush=True)
         seed = 0
+        steal_before = _steal_ms()
         while len(periods) < target_ticks:
             rec = graph.run_episode(seed, timeout_s=900.0)
             c = rec["control"]
@@ -121,6 +133,8 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
                   f"{rt['missed_deadlines']} missed, {rt['overruns']} overruns, {rt['placements']} placements, decisions {[d['action'] for d in c['decisions']]} "
                   f"(pending {[round(v, 2) for v in pending]} s of sim time); {len(periods)} ticks so far", flush=True)
             seed += 1
+        steal_after = _steal_ms()
+    steal = None if steal_before is None or steal_after is None else round(steal_after - steal_before, 1)
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
         "latency_ticks": latency_ticks, "scheduling": scheduling, "episodes": episodes, "ticks": len(periods), "decisions": decisions,
@@ -132,7 +146,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
         "control_p50_ms": float(np.percentile(co, 50)), "control_p99_ms": float(np.percentile(co, 99)),
         "control_max_ms": float(co.max()),
         "before_misses_physics_control_ms": sorted((round(a, 2), round(b, 2)) for a, b in zip(around_ms, around_control_ms)),
-        "missed_by_phase": by_phase,
+        "missed_by_phase": by_phase, "host_steal_ms": steal,
     }
 
 
@@ -184,7 +198,8 @@ def _print_realtime(rt: dict[str, Any]) -> None:
     print(f"overruns (physics left the control node less than its share; the sim waited): {rt['overruns']}, "
           f"setting the sim {rt['behind_ms']:.0f} ms behind the wall clock in all")
     print(f"control node from answer to next command p50 / p99 / max [ms]: {rt['control_p50_ms']:.2f} / "
-          f"{rt['control_p99_ms']:.2f} / {rt['control_max_ms']:.2f}")
+          f"{rt['control_p99_ms']:.2f} / {rt['control_max_ms']:.2f}; CPU time the hypervisor took from this VM "
+          f"meanwhile (steal, both cores): {rt['host_steal_ms']} ms")
     print(f"{rt['decisions']} decisions in {rt['episodes']} episodes; missed by phase: {rt['missed_by_phase']}; "
           f"longest (physics, control) just before each miss [ms]: {rt['before_misses_physics_control_ms']}")
 
