@@ -30,15 +30,12 @@ import yaml
 from forgeplus_sim.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
                                  SET_BUDGET, WRENCH)
 
-
 from .process import NodeProcess, scheduling_of
 from .ros_env import confined_env, domain_id_for_run
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
 
 __all__ = ["GraphConfig", "Graph", "EpisodeCall", "load_config", "main"]
-
-
 
 
 @dataclass

@@ -55,8 +55,9 @@ def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: li
                      missed_at: list[int], overruns: int = 0, behind_s: float = 0.0, placements: int = 0) -> dict[str, Any]:
     """Tick period p50/p99/max [ms], missed deadlines (and the episode ticks after which
     they were found), overruns and how far they set the sim behind the wall clock [ms],
-    the placements the sim took (:mod:`.realtime`), and per tick: the period, the physics time and the control node's time from the
-    answer to its next command, of a real-time episode ({} in lockstep)."""
+    the placements the sim took (:mod:`.realtime`), and per tick: the period, the physics
+    time and the control node's time from the answer to its next command, of a real-time
+    episode ({} in lockstep)."""
     if not periods_s:
         return {}
     p = np.asarray(periods_s) * 1e3
