@@ -6,6 +6,7 @@ import os
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -47,3 +48,47 @@ def test_a_lockstep_episode_over_ros_equals_the_in_process_one(tmp_path: Path):
     assert code == 0, sim.log_text()
     assert asdict(remote) == asdict(local)
     assert local.seated
+
+
+def test_a_sim_waiting_for_its_recorder_answers_once_every_recorded_topic_is_matched(tmp_path: Path):
+    """``recorders:=1``: no answer while one of the five recorded topics has no reader yet."""
+    from geometry_msgs.msg import PoseStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from forgeplus_interfaces.msg import ContactReport
+    from forgeplus_sim.lockstep import RECORDED_QOS
+    from forgeplus_sim.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
+    from forgeplus_sim.physics import get_state
+
+    config = default_config("gear", "franka_hand")
+    env = confined_env(domain_id_for_run(os.getpid() + 31))
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    sim = NodeProcess("sim", "forgeplus_sim.sim_node", env, tmp_path, {"recorders": 1}).start()
+    context = rclpy.Context()
+    try:
+        rclpy.init(context=context)
+        node = rclpy.create_node("recorder_under_test", context=context)
+        got: list[int] = []
+        for topic, kind in ((CONTACT, ContactReport), (WRENCH, WrenchStamped), (JOINT_STATES, JointState),
+                            (CLOCK, Clock)):  # four of the five
+            node.create_subscription(kind, topic, lambda m, t=topic: got.append(1), RECORDED_QOS)
+        link = RosPhysicsLink(node, timeout_s=3.0)
+        link.wait_for_sim(timeout_s=60.0)
+        world = World(config)
+        request = ("hold", get_state(world.model, world.data), 0, config.substeps, np.zeros(0))
+        with pytest.raises(TimeoutError):
+            link(request)  # the part's pose has no reader: the sim waits for one
+        node.create_subscription(PoseStamped, PART_POSE, lambda m: got.append(1), RECORDED_QOS)
+        link.timeout_s = 30.0
+        assert link(request)[3] is not None  # now a tick, and its topics reach every reader
+        link.close()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        os.environ.clear()
+        os.environ.update(saved)
+        code = sim.stop()
+    assert code == 0, sim.log_text()

@@ -159,11 +159,13 @@ class ControlNode(Node):
         self.link.after_request(lambda: publish(self.bus, self._commands, data))
 
     def _wait_for_listener(self, timeout_s: float) -> None:
-        """Give the evaluator's reader time to match ours: an event published before that is lost."""
+        """Give the evaluator's readers time to match ours (events and commands): a message
+        published before that is lost."""
         if self.bus is not None and self.bus.has_subscriber(EPISODE_EVENTS):
             return
         deadline = time.monotonic() + timeout_s
-        while self._events.get_subscription_count() == 0 and time.monotonic() < deadline:
+        while (self._events.get_subscription_count() == 0 or self._commands.get_subscription_count() == 0) and (
+                time.monotonic() < deadline):
             self.link.executor.spin_once(timeout_sec=0.05)
 
     def _event(self, seed: int, event: str, detail: dict[str, object]) -> None:

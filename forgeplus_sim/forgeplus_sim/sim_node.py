@@ -5,7 +5,10 @@ default) it steps one control tick whenever a ``PhysicsRequest`` arrives and ans
 with a ``PhysicsReply``; in ``realtime`` it steps every control period of wall time with
 the latest command (:mod:`.realtime`), each reply counting the missed deadlines. After
 every tick it publishes the wrist wrench, the contact report, the joint states, the
-part's pose and ``/clock`` (sim time). On its own (not composed), a tick's topics are
+part's pose and ``/clock`` (sim time). With ``recorders`` (default 0) > 0, it answers
+no request before every one of those topics has matched that many subscriptions (the
+evaluator's: a topic published before its reader matched is lost to the bag; the graph's
+discovery, which bringup waits for, can come before the match). On its own (not composed), a tick's topics are
 written at the tick and sent when nothing else waits: a request that comes meanwhile is
 answered first (its round trip is the control loop's critical path; a DDS publish to
 another process costs 0.2 ms here), so the topics of a tick may go out after the next
@@ -17,6 +20,7 @@ tick's answer, each topic still in tick order. Parameters: ``task``, ``gripper``
 from __future__ import annotations
 
 import sys
+import time
 from collections import deque
 
 import numpy as np
@@ -48,6 +52,7 @@ from .world import World
 __all__ = ["SimNode", "main"]
 
 _SEND_MARGIN_S = 0.001  # real time: a queued topic is sent only this long or more before the next tick
+_RECORDERS_WAIT_S = 30.0  # at most, for the recorders' subscriptions to match
 _BACKLOG_MAX = 50  # lockstep: queued topics (ten ticks' worth) beyond which one is sent before a request
 
 
@@ -70,6 +75,9 @@ class SimNode(Node):
         latency = int(self.declare_parameter("realtime_latency_ticks", 0).value)
         if latency < 0:
             raise ForgeplusError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
+        self.recorders = int(self.declare_parameter("recorders", 0).value)
+        if self.recorders < 0:
+            raise ForgeplusError(f"recorders is a number of subscriptions >= 0, not {self.recorders}")
         self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p["clock"] == "realtime" else None
         self._last: tuple[int, bytes] | None = None  # the last reply's sequence number and bytes
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
@@ -100,7 +108,22 @@ class SimNode(Node):
         world.tick_observers.append(on_tick)
         return world
 
+    def _wait_for_recorders(self, timeout_s: float = _RECORDERS_WAIT_S) -> None:
+        """Block until every recorded topic has matched ``recorders`` subscriptions (once)."""
+        topics = (self._clock, self._contact, self._wrench, self._joints, self._pose)
+        deadline = time.monotonic() + timeout_s
+        while not all(t.get_subscription_count() >= self.recorders for t in topics):
+            if time.monotonic() > deadline:
+                missing = [t.topic_name for t in topics if t.get_subscription_count() < self.recorders]
+                self.get_logger().warning(f"{', '.join(missing)} matched fewer than {self.recorders} subscription(s) "
+                                          f"within {timeout_s:g} s: their first ticks may be missing from the bag")
+                break
+            time.sleep(0.005)  # the matches come on DDS's own threads
+        self.recorders = 0
+
     def _on_request(self, data: bytes) -> None:
+        if self.recorders:
+            self._wait_for_recorders()
         msg = read_physics_request(data)
         if self._last is not None and self._last[0] == msg.seq:
             self._reply_pub.publish(self._last[1])  # a repeated request: the same answer, no second step
