@@ -14,18 +14,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cdr import _ENCAPSULATION, _pad, _string
+from .cdr import _D, _ENCAPSULATION, _U32, _pad, _string
 from .sensing import ContactReport
 
 __all__ = ["Reply", "Request", "physics_reply", "physics_request", "read_physics_reply", "read_physics_request"]
 
 _QQ = struct.Struct("<QQ")
 _Q = struct.Struct("<Q")
-_U32 = struct.Struct("<I")
-_II = struct.Struct("<II")
+_II = struct.Struct("<II")  # two uint32: substep and substeps; a stamp; missed_deadlines and overruns
 _REPORT_DOUBLES = struct.Struct("<5d")
-_D = struct.Struct("<d")
-_TAIL = struct.Struct("<II")  # missed_deadlines, overruns (then behind_s aligned to 8)
+_PADS_AND_COUNT = struct.Struct("<iI")  # pads_touching, then the count of touching
+_DD = struct.Struct("<dd")  # period_s, step_s
 
 
 @dataclass(frozen=True)
@@ -99,23 +98,23 @@ def physics_reply(seq: int, pre: np.ndarray, post: np.ndarray, sensors: np.ndarr
     _pad(buf, 8)
     if r is None:
         buf += _REPORT_DOUBLES.pack(0.0, 0.0, 0.0, 0.0, 0.0)
-        buf += struct.pack("<iI", 0, 0)
+        buf += _PADS_AND_COUNT.pack(0, 0)
         _pad(buf, 8)
         buf += _D.pack(0.0)
     else:
         buf += _REPORT_DOUBLES.pack(r.peak_env_normal_n, r.mean_env_normal_n, r.peak_single_env_normal_n,
                                     r.final_env_normal_n, r.grip_normal_n)
-        buf += struct.pack("<iI", r.pads_touching, len(r.touching))
+        buf += _PADS_AND_COUNT.pack(r.pads_touching, len(r.touching))
         for name in r.touching:
             _string(buf, name)
         _pad(buf, 8)
         buf += _D.pack(r.tool_env_normal_n)
-    buf += _TAIL.pack(missed_deadlines, overruns)
+    buf += _II.pack(missed_deadlines, overruns)
     _pad(buf, 8)
     buf += _D.pack(behind_s)
     buf += _U32.pack(placements)
     _pad(buf, 8)
-    buf += struct.pack("<dd", period_s, step_s)
+    buf += _DD.pack(period_s, step_s)
     return bytes(buf)
 
 
@@ -180,12 +179,12 @@ def read_physics_reply(data: bytes) -> Reply:
     r.string()  # its frame_id
     tick = r.u32()
     peak, mean, single, final, grip = r.unpack(_REPORT_DOUBLES, 8)
-    pads, n = r.unpack(struct.Struct("<iI"), 4)
+    pads, n = r.unpack(_PADS_AND_COUNT, 4)
     touching = tuple(r.string() for _ in range(n))
     tool = r.f64()
     report = ContactReport(peak, mean, single, final, grip, pads, touching, tool) if done else None
-    missed, overruns = r.unpack(_TAIL, 4)
+    missed, overruns = r.unpack(_II, 4)
     behind_s = r.f64()
     placements = r.u32()
-    period_s, step_s = r.unpack(struct.Struct("<dd"), 8)
+    period_s, step_s = r.unpack(_DD, 8)
     return Reply(seq, pre, post, sensors, done, report, tick, missed, overruns, behind_s, placements, period_s, step_s)
