@@ -8,7 +8,7 @@ every tick it publishes the wrist wrench, the contact report, the joint states, 
 part's pose and ``/clock`` (sim time). With ``recorders`` (default 0) > 0, it answers
 no request before every one of those topics has matched that many subscriptions (the
 evaluator's: a topic published before its reader matched is lost to the bag; the graph's
-discovery, which bringup waits for, can come before the match). On its own (not composed), a tick's topics are
+discovery can come before the match). On its own (not composed), a tick's topics are
 written at the tick and sent when nothing else waits: a request that comes meanwhile is
 answered first (its round trip is the control loop's critical path; a DDS publish to
 another process costs 0.2 ms here), so the topics of a tick may go out after the next
@@ -75,9 +75,10 @@ class SimNode(Node):
         latency = int(self.declare_parameter("realtime_latency_ticks", 0).value)
         if latency < 0:
             raise ForgeplusError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
-        self.recorders = int(self.declare_parameter("recorders", 0).value)
-        if self.recorders < 0:
-            raise ForgeplusError(f"recorders is a number of subscriptions >= 0, not {self.recorders}")
+        recorders = int(self.declare_parameter("recorders", 0).value)
+        if recorders < 0:
+            raise ForgeplusError(f"recorders is a number of subscriptions >= 0, not {recorders}")
+        self._recorders_to_wait_for = recorders  # 0 once they matched (the first request waits)
         self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p["clock"] == "realtime" else None
         self._last: tuple[int, bytes] | None = None  # the last reply's sequence number and bytes
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
@@ -110,19 +111,20 @@ class SimNode(Node):
 
     def _wait_for_recorders(self, timeout_s: float = _RECORDERS_WAIT_S) -> None:
         """Block until every recorded topic has matched ``recorders`` subscriptions (once)."""
+        n = self._recorders_to_wait_for
         topics = (self._clock, self._contact, self._wrench, self._joints, self._pose)
         deadline = time.monotonic() + timeout_s
-        while not all(t.get_subscription_count() >= self.recorders for t in topics):
+        while not all(t.get_subscription_count() >= n for t in topics):
             if time.monotonic() > deadline:
-                missing = [t.topic_name for t in topics if t.get_subscription_count() < self.recorders]
-                self.get_logger().warning(f"{', '.join(missing)} matched fewer than {self.recorders} subscription(s) "
+                missing = [t.topic_name for t in topics if t.get_subscription_count() < n]
+                self.get_logger().warning(f"{', '.join(missing)} matched fewer than {n} subscription(s) "
                                           f"within {timeout_s:g} s: their first ticks may be missing from the bag")
                 break
             time.sleep(0.005)  # the matches come on DDS's own threads
-        self.recorders = 0
+        self._recorders_to_wait_for = 0
 
     def _on_request(self, data: bytes) -> None:
-        if self.recorders:
+        if self._recorders_to_wait_for:
             self._wait_for_recorders()
         msg = read_physics_request(data)
         if self._last is not None and self._last[0] == msg.seq:
@@ -168,16 +170,14 @@ class SimNode(Node):
         rt = self.realtime
         while self.context.ok():
             if rt is None or not rt.running:
-                if self._backlog:  # a request first, then the next topic
-                    if len(self._backlog) > _BACKLOG_MAX or not lean.take_ready():
-                        self._send_one()
+                if self._backlog:
+                    self._send_between(lean, force=len(self._backlog) > _BACKLOG_MAX)
                     continue
                 lean.spin_once(executor)
                 continue
             wait_s = rt.seconds_to_next()
             if self._backlog and wait_s > _SEND_MARGIN_S:  # (a tick's physics leaves ample time for them)
-                if not lean.take_ready():
-                    self._send_one()
+                self._send_between(lean)
                 continue
             if wait_s > 0.0:
                 if lean.wait(min(wait_s, 0.05)):
@@ -215,9 +215,11 @@ class SimNode(Node):
         else:
             self._backlog.extend(topics)
 
-    def _send_one(self) -> None:
-        publisher, data = self._backlog.popleft()
-        publisher.publish(data)
+    def _send_between(self, lean: LeanSpin, force: bool = False) -> None:
+        """A waiting request first; else (or ``force``) the next queued topic."""
+        if force or not lean.take_ready():
+            publisher, data = self._backlog.popleft()
+            publisher.publish(data)
 
 
 def main(argv: list[str] | None = None) -> int:
