@@ -27,10 +27,13 @@ from typing import Any
 
 import yaml
 
-from forgeplus_sim.names import GRAPH_SERVICES, RUN_EPISODE, SET_BUDGET
+from forgeplus_sim.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
+                                 SET_BUDGET, WRENCH)
 
 from .process import NodeProcess, scheduling_of
 from .ros_env import confined_env, domain_id_for_run
+
+RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
 
 __all__ = ["GraphConfig", "Graph", "EpisodeCall", "load_config", "main"]
 
@@ -155,12 +158,18 @@ class Graph:
             if dead:
                 raise RuntimeError(f"node(s) {', '.join(dead)} exited during startup; logs in {self.log_dir}")
             services = {name for name, _ in self._node.get_service_names_and_types()}
-            # (that the evaluator's readers have matched the recorded topics, the sim and
-            # control nodes wait for themselves before their first tick)
-            if all(s in services for s in GRAPH_SERVICES):
+            if all(s in services for s in GRAPH_SERVICES) and self._recorded_topics_discovered():
                 return
             self._executor.spin_once(timeout_sec=0.1)
         raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
+
+    def _recorded_topics_discovered(self) -> bool:
+        """Split graph: every recorded topic's publisher and the evaluator's subscription are
+        known to discovery (a first episode started before would lose its first ticks from
+        the bag: seen, 507 of them). Composed, they travel intra-process."""
+        if self.config.compose:
+            return True
+        return all(self._node.count_publishers(t) > 0 and self._node.count_subscribers(t) > 0 for t in RECORDED)
 
     def status(self) -> dict[str, str]:
         return {name: ("running" if n.running() else "stopped") for name, n in self.nodes.items()}
