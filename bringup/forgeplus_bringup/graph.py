@@ -165,8 +165,10 @@ class Graph:
 
     def _recorded_topics_discovered(self) -> bool:
         """Split graph: every recorded topic's publisher and the evaluator's subscription are
-        known to discovery (a first episode started before would lose its first ticks from
-        the bag: seen, 507 of them). Composed, they travel intra-process."""
+        known to discovery. Not what keeps the bag whole (the recorded topics are
+        transient-local: a late match still delivers the first ticks); it lets the first
+        episode's ticks reach the evaluator as they are written, not as a burst at the match.
+        Composed, they travel intra-process."""
         if self.config.compose:
             return True
         return all(self._node.count_publishers(t) > 0 and self._node.count_subscribers(t) > 0 for t in RECORDED)

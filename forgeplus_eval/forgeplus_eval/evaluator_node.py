@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
@@ -50,6 +51,7 @@ RECORDED_TOPICS: dict[str, tuple[str, type]] = {
     CLOCK: ("rosgraph_msgs/msg/Clock", Clock),
 }
 _END_WAIT_S = 30.0  # how long an ended episode waits for the sim's last contact report (a backlog here)
+_EARLY_MAX = 6 * 5000  # samples kept while no episode is being recorded: the writers' histories (RECORDED_QOS)
 
 
 class EvaluatorNode(Node):
@@ -64,31 +66,66 @@ class EvaluatorNode(Node):
         self.recorder = EpisodeRecorder(Path(out_dir))
         self._episode: dict[str, object] | None = None
         self._ending: tuple[EpisodeEvent, float] | None = None
+        # Written before the episode's start reached this node: (written, received [ns], topic, type, CDR). A
+        # reader may match its writer (and get the writer's history) before the events' reader hears "started".
+        self._early: deque[tuple[int, int, str, str, bytes]] = deque(maxlen=_EARLY_MAX)
+        self._up_ns = time.time_ns()
+        self._started_ns = 0  # when the episode being recorded was started (its event's source timestamp)
         self.high_rate_subscriptions = []
         # the recorded topics are taken in batches: one wake-up per 10 ms, not one per message
         self.high_rate_batch_s = 0.01
         for topic, (type_name, cls) in RECORDED_TOPICS.items():
-            callback = self._make_callback(topic, type_name, cls)
-            if bus is not None:
-                bus.subscribe(topic, callback)
+            if bus is not None:  # intra-process: delivered as published, with the message
+                bus.subscribe(topic, self._make_local_callback(topic, type_name, cls))
             else:
+                callback = self._make_callback(topic, type_name, cls)
                 self.high_rate_subscriptions.append(self.create_subscription(cls, topic, callback, RECORDED_QOS, raw=True))
         self.create_timer(0.05, self._check_end)
         self.get_logger().info(f"evaluator up: recording to {out_dir}")
 
     def _make_callback(self, topic: str, type_name: str, cls: type):  # noqa: ANN202 - a closure
-        def callback(data: bytes, msg: object = None) -> None:  # the message comes with the bytes intra-process
-            now = time.time_ns()
-            if topic == EPISODE_EVENTS:
-                self._on_event(msg if msg is not None else deserialize_message(data, cls))
-            if self.recorder.recording:
-                self.recorder.write_cdr(topic, type_name, now, data)
-                if topic == CONTACT and self._episode is not None:
-                    tick, peak = contact_tick_and_peak(data)
-                    self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]), peak)
-                    self._episode["last_tick"] = tick
+        def callback(data: bytes, info: dict[str, int]) -> None:  # a DDS sample and its message info
+            self._receive(topic, type_name, cls, data, None, int(info["source_timestamp"]))
 
         return callback
+
+    def _make_local_callback(self, topic: str, type_name: str, cls: type):  # noqa: ANN202 - a closure
+        def callback(data: bytes, msg: object = None) -> None:
+            self._receive(topic, type_name, cls, data, msg, time.time_ns())
+
+        return callback
+
+    def _receive(self, topic: str, type_name: str, cls: type, data: bytes, msg: object, written_ns: int) -> None:
+        now = time.time_ns()
+        if topic == EPISODE_EVENTS:
+            if written_ns < self._up_ns:
+                return  # a writer's history replayed: an episode from before this evaluator came up
+            event = msg if msg is not None else deserialize_message(data, cls)
+            self._on_event(event)
+            if event.event == "started":
+                self._started_ns = written_ns
+                self._record(topic, type_name, now, data)
+                self._record_early()
+                return
+        if self.recorder.recording:
+            if written_ns >= self._started_ns:  # not a replayed sample of an earlier episode
+                self._record(topic, type_name, now, data)
+        else:
+            self._early.append((written_ns, now, topic, type_name, data))
+
+    def _record_early(self) -> None:
+        """Record what was written after the episode's start but arrived before it."""
+        for written_ns, received_ns, topic, type_name, data in self._early:
+            if written_ns >= self._started_ns:
+                self._record(topic, type_name, received_ns, data)
+        self._early.clear()
+
+    def _record(self, topic: str, type_name: str, received_ns: int, data: bytes) -> None:
+        self.recorder.write_cdr(topic, type_name, received_ns, data)
+        if topic == CONTACT and self._episode is not None:
+            tick, peak = contact_tick_and_peak(data)
+            self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]), peak)
+            self._episode["last_tick"] = max(int(self._episode["last_tick"]), tick)
 
     def _on_event(self, event: EpisodeEvent) -> None:
         detail = json.loads(event.detail_json or "{}")

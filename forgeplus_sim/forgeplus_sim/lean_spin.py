@@ -8,7 +8,8 @@ subscriptions only, takes every message that is ready in one pass, and lets the
 executor do the rest of the node's work (services, timers) between passes.
 
 It uses rclpy's wait-set binding, as ``rclpy.wait_for_message`` does; the subscriptions
-stay the node's own, so the executor may take a message too (the same callback runs).
+stay the node's own, so the executor may take a message too (the same callback runs, with
+the message info if it takes two arguments, as the executor calls it).
 """
 from __future__ import annotations
 
@@ -39,16 +40,20 @@ class LeanSpin:
         """Take and handle every message ready now; how many were handled."""
         handled = 0
         for sub in self.subscriptions:
+            with_info = sub._callback_type == Subscription.CallbackType.WithMessageInfo
             while (taken := self._take(sub)) is not None:
-                sub.callback(taken)
+                if with_info:
+                    sub.callback(*taken)
+                else:
+                    sub.callback(taken[0])
                 handled += 1
         return handled
 
     @staticmethod
-    def _take(sub: Subscription) -> Any:
+    def _take(sub: Subscription) -> tuple[Any, dict[str, int]] | None:
+        """(message, message info) or None; the info as the executor gives it."""
         with sub.handle:
-            info = sub.handle.take_message(sub.msg_type, sub.raw)
-        return None if info is None else info[0]
+            return sub.handle.take_message(sub.msg_type, sub.raw)
 
     def wait(self, timeout_s: float) -> bool:
         """Block until one of the subscriptions has data (True), SIGINT or the timeout (False)."""

@@ -7,8 +7,8 @@ the latest command (:mod:`.realtime`), each reply counting the missed deadlines.
 every tick it publishes the wrist wrench, the contact report, the joint states, the
 part's pose and ``/clock`` (sim time). With ``recorders`` (default 0) > 0, it answers
 no request before every one of those topics has matched that many subscriptions (the
-evaluator's: a topic published before its reader matched is lost to the bag; the graph's
-discovery can come before the match). On its own (not composed), a tick's topics are
+evaluator's; the topics are transient-local, so a later match would still deliver the
+first ticks, but as one burst). On its own (not composed), a tick's topics are
 written at the tick and sent when nothing else waits: a request that comes meanwhile is
 answered first (its round trip is the control loop's critical path; a DDS publish to
 another process costs 0.2 ms here), so the topics of a tick may go out after the next

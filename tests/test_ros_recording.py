@@ -1,0 +1,83 @@
+"""The evaluator records what was written before its readers matched the writers, and
+not a writer's history of an episode from before it came up (a real evaluator_node process)."""
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
+from forgeplus_interfaces.msg import ContactReport, EpisodeEvent  # noqa: E402
+from forgeplus_sim.lockstep import RECORDED_QOS  # noqa: E402
+from forgeplus_sim.names import CONTACT, EPISODE_EVENTS  # noqa: E402
+from rosbags.rosbag2 import Reader  # noqa: E402
+
+pytestmark = pytest.mark.xdist_group("ros_graph")
+
+
+@contextmanager
+def _writers(name: str) -> Iterator[tuple[Any, Any]]:
+    """The events and contact writers of a DDS participant of its own (a context here)."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    try:
+        yield (node.create_publisher(EpisodeEvent, EPISODE_EVENTS, RECORDED_QOS),
+               node.create_publisher(ContactReport, CONTACT, RECORDED_QOS))
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def _write_episode(events: Any, contacts: Any, seed: int, ticks: int, peak_n: float) -> None:
+    detail = {"object_class": "abs_gear", "f_max_n": 10.0}
+    events.publish(EpisodeEvent(episode=seed, seed=seed, event="started", tick=0, detail_json=json.dumps(detail)))
+    for tick in range(1, ticks + 1):
+        contacts.publish(ContactReport(tick=tick, peak_env_normal_n=peak_n))
+    events.publish(EpisodeEvent(episode=seed, seed=seed, event="ended", tick=ticks, detail_json="{}"))
+
+
+def test_the_evaluator_records_what_came_before_the_match_and_no_older_episode(tmp_path: Path):
+    env = confined_env(domain_id_for_run(os.getpid() + 53))
+    out = tmp_path / "run"
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    evaluator = NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)})
+    try:
+        with _writers("older_graph") as (old_events, old_contacts):
+            _write_episode(old_events, old_contacts, seed=1, ticks=50, peak_n=30.0)  # before the evaluator
+            evaluator.start()
+            deadline = time.monotonic() + 60.0
+            while "evaluator up" not in evaluator.log_text() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert "evaluator up" in evaluator.log_text(), evaluator.log_text()
+            with _writers("newer_graph") as (events, contacts):
+                # written at once: the new participant's writers cannot have matched anyone yet
+                matched_before = contacts.get_subscription_count()
+                _write_episode(events, contacts, seed=2, ticks=80, peak_n=4.0)
+                index = out / "episodes.jsonl"
+                deadline = time.monotonic() + 30.0
+                while not index.exists() and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                time.sleep(1.0)  # time for anything else to arrive
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+        code = evaluator.stop()
+    assert code == 0, evaluator.log_text()
+    assert matched_before == 0
+    lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert [line["seed"] for line in lines] == [2], lines  # the older episode was not recorded
+    assert lines[0]["peak_contact_n"] == 4.0  # nor its contacts in the newer one's verdict
+    with Reader(out / lines[0]["bag"]) as bag:
+        counts = {c.topic: c.msgcount for c in bag.connections}
+    assert counts[CONTACT] == 80 and counts[EPISODE_EVENTS] == 2, counts
