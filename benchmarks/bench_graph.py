@@ -18,13 +18,14 @@ In one run on this machine:
    how many of them fell while a decision was pending, the physics and control times of
    the ticks just before each miss, and the overruns: ticks whose physics left the control
    node less than its share of the period (``forgeplus_sim.realtime``), after which the
-   sim waited and fell behind the wall clock (how far, in total, is printed). With
-   ``--realtime-latency-ticks 0 1`` it runs once per value: 0, the command must answer
-   the last tick (the serial share); 1, a command may be one tick old (the control node
-   computes while the sim steps), as ``forgeplus_sim.realtime`` describes. The scheduling
+   sim waited and fell behind the wall clock (how far, in total, is printed). It runs
+   once per ``--realtime-latency-ticks`` value (default ``1 0``): 1, the default graph, a
+   command may be one tick old (the control node computes while the sim steps); 0, the
+   command must answer the last tick (the serial share), as ``forgeplus_sim.realtime``
+   describes. The scheduling
    each node got (SCHED_FIFO for sim and control where permitted) is printed with it.
 
-    .venv/bin/python benchmarks/bench_graph.py [--episodes 6] [--realtime-ticks 10000] [--realtime-latency-ticks 0 1]
+    .venv/bin/python benchmarks/bench_graph.py [--episodes 6] [--realtime-ticks 10000] [--realtime-latency-ticks 1 0]
         [--out results/bench_graph]
 """
 from __future__ import annotations
@@ -208,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=6, help="lockstep episodes per mode (0: skip)")
     p.add_argument("--realtime-ticks", type=int, default=10_000, help="real-time ticks to run (0: skip)")
-    p.add_argument("--realtime-latency-ticks", type=int, nargs="+", default=[0, 1],
+    p.add_argument("--realtime-latency-ticks", type=int, nargs="+", default=[1, 0],
                    help="one real-time run per value: how many ticks old a command may be")
     p.add_argument("--out", type=Path, default=Path("results/bench_graph"), help="bags, logs and bench.json")
     args = p.parse_args(argv)

@@ -38,7 +38,7 @@ def _command(server: PhysicsServer, seq: int, base_tick: int) -> Command:
 
 
 def _realtime(server: PhysicsServer, clock: ScriptedClock) -> RealtimeServer:
-    rt = RealtimeServer(server, clock=clock)
+    rt = RealtimeServer(server, clock=clock, latency_ticks=0)  # the serial share
     rt.command(_command(server, 1, server.ticks))
     return rt
 
@@ -105,7 +105,7 @@ def test_a_late_start_moves_the_schedule_instead_of_ticking_back_to_back(server:
 
 def test_the_control_share_is_a_fraction_of_the_period(server: PhysicsServer):
     with pytest.raises(ValueError, match=r"fraction of the period in \[0, 1\)"):
-        RealtimeServer(server, control_share=1.0)
+        RealtimeServer(server, control_share=1.0, latency_ticks=0)
 
 
 def test_with_a_tick_of_latency_a_command_one_tick_old_is_on_time_two_are_missed(server: PhysicsServer):

@@ -59,7 +59,7 @@ class GraphConfig:
     compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
     allow_force_escalation: bool = False  # the press_harder baseline's cell alone
     clock: str = "lockstep"  # or realtime: the sim ticks on the wall clock (split graph only)
-    realtime_latency_ticks: int = 0  # real time: how many ticks old a command may be (forgeplus_sim.realtime)
+    realtime_latency_ticks: int = 1  # real time: how many ticks old a command may be (forgeplus_sim.realtime)
 
 
 def load_config(path: Path) -> GraphConfig:

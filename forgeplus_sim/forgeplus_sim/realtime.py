@@ -28,12 +28,15 @@ silently drop the episode's disturbance. Taken late, it sets the sim back to the
 node's placed state (the ticks since are stepped again from there, the wall clock going
 on), and is still counted as a missed deadline.
 
-``latency_ticks`` (default 0) lets a command be that many ticks old, as a robot's
+``latency_ticks`` (default 1) lets a command be that many ticks old, as a robot's
 controller whose command takes effect a cycle after the measurement it was computed
 on: a command on the current state is still taken whole (the lockstep tick), one up to
 ``latency_ticks`` older gives its controls to the tick and is no missed deadline. The
 control node then computes while the sim steps, on the other core, and is owed no share
-of the period (an overrun is then physics longer than the period).
+of the period (an overrun is then physics longer than the period). With 0, physics and
+control share each period serially (ros2_control's read, update, write in one cycle):
+on this VM that missed 2-45 deadlines per 10,000 ticks, each after the hypervisor took
+the vCPU for a few ms (steal); one tick of latency missed none in the same runs.
 """
 from __future__ import annotations
 
@@ -83,7 +86,7 @@ class RealtimeServer:
     KINDS = ("hold", "drive")
 
     def __init__(self, server: PhysicsServer, clock: Callable[[], float] = time.monotonic,
-                 control_share: float = CONTROL_SHARE, latency_ticks: int = 0) -> None:
+                 control_share: float = CONTROL_SHARE, latency_ticks: int = 1) -> None:
         if not 0.0 <= control_share < 1.0:
             raise ValueError(f"control_share is a fraction of the period in [0, 1), not {control_share!r}")
         if latency_ticks < 0:

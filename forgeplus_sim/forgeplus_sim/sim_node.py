@@ -72,7 +72,7 @@ class SimNode(Node):
         self.server = PhysicsServer(config)
         self.world = self.server.world  # the world whose topics it publishes
         self._backlog: deque[tuple[Publisher, bytes]] = deque()  # ticks' topics not yet sent (not composed)
-        latency = int(self.declare_parameter("realtime_latency_ticks", 0).value)
+        latency = int(self.declare_parameter("realtime_latency_ticks", 1).value)
         if latency < 0:
             raise ForgeplusError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
         recorders = int(self.declare_parameter("recorders", 0).value)
