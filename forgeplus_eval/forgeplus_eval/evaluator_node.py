@@ -9,6 +9,12 @@ breakage, writes the draw and the verdict into the bag as private records (never
 published) and closes the bag. ``episodes.jsonl`` under ``out_dir`` gets one line per
 finished episode with the verdict.
 
+An episode's bag holds what was written (the DDS source timestamp) from its ``started``
+event on, in whatever order the topics' readers matched their writers: the recorded
+topics are transient-local, so a reader that matched late gets the writer's history,
+possibly before the events' reader has heard ``started`` (kept until then), and
+possibly of episodes from before this node came up (never recorded).
+
     .venv/bin/python -m forgeplus_eval.evaluator_node --ros-args -p out_dir:=results/run1
 """
 from __future__ import annotations
