@@ -22,8 +22,10 @@ In one run on this machine:
    once per ``--realtime-latency-ticks`` value (default ``1 0``): 1, the default graph, a
    command may be one tick old (the control node computes while the sim steps); 0, the
    command must answer the last tick (the serial share), as ``forgeplus_sim.realtime``
-   describes. The scheduling
-   each node got (SCHED_FIFO for sim and control where permitted) is printed with it.
+   describes. The scheduling each node got (SCHED_FIFO for sim and control where
+   permitted) is printed with it, and the CPU time the hypervisor took from this VM
+   meanwhile (steal): in all, and how many missed deadlines had steal in the 30 ms and
+   100 ms before them, beside how often any moment of the run had (the base rate).
 
     .venv/bin/python benchmarks/bench_graph.py [--episodes 6] [--realtime-ticks 10000] [--realtime-latency-ticks 1 0]
         [--out results/bench_graph]
@@ -35,6 +37,7 @@ import json
 import os
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -76,6 +79,49 @@ def _steal_ms() -> float | None:
         return None
 
 
+class _StealSampler(threading.Thread):
+    """The hypervisor's steal count (``/proc/stat``, all cores) every 10 ms, with its
+    ``time.monotonic()``: to tell whether a missed deadline came just after the host took
+    this VM's cores, and how often that happens at any moment of the run (the base rate).
+    The count is in clock ticks (10 ms here), so a window shorter than that says little."""
+
+    def __init__(self, every_s: float = 0.01) -> None:
+        super().__init__(daemon=True)
+        self.every_s = every_s
+        self.times_s: list[float] = []
+        self.counts: list[int] = []
+        self._stop_event = threading.Event()
+
+    def run(self) -> None:
+        while not self._stop_event.is_set():
+            try:
+                count = int(Path("/proc/stat").read_text().split("\n", 1)[0].split()[8])
+            except (OSError, IndexError, ValueError):
+                return  # no steal count here: the attribution is then not printed
+            self.times_s.append(time.monotonic())
+            self.counts.append(count)
+            self._stop_event.wait(self.every_s)
+
+    def stop(self) -> None:
+        self._stop_event.set()
+        self.join()
+
+    def stolen_before(self, at_s: list[float], window_s: float) -> list[bool]:
+        """For each time: did the steal count grow in the ``window_s`` before it?"""
+        t, c = np.asarray(self.times_s), np.asarray(self.counts)
+        if len(t) < 2:
+            return []
+        lo = np.clip(np.searchsorted(t, np.asarray(at_s) - window_s) - 1, 0, len(t) - 1)
+        hi = np.clip(np.searchsorted(t, np.asarray(at_s)), 0, len(t) - 1)  # the first sample at or after
+        return [bool(v) for v in c[hi] > c[lo]]
+
+    def base_rate(self, window_s: float) -> float | None:
+        """The share of the run's sampled moments with steal in the ``window_s`` before."""
+        if len(self.times_s) < 2:
+            return None
+        return float(np.mean(self.stolen_before(self.times_s[1:], window_s)))
+
+
 def _phase_at(phase_log: list[list[Any]], tick: int) -> str:
     label = "staging"
     for first, name, _attempt in phase_log:
@@ -88,6 +134,9 @@ def _phase_at(phase_log: list[list[Any]], tick: int) -> str:
 def _pending_s(phase_log: list[list[Any]]) -> list[float]:
     """How long each decision was pending [s of sim time = wall time in real time]."""
     return [(nxt[0] - cur[0]) / 120.0 for cur, nxt in zip(phase_log, phase_log[1:]) if cur[1] == "await_decision"]
+
+
+_STEAL_WINDOWS_S = (0.03, 0.1)  # how far before a missed deadline to look for steal
 
 
 def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any]:
@@ -106,6 +155,9 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
         print(f"  scheduling: {scheduling}", flush=True)
         seed = 0
         steal_before = _steal_ms()
+        sampler = _StealSampler()
+        sampler.start()
+        missed_at_s: list[float] = []
         while len(periods) < target_ticks:
             rec = graph.run_episode(seed, timeout_s=900.0)
             c = rec["control"]
@@ -118,6 +170,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
             physics += rt["physics_ms"]
             control += rt["control_ms"]
             missed += rt["missed_deadlines"]
+            missed_at_s += rt.get("missed_at_monotonic_s", [])
             overruns += rt["overruns"]
             behind_ms += rt["behind_ms"]
             for tick in rt["missed_at_tick"]:
@@ -135,6 +188,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
                   f"(pending {[round(v, 2) for v in pending]} s of sim time); {len(periods)} ticks so far", flush=True)
             seed += 1
         steal_after = _steal_ms()
+        sampler.stop()
     steal = None if steal_before is None or steal_after is None else round(steal_after - steal_before, 1)
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
@@ -148,6 +202,9 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
         "control_max_ms": float(co.max()),
         "before_misses_physics_control_ms": sorted((round(a, 2), round(b, 2)) for a, b in zip(around_ms, around_control_ms)),
         "missed_by_phase": by_phase, "host_steal_ms": steal,
+        # for each window: (misses with steal in the window before them, the run's moments with steal in such a window)
+        "steal_before_misses": {f"{w * 1e3:.0f}ms": (sum(sampler.stolen_before(missed_at_s, w)), sampler.base_rate(w))
+                                for w in _STEAL_WINDOWS_S},
     }
 
 
@@ -201,6 +258,10 @@ def _print_realtime(rt: dict[str, Any]) -> None:
     print(f"control node from answer to next command p50 / p99 / max [ms]: {rt['control_p50_ms']:.2f} / "
           f"{rt['control_p99_ms']:.2f} / {rt['control_max_ms']:.2f}; CPU time the hypervisor took from this VM "
           f"meanwhile (steal, both cores): {rt['host_steal_ms']} ms")
+    for window, (after_steal, base) in rt["steal_before_misses"].items():
+        if base is not None:
+            print(f"missed deadlines with steal in the {window} before: {after_steal} of {rt['missed_deadlines']} "
+                  f"(moments of the run with steal in the {window} before: {base:.1%})")
     print(f"{rt['decisions']} decisions in {rt['episodes']} episodes; missed by phase: {rt['missed_by_phase']}; "
           f"longest (physics, control) just before each miss [ms]: {rt['before_misses_physics_control_ms']}")
 

@@ -60,9 +60,10 @@ def doubles(values: np.ndarray) -> array.array:
 
 
 def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: list[float], missed_deadlines: int,
-                     missed_at: list[int], overruns: int = 0, behind_s: float = 0.0, placements: int = 0) -> dict[str, Any]:
+                     missed_at: list[int], overruns: int = 0, behind_s: float = 0.0, placements: int = 0,
+                     missed_at_s: list[float] | None = None) -> dict[str, Any]:
     """Tick period p50/p99/max [ms], missed deadlines (and the episode ticks after which
-    they were found), overruns and how far they set the sim behind the wall clock [ms],
+    they were found, and when: ``time.monotonic()`` of the control node), overruns and how far they set the sim behind the wall clock [ms],
     the placements the sim took (:mod:`.realtime`), and per tick: the period, the physics
     time and the control node's time from the answer to its next command, of a real-time
     episode ({} in lockstep)."""
@@ -72,6 +73,7 @@ def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: li
     return {"ticks": len(p) + 1, "period_p50_ms": float(np.percentile(p, 50)),
             "period_p99_ms": float(np.percentile(p, 99)), "period_max_ms": float(p.max()),
             "missed_deadlines": int(missed_deadlines), "missed_at_tick": list(missed_at),
+            "missed_at_monotonic_s": [round(float(t), 6) for t in (missed_at_s or [])],
             "overruns": int(overruns), "behind_ms": round(behind_s * 1e3, 3),
             "placements": int(placements), "periods_ms": [round(float(v), 3) for v in p],
             "physics_ms": [round(float(v) * 1e3, 3) for v in steps_s],
@@ -129,6 +131,7 @@ class RosPhysicsLink:
         self.behind_s = 0.0
         self.placements = 0  # real time: commands the sim took whole as placements
         self.missed_at: list[int] = []  # the episode ticks after which a deadline was found missed
+        self.missed_at_s: list[float] = []  # and when (time.monotonic(), as the answer came)
         self._first_tick = 0
         self.steps_s: list[float] = []  # real time: the wall time of each tick's physics
         self.compute_s: list[float] = []  # real time: this side's time from a tick's answer to the next request
@@ -146,6 +149,7 @@ class RosPhysicsLink:
     def begin_episode(self) -> None:
         self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at = [], [], [], 0, []
         self.overruns, self.behind_s, self.placements = 0, 0.0, 0
+        self.missed_at_s = []
         self._answered_at = None
         self._first_tick = self.last_tick  # the episode's ticks count from here
 
@@ -156,7 +160,7 @@ class RosPhysicsLink:
             self._request("idle", np.zeros(0), 0, 0, np.zeros(0))
         self._answered_at = None
         return realtime_summary(self.periods_s, self.steps_s, self.compute_s, self.missed_deadlines, self.missed_at,
-                                self.overruns, self.behind_s, self.placements)
+                                self.overruns, self.behind_s, self.placements, self.missed_at_s)
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         """Block until the sim node is subscribed and its answers reach us."""
@@ -194,6 +198,7 @@ class RosPhysicsLink:
                 self.steps_s.append(float(r.step_s))
             if r.missed_deadlines > self.missed_deadlines:
                 self.missed_at.append(self.last_tick - self._first_tick)
+                self.missed_at_s.append(self._answered_at or time.monotonic())
             self.missed_deadlines = int(r.missed_deadlines)
             self.overruns, self.behind_s, self.placements = r.overruns, r.behind_s, r.placements
         return r.pre_state, r.post_state, r.sensordata, r.report

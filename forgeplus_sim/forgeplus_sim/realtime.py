@@ -35,8 +35,9 @@ on: a command on the current state is still taken whole (the lockstep tick), one
 control node then computes while the sim steps, on the other core, and is owed no share
 of the period (an overrun is then physics longer than the period). With 0, physics and
 control share each period serially (ros2_control's read, update, write in one cycle):
-on this VM that missed 2-45 deadlines per 10,000 ticks, each after the hypervisor took
-the vCPU for a few ms (steal); one tick of latency missed none in the same runs.
+on this VM that missed 2-200 deadlines per 10,000 ticks (the control node's answer takes
+1.6 ms at p50 but 3.5-5 ms at times, against its 4.2 ms share; and more when the
+hypervisor takes the vCPU); one tick of latency missed none in the same runs.
 """
 from __future__ import annotations
 
