@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -60,21 +61,29 @@ def test_the_evaluator_records_what_came_before_the_match_and_no_older_episode(t
             while "evaluator up" not in evaluator.log_text() and time.monotonic() < deadline:
                 time.sleep(0.1)
             assert "evaluator up" in evaluator.log_text(), evaluator.log_text()
-            with _writers("newer_graph") as (events, contacts):
-                # written at once: the new participant's writers cannot have matched anyone yet
-                matched_before = contacts.get_subscription_count()
-                _write_episode(events, contacts, seed=2, ticks=80, peak_n=4.0)
-                index = out / "episodes.jsonl"
-                deadline = time.monotonic() + 30.0
-                while not index.exists() and time.monotonic() < deadline:
-                    time.sleep(0.1)
-                time.sleep(1.0)  # time for anything else to arrive
+            # a new participant writes while the evaluator is stopped (SIGSTOP): it cannot take part in
+            # discovery, so no reader of it matches these writers before they have written
+            os.kill(evaluator.pid, signal.SIGSTOP)
+            try:
+                with _writers("newer_graph") as (events, contacts):
+                    _write_episode(events, contacts, seed=2, ticks=80, peak_n=4.0)
+                    matched_before = contacts.get_subscription_count()
+                    time.sleep(0.5)  # long enough for discovery, had the evaluator been running
+                    matched_stopped = contacts.get_subscription_count()
+                    os.kill(evaluator.pid, signal.SIGCONT)
+                    index = out / "episodes.jsonl"
+                    deadline = time.monotonic() + 30.0
+                    while not index.exists() and time.monotonic() < deadline:
+                        time.sleep(0.1)
+                    time.sleep(1.0)  # time for anything else to arrive
+            finally:
+                os.kill(evaluator.pid, signal.SIGCONT)
     finally:
         os.environ.clear()
         os.environ.update(saved)
         code = evaluator.stop()
     assert code == 0, evaluator.log_text()
-    assert matched_before == 0
+    assert matched_before == matched_stopped == 0
     lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert [line["seed"] for line in lines] == [2], lines  # the older episode was not recorded
     assert lines[0]["peak_contact_n"] == 4.0  # nor its contacts in the newer one's verdict
