@@ -69,12 +69,11 @@ def _on_graph(graph: Graph, seed: int) -> tuple[int, float, dict[str, Any]]:
     return c["ticks"] + c["staging_ticks"], rec["episode_wall_s"], {k: c[k] for k in _SAME_KEYS}
 
 
-def _steal_ms() -> float | None:
-    """CPU time the hypervisor took from this VM's cores since boot [ms], all cores summed
-    (``steal`` in /proc/stat); None where there is no such count."""
+def _steal_count() -> int | None:
+    """CPU time the hypervisor took from this VM's cores since boot, all cores summed
+    (``steal`` in /proc/stat) [clock ticks]; None where there is no such count."""
     try:
-        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
-        return float(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK")
+        return int(Path("/proc/stat").read_text().split("\n", 1)[0].split()[8])
     except (OSError, IndexError, ValueError):
         return None
 
@@ -94,9 +93,7 @@ class _StealSampler(threading.Thread):
 
     def run(self) -> None:
         while not self._stop_event.is_set():
-            try:
-                count = int(Path("/proc/stat").read_text().split("\n", 1)[0].split()[8])
-            except (OSError, IndexError, ValueError):
+            if (count := _steal_count()) is None:
                 return  # no steal count here: the attribution is then not printed
             self.times_s.append(time.monotonic())
             self.counts.append(count)
@@ -105,6 +102,12 @@ class _StealSampler(threading.Thread):
     def stop(self) -> None:
         self._stop_event.set()
         self.join()
+
+    def total_ms(self) -> float | None:
+        """The steal over the whole sampling [ms]."""
+        if len(self.counts) < 2:
+            return None
+        return round((self.counts[-1] - self.counts[0]) * 1000.0 / os.sysconf("SC_CLK_TCK"), 1)
 
     def stolen_before(self, at_s: list[float], window_s: float) -> list[bool]:
         """For each time: did the steal count grow in the ``window_s`` before it?"""
@@ -154,7 +157,6 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
         scheduling = graph.scheduling()
         print(f"  scheduling: {scheduling}", flush=True)
         seed = 0
-        steal_before = _steal_ms()
         sampler = _StealSampler()
         sampler.start()
         missed_at_s: list[float] = []
@@ -187,9 +189,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
                   f"{rt['missed_deadlines']} missed, {rt['overruns']} overruns, {rt['placements']} placements, decisions {[d['action'] for d in c['decisions']]} "
                   f"(pending {[round(v, 2) for v in pending]} s of sim time); {len(periods)} ticks so far", flush=True)
             seed += 1
-        steal_after = _steal_ms()
         sampler.stop()
-    steal = None if steal_before is None or steal_after is None else round(steal_after - steal_before, 1)
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
         "latency_ticks": latency_ticks, "scheduling": scheduling, "episodes": episodes, "ticks": len(periods), "decisions": decisions,
@@ -201,7 +201,7 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
         "control_p50_ms": float(np.percentile(co, 50)), "control_p99_ms": float(np.percentile(co, 99)),
         "control_max_ms": float(co.max()),
         "before_misses_physics_control_ms": sorted((round(a, 2), round(b, 2)) for a, b in zip(around_ms, around_control_ms)),
-        "missed_by_phase": by_phase, "host_steal_ms": steal,
+        "missed_by_phase": by_phase, "host_steal_ms": sampler.total_ms(),
         # for each window: (misses with steal in the window before them, the run's moments with steal in such a window)
         "steal_before_misses": {f"{w * 1e3:.0f}ms": (sum(sampler.stolen_before(missed_at_s, w)), sampler.base_rate(w))
                                 for w in _STEAL_WINDOWS_S},

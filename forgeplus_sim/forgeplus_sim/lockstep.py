@@ -63,10 +63,10 @@ def realtime_summary(periods_s: list[float], steps_s: list[float], compute_s: li
                      missed_at: list[int], overruns: int = 0, behind_s: float = 0.0, placements: int = 0,
                      missed_at_s: list[float] | None = None) -> dict[str, Any]:
     """Tick period p50/p99/max [ms], missed deadlines (and the episode ticks after which
-    they were found, and when: ``time.monotonic()`` of the control node), overruns and how far they set the sim behind the wall clock [ms],
-    the placements the sim took (:mod:`.realtime`), and per tick: the period, the physics
-    time and the control node's time from the answer to its next command, of a real-time
-    episode ({} in lockstep)."""
+    they were found, and when: ``time.monotonic()`` of the control node), overruns and
+    how far they set the sim behind the wall clock [ms], the placements the sim took
+    (:mod:`.realtime`), and per tick: the period, the physics time and the control node's
+    time from the answer to its next command, of a real-time episode ({} in lockstep)."""
     if not periods_s:
         return {}
     p = np.asarray(periods_s) * 1e3

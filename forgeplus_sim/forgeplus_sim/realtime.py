@@ -37,7 +37,8 @@ of the period (an overrun is then physics longer than the period). With 0, physi
 control share each period serially (ros2_control's read, update, write in one cycle):
 on this VM that missed 2-200 deadlines per 10,000 ticks (the control node's answer takes
 1.6 ms at p50 but 3.5-5 ms at times, against its 4.2 ms share; and more when the
-hypervisor takes the vCPU); one tick of latency missed none in the same runs.
+hypervisor takes the vCPU); one tick of latency missed none in the quiet runs, a few
+(most just after the hypervisor took the vCPU) in the others.
 """
 from __future__ import annotations
 
