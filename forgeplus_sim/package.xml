@@ -9,6 +9,7 @@
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-jsonschema</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>forgeplus_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -4,6 +4,7 @@ from __future__ import annotations
 from .catalog import ObjectIdentity, classes_for_task, load_catalog, object_identity
 from .config import DISTURBANCES, FLOWS, GRIPPERS, TASKS, WorldConfig, default_config
 from .errors import ConfigError, ForgeplusError, StagingError, UnknownNameError
+from .identity import IdentityError, parse_identity
 from .sensing import ContactReport
 from .world import Observation, Truth, World, quat_tilt_rad
 
@@ -15,6 +16,7 @@ __all__ = [
     "ConfigError",
     "ContactReport",
     "ForgeplusError",
+    "IdentityError",
     "ObjectIdentity",
     "Observation",
     "StagingError",
@@ -26,5 +28,6 @@ __all__ = [
     "default_config",
     "load_catalog",
     "object_identity",
+    "parse_identity",
     "quat_tilt_rad",
 ]

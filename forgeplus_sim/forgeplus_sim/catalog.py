@@ -1,54 +1,20 @@
-"""The object catalog: identities (never fragility) of every object class."""
+"""The object catalog: identities (never fragility) of every object class.
+
+Each entry is checked against the identity schema (:mod:`forgeplus_sim.identity`) and
+must state its task, its mass (also the simulated body's) and its class (fragile or
+robust): the catalog is what the system knows for sure.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 
 import yaml
 
 from .errors import ConfigError, UnknownNameError
+from .identity import IdentityError, ObjectIdentity, parse_identity
 
 __all__ = ["ObjectIdentity", "load_catalog", "object_identity", "classes_for_task"]
-
-
-@dataclass(frozen=True)
-class ObjectIdentity:
-    """What an object is, as text the slow layer may read: no breaking force here."""
-
-    object_class: str
-    task: str
-    name: str
-    material: str
-    fragility_class: str  # "fragile" or "robust": the catalog's word, not a number
-    nominal_mass_kg: float
-    geometry_tags: tuple[str, ...]
-
-    @classmethod
-    def from_dict(cls, raw: dict[str, object], *, task: str = "gear", object_class: str = "") -> ObjectIdentity:
-        """An identity from :meth:`as_dict`'s keys (missing ones read as empty; ``task`` and
-        ``object_class`` as given, the class falling back to the name)."""
-        tags = raw.get("geometry_tags", [])
-        return cls(
-            object_class=str(raw.get("object_class", object_class or raw.get("name", "unnamed"))),
-            task=str(raw.get("task", task)),
-            name=str(raw.get("name", "")),
-            material=str(raw.get("material", "")),
-            fragility_class=str(raw.get("class", "")),
-            nominal_mass_kg=float(raw.get("nominal_mass_kg", 0.0) or 0.0),  # type: ignore[arg-type]
-            geometry_tags=tuple(str(t) for t in tags) if isinstance(tags, list) else (str(tags),),
-        )
-
-    def as_dict(self) -> dict[str, object]:
-        return {
-            "object_class": self.object_class,
-            "task": self.task,
-            "name": self.name,
-            "material": self.material,
-            "class": self.fragility_class,
-            "nominal_mass_kg": self.nominal_mass_kg,
-            "geometry_tags": list(self.geometry_tags),
-        }
 
 
 @cache
@@ -59,17 +25,13 @@ def load_catalog() -> dict[str, ObjectIdentity]:
     out: dict[str, ObjectIdentity] = {}
     for key, entry in raw["objects"].items():
         try:
-            out[key] = ObjectIdentity(
-                object_class=key,
-                task=str(entry["task"]),
-                name=str(entry["name"]),
-                material=str(entry["material"]),
-                fragility_class=str(entry["class"]),
-                nominal_mass_kg=float(entry["nominal_mass_kg"]),
-                geometry_tags=tuple(str(t) for t in entry["geometry_tags"]),
-            )
-        except (KeyError, TypeError, ValueError) as err:
+            identity = parse_identity(entry, object_class=str(key))
+        except IdentityError as err:
             raise ConfigError(f"catalog entry {key!r} is malformed: {err}") from err
+        if not identity.task or identity.fragility_class not in ("fragile", "robust") or identity.nominal_mass_kg is None:
+            raise ConfigError(f"catalog entry {key!r} must state its task, its nominal mass and a class "
+                              "(fragile or robust)")
+        out[key] = identity
     return out
 
 

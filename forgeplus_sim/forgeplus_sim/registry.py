@@ -29,6 +29,7 @@ def gripper_model(name: str) -> GripperModel:
 def task_model(config: WorldConfig) -> TaskModel:
     """The task scene of ``config`` with its object class's mass."""
     mass = object_identity(config.object_class).nominal_mass_kg
+    assert mass is not None  # load_catalog requires every entry's mass
     if config.task == "gear":
         return gear_task(mass)
     return bottle_task(mass, config.target_cell)
