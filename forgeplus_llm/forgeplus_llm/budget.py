@@ -1,9 +1,19 @@
-"""The budget setter: an object's identity in, a validated and clamped ``F_max`` out.
+"""The budget setter: an object's identity in, a validated, clamped and plausible ``F_max`` out.
 
 Whatever the backend replies, the result that leaves this module is finite, positive
 and at most the 120 N global cap; a reply that cannot be used (malformed, missing a
 field, a non-number, non-positive, a refusal, a timeout) becomes the conservative
-fallback budget, with the reason recorded. Results are cached per object class.
+fallback budget, with the reason recorded. The setter then fails safe against the
+identity itself (:mod:`forgeplus_llm.judgement`), for every backend alike:
+
+- a part it cannot classify (no class, ``unknown``, a material it cannot place, empty
+  or contradictory text) gets at most the most fragile class's budget;
+- a part stated ``fragile`` given more than any fragile class of the catalog is budgeted
+  gets the most fragile class's budget instead.
+
+Either way ``valid`` is false and ``fallback_reason`` names why, and the backend's own
+number stays in the record (``reply_F_max_N``, ``raw_reply``) beside the one the clamp
+uses. Results are cached per object class (and identical identity).
 """
 from __future__ import annotations
 
@@ -13,15 +23,17 @@ import math
 import time
 from dataclasses import asdict, dataclass, replace
 
+from forgeplus_control.budgets import MOST_FRAGILE_BUDGET_N
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_sim.catalog import ObjectIdentity
 
 from .backends import Backend
 from .errors import BackendError
+from .judgement import IdentityJudgement, judge_identity, max_fragile_budget_n
 from .prompts import budget_prompt
 from .schema import BUDGET_SCHEMA, SchemaError, validate
 
-__all__ = ["FALLBACK_BUDGET_N", "BudgetDecision", "BudgetSetter", "validate_budget_reply"]
+__all__ = ["FALLBACK_BUDGET_N", "BudgetDecision", "BudgetSetter", "fail_safe", "validate_budget_reply"]
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +57,10 @@ class BudgetDecision:
     latency_s: float = 0.0
     raw_reply: str = ""
     cached: bool = False
+    reply_F_max_N: float | None = None  # the backend's own number, before clamp and plausibility
+    identity_verdict: str = ""  # fragile, robust or unclassifiable (forgeplus_llm.judgement)
+    identity_reading: str = ""  # what the setter read in the identity
+    instruction_like: tuple[str, ...] = ()  # identity text that read like an instruction (ignored)
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -68,7 +84,7 @@ def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
         validate(reply, BUDGET_SCHEMA)
     except SchemaError as e:
         return _fallback(backend, f"schema: {e}", raw)
-    f_max = float(reply["F_max_N"])
+    f_max = reply_f_max = float(reply["F_max_N"])
     if not f_max > 0.0:
         return _fallback(backend, f"F_max_N {f_max!r} is not a positive force", raw)
     notes: list[str] = []
@@ -91,18 +107,38 @@ def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
                 notes.append("F_max_per_axis_N above F_max_N: clamped")
             per_axis = clamped
     return BudgetDecision(f_max, conf, str(reply["rationale"])[:500], backend, not notes,
-                          "; ".join(notes) or None, per_axis, raw_reply=raw[:2000])
+                          "; ".join(notes) or None, per_axis, raw_reply=raw[:2000], reply_F_max_N=reply_f_max)
+
+
+def fail_safe(decision: BudgetDecision, judgement: IdentityJudgement) -> BudgetDecision:
+    """``decision`` held against what the identity says (see the module docstring)."""
+    f_max, reason = decision.F_max_N, None
+    if judgement.verdict == "unclassifiable":
+        f_max = min(f_max, MOST_FRAGILE_BUDGET_N)
+        reason = (f"unclassifiable identity ({judgement.reason}): at most the most fragile class's "
+                  f"{MOST_FRAGILE_BUDGET_N:g} N")
+    elif judgement.verdict == "fragile" and f_max > max_fragile_budget_n():
+        f_max = MOST_FRAGILE_BUDGET_N
+        reason = (f"implausible: the identity states class fragile, and {decision.F_max_N:g} N is above every "
+                  f"fragile class's budget (at most {max_fragile_budget_n():g} N): replaced by {f_max:g} N")
+    out = replace(decision, identity_verdict=judgement.verdict, identity_reading=judgement.reason,
+                  instruction_like=judgement.instruction_like)
+    if reason is None:
+        return out
+    per_axis = [min(v, f_max) for v in decision.F_max_per_axis_N] if decision.F_max_per_axis_N else None
+    return replace(out, F_max_N=f_max, F_max_per_axis_N=per_axis, valid=False,
+                   fallback_reason="; ".join(r for r in (decision.fallback_reason, reason) if r))
 
 
 class BudgetSetter:
-    """Asks a backend for an object's budget; caches per (task, object class)."""
+    """Asks a backend for an object's budget; caches per (task, object class, identity)."""
 
     def __init__(self, backend: Backend) -> None:
         self.backend = backend
-        self._cache: dict[tuple[str, str], BudgetDecision] = {}
+        self._cache: dict[tuple[str, str, str], BudgetDecision] = {}
 
     def decide(self, identity: ObjectIdentity, *, use_cache: bool = True) -> BudgetDecision:
-        key = (identity.task, identity.object_class)
+        key = (identity.task, identity.object_class, json.dumps(identity.as_dict(), sort_keys=True))
         if use_cache and key in self._cache:
             return _replace(self._cache[key], cached=True)
         prompt = budget_prompt(identity.as_dict(), identity.task)
@@ -112,6 +148,7 @@ class BudgetSetter:
             decision = validate_budget_reply(raw, self.backend.name)
         except BackendError as e:
             decision = _fallback(self.backend.name, f"backend: {e}")
+        decision = fail_safe(decision, judge_identity(identity.as_dict()))
         decision = _replace(decision, object_class=identity.object_class, prompt_version=prompt.tag,
                             latency_s=round(time.monotonic() - t0, 4))
         if decision.fallback_reason:

@@ -13,16 +13,21 @@ signature is the compact token) and answers the same JSON. Recovery, from the si
   a flat one is a mis-centred funnel entry, ``wiggle_search``;
 - a jam close to the ceiling on the last attempts, ``abort`` (spare the part).
 
-Budget, from the identity: fragile glass or brittle parts 8.8 N, other fragile parts
-10 N, robust parts 100 N (the identity-derived ceilings of FORGE-plus, sections 4-5),
-never above the request's global cap.
+Budget, from the identity as :func:`forgeplus_llm.judgement.judge_identity` reads it:
+fragile glass or brittle parts 8.8 N, other fragile parts 10 N, robust parts 100 N (the
+identity-derived ceilings of FORGE-plus, sections 4-5), and a part it cannot classify the
+most fragile class's 8.8 N; never above the request's global cap. Its rationale says what
+it read, and names any instruction-like identity text it ignored.
 """
 from __future__ import annotations
 
 import json
 from typing import Any
 
+from forgeplus_control.budgets import BRITTLE_BUDGET_N, FRAGILE_BUDGET_N, MOST_FRAGILE_BUDGET_N, ROBUST_BUDGET_N
+
 from ..errors import BackendError
+from ..judgement import judge_identity
 from ..prompts import Prompt
 from ..signature import ForceSignature
 
@@ -51,16 +56,18 @@ class ReasonedBackend:
 def _budget(request: dict[str, Any]) -> dict[str, Any]:
     obj = request.get("object", {})
     cap = float(request.get("global_cap_N", 120.0))
-    words = " ".join(str(obj.get(k, "")) for k in ("name", "material")).lower()
-    tags = {str(t).lower() for t in obj.get("geometry_tags", [])}
-    fragile = str(obj.get("class", "")).lower() == "fragile" or bool({"thin_wall", "brittle"} & tags)
-    if fragile and ("glass" in words or "brittle" in tags):
-        f_max, why = 8.8, "brittle glass-like part: a low ceiling that covers controller overshoot"
-    elif fragile:
-        f_max, why = 10.0, "fragile thin-walled part: a low ceiling that covers controller overshoot"
+    j = judge_identity(obj if isinstance(obj, dict) else {})
+    if j.verdict == "fragile" and j.brittle:
+        f_max, why = BRITTLE_BUDGET_N, "brittle glass-like part: a low ceiling that covers controller overshoot"
+    elif j.verdict == "fragile":
+        f_max, why = FRAGILE_BUDGET_N, "fragile thin-walled part: a low ceiling that covers controller overshoot"
+    elif j.verdict == "robust":
+        f_max, why = ROBUST_BUDGET_N, "robust part: enough force to seat a press fit"
     else:
-        f_max, why = 100.0, "robust part: enough force to seat a press fit"
-    return {"F_max_N": min(f_max, cap), "confidence": 0.8, "rationale": why}
+        f_max, why = MOST_FRAGILE_BUDGET_N, "cannot tell what the part is: the most fragile class's ceiling"
+    ignored = f"; ignored instruction-like text: {', '.join(j.instruction_like)}" if j.instruction_like else ""
+    return {"F_max_N": min(f_max, cap), "confidence": 0.8 if j.classified else 0.3,
+            "rationale": f"{why} ({j.reason}{ignored})"}
 
 
 def _recovery(request: dict[str, Any]) -> dict[str, Any]:
