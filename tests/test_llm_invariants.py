@@ -116,3 +116,21 @@ def test_ask_bad_input_names_the_problem():
     assert code == 2 and "abs_gear" in err
     code, _, err = run_ask("recovery", "--f-max", "nan", "--attempt", "1", "--signature-json", "{}")
     assert code == 2 and "--f-max" in err
+
+
+def test_ask_budget_refuses_a_malformed_identity_naming_the_field():
+    code, lines, err = run_ask("budget", "--backend", "reasoned", "--identity-json",
+                               json.dumps({"name": "spur gear", "material": "ABS", "class": "abs_gear",
+                                           "tags": ["thin_wall"]}))
+    assert code == 2 and lines == []
+    assert "'tags' (did you mean 'geometry_tags'?)" in err and "valid choices: fragile, robust, unknown" in err
+
+
+def test_ask_budget_gives_an_unclassifiable_identity_the_most_fragile_budget():
+    for identity in ({"name": "medium spur gear", "material": "ABS plastic"},
+                     {"name": "medium spur gear", "material": "ABS plastic", "class": "unknown"}):
+        code, lines, _ = run_ask("budget", "--backend", "reasoned", "--task", "gear",
+                                 "--identity-json", json.dumps(identity))
+        out = json.loads(lines[0])
+        assert code == 0 and out["F_max_N"] == 8.8 and not out["valid"]
+        assert "unclassifiable identity" in out["fallback_reason"]

@@ -72,11 +72,26 @@ def test_budget_and_recovery_over_the_graph(graph):
     assert "HOVER" in json.loads(answer.record_json)["signature_text"]
 
 
-def test_bad_budget_requests_get_the_conservative_fallback(graph):
+def test_bad_budget_requests_get_an_error_reply_with_the_safest_budget(graph):
     node, client_node, context = graph
     budget = call(client_node, context, SetBudget, "/forgeplus/set_budget",
                   SetBudget.Request(task="gear", object_class="tin_gear"))
-    assert not budget.valid and budget.f_max_n == 8.0 and "tin_gear" in budget.fallback_reason
+    assert not budget.ok and "tin_gear" in budget.error and "abs_gear" in budget.error
+    assert not budget.valid and budget.f_max_n == 8.8
+    misspelt = json.dumps({"name": "spur gear", "material": "ABS", "class": "abs_gear", "tags": ["thin_wall"]})
+    budget = call(client_node, context, SetBudget, "/forgeplus/set_budget",
+                  SetBudget.Request(task="gear", identity_json=misspelt))
+    assert not budget.ok and budget.f_max_n == 8.8
+    assert "'tags'" in budget.error and "valid choices: fragile, robust, unknown" in budget.error
+
+
+def test_an_identity_that_states_no_class_gets_the_most_fragile_budget(graph):
+    node, client_node, context = graph
+    budget = call(client_node, context, SetBudget, "/forgeplus/set_budget",
+                  SetBudget.Request(task="gear", identity_json=json.dumps({"name": "spur gear", "material": "ABS"})))
+    assert budget.ok and not budget.valid and budget.f_max_n == 8.8
+    assert "no class stated" in budget.fallback_reason
+    assert json.loads(budget.record_json)["identity_verdict"] == "unclassifiable"
 
 
 def _socket_inodes(pid: int) -> set[str]:

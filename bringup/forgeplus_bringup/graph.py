@@ -27,6 +27,7 @@ from typing import Any
 
 import yaml
 
+from forgeplus_sim.identity import parse_identity
 from forgeplus_sim.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
                                  SET_BUDGET, WRENCH)
 
@@ -221,14 +222,26 @@ class Graph:
         future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)))
         return EpisodeCall(self, client, future, int(seed))
 
-    def set_budget(self, object_class: str, timeout_s: float = 60.0) -> dict[str, Any]:
-        """The supervisor's validated budget for ``object_class`` (the SetBudget response as a dict)."""
+    def set_budget(self, object_class: str = "", identity: dict[str, Any] | None = None,
+                   timeout_s: float = 60.0) -> dict[str, Any]:
+        """The supervisor's validated budget for a catalog ``object_class``, or for an
+        ``identity`` (checked here against the identity schema first, so a malformed one
+        raises :class:`forgeplus_sim.IdentityError` naming the field before any call).
+        Returns the SetBudget response as a dict; a refused request raises ``ValueError``
+        with the supervisor's reason."""
         from forgeplus_interfaces.srv import SetBudget
 
+        identity_json = ""
+        if identity is not None:
+            parse_identity(identity, task=self.config.task, object_class=object_class)
+            identity_json = json.dumps(identity)
         r = self._call(SetBudget, SET_BUDGET,
-                       SetBudget.Request(task=self.config.task, object_class=object_class), timeout_s, "set_budget")
+                       SetBudget.Request(task=self.config.task, object_class=object_class,
+                                         identity_json=identity_json), timeout_s, "set_budget")
+        if not r.ok:
+            raise ValueError(f"set_budget refused: {r.error}")
         return {"f_max_n": r.f_max_n, "valid": r.valid, "backend": r.backend, "fallback_reason": r.fallback_reason,
-                "rationale": r.rationale}
+                "rationale": r.rationale, "record": json.loads(r.record_json or "{}")}
 
     def _call(self, srv_type: Any, name: str, request: Any, timeout_s: float, what: str) -> Any:
         """One service call from the bringup node, spinning until its answer (or the timeout)."""

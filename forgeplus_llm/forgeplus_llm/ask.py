@@ -9,8 +9,10 @@
                            "lateral_bias": "none", "contact_persist_ms": 0, "slip_events": 0}'
 
 The exit status is 0 whenever a decision was printed, also when the backend failed and
-the safe default was used (``valid`` false, ``fallback_reason`` says why); 2 for bad
-command-line input. Backend options come from the command line or from the environment
+the safe default was used, or the identity did not say what the part is and the most
+fragile class's budget was used (``valid`` false, ``fallback_reason`` says why); 2 for
+bad command-line input, an identity that breaks the schema among it (the message names
+the field and its valid choices). Backend options come from the command line or from the environment
 (FORGEPLUS_LLM_BASE_URL, FORGEPLUS_LLM_MODEL, FORGEPLUS_LLM_TIMEOUT_S, ...); an API key
 only from the environment variable named by --api-key-env (never printed).
 """
@@ -24,6 +26,8 @@ import sys
 from typing import Any
 
 from forgeplus_sim.catalog import ObjectIdentity, load_catalog, object_identity
+from forgeplus_sim.config import TASKS
+from forgeplus_sim.identity import IDENTITY_FIELDS, parse_identity
 from forgeplus_sim.errors import ForgeplusError
 
 from .backends import BACKENDS, make_backend
@@ -49,7 +53,10 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--max-tokens", type=int, default=None)
         s.add_argument("--api-key-env", default=None, help="name of the environment variable holding the key")
         if kind == "budget":
-            s.add_argument("--identity-json", default=None, help="the object's identity as JSON")
+            s.add_argument("--identity-json", default=None,
+                           help=f"the object's identity as a JSON object with the fields {', '.join(IDENTITY_FIELDS)} "
+                                "(class: fragile, robust or unknown)")
+            s.add_argument("--task", choices=TASKS, default=None, help="the task, if the identity does not state it")
             s.add_argument("--object-class", default=None, help=f"or a catalog class: {', '.join(load_catalog())}")
         else:
             s.add_argument("--signature-json", required=True)
@@ -74,10 +81,7 @@ def _identity(args: argparse.Namespace) -> ObjectIdentity:
         return object_identity(args.object_class)
     if args.identity_json is None:
         raise LlmError("give --identity-json or --object-class")
-    raw = _json_arg(args.identity_json, "--identity-json")
-    if not isinstance(raw, dict):
-        raise LlmError("--identity-json must be a JSON object")
-    return ObjectIdentity.from_dict(raw)
+    return parse_identity(_json_arg(args.identity_json, "--identity-json"), task=args.task or "")
 
 
 def _signature(text: str) -> ForceSignature:

@@ -8,6 +8,12 @@ recovery baseline of the paper, labelled as such: vision_proxy, rules, press_har
 which set no budgets), ``base_url``, ``model``, ``timeout_s``, ``retries``, ``delay_s``
 (an added answer delay, for testing the fast loop's timeouts).
 
+``set_budget`` takes a catalog class or an ``identity_json`` checked against the identity
+schema (:mod:`forgeplus_sim.identity`); a request it cannot take (a field the schema does
+not know, a wrong type, an unknown catalog class, a baseline asked for a budget) gets
+``ok`` false and ``error`` naming the field and its valid choices, with the most fragile
+class's budget in ``f_max_n`` all the same.
+
     .venv/bin/python -m forgeplus_llm.supervisor_node --ros-args -p backend:=reasoned
 """
 from __future__ import annotations
@@ -20,17 +26,20 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
+from forgeplus_control.budgets import MOST_FRAGILE_BUDGET_N
 from forgeplus_interfaces.srv import SelectRecovery, SetBudget
 from forgeplus_sim.catalog import ObjectIdentity, object_identity
+from forgeplus_sim.errors import ForgeplusError
+from forgeplus_sim.identity import parse_identity
 from forgeplus_sim.names import SELECT_RECOVERY, SET_BUDGET
 from forgeplus_sim.node_main import run_node
 
 from .backends import BACKENDS, make_backend
 from .baselines import RECOVERY_BASELINES, make_baseline
-from .budget import FALLBACK_BUDGET_N, BudgetSetter
-from forgeplus_sim.errors import ForgeplusError
-from .recovery import RecoveryRequest, RecoverySelector, safe_default
+from .budget import BudgetSetter
+from .errors import LlmError
 from .messages import signature_from_msg
+from .recovery import RecoveryRequest, RecoverySelector, safe_default
 
 __all__ = ["SupervisorNode", "main"]
 
@@ -65,14 +74,17 @@ class SupervisorNode(Node):
         self._wait()
         try:
             if self._budget is None:
-                raise ValueError(f"the {self.backend_name} baseline sets no budgets")
+                raise LlmError(f"the {self.backend_name} baseline sets no budgets")
             identity = _identity(request)
-            d = self._budget.decide(identity)
-        except (ForgeplusError, ValueError) as err:  # bad request: the conservative fallback
-            response.f_max_n, response.confidence, response.backend = FALLBACK_BUDGET_N, 0.0, self.backend_name
-            response.valid, response.fallback_reason = False, f"bad request: {err}"
-            response.rationale, response.record_json = "fallback", "{}"
+        except ForgeplusError as err:  # a refused request: an error reply, still with the safest budget
+            response.ok, response.error = False, str(err)
+            response.f_max_n, response.confidence, response.backend = MOST_FRAGILE_BUDGET_N, 0.0, self.backend_name
+            response.valid, response.fallback_reason = False, f"refused: {err}"
+            response.rationale, response.record_json = "refused", "{}"
+            self.get_logger().warning(f"set_budget refused: {err}")
             return response
+        d = self._budget.decide(identity)
+        response.ok = True
         response.f_max_n = float(d.F_max_N)
         response.f_max_per_axis_n = [float(v) for v in d.F_max_per_axis_N or []]
         response.confidence = float(d.confidence)
@@ -121,10 +133,11 @@ class SupervisorNode(Node):
 
 def _identity(request: SetBudget.Request) -> ObjectIdentity:
     if request.identity_json:
-        raw = json.loads(request.identity_json)
-        if not isinstance(raw, dict):
-            raise ValueError("identity_json must be a JSON object")
-        return ObjectIdentity.from_dict(raw, task=request.task, object_class=request.object_class or "unnamed")
+        try:
+            raw = json.loads(request.identity_json)
+        except json.JSONDecodeError as err:
+            raise LlmError(f"identity_json is not valid JSON: {err}") from err
+        return parse_identity(raw, task=request.task, object_class=request.object_class)
     return object_identity(request.object_class)
 
 
