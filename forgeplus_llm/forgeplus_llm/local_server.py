@@ -183,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     die_with_parent(signal.SIGTERM)  # our parent gone: stop like on SIGTERM
     if os.getppid() != parent:  # it died before the request took effect
         return 1
-    signal.signal(signal.SIGTERM, _stop_on_signal)
+    for sig in (signal.SIGTERM, signal.SIGINT):  # SIGINT too: a parent may have left it ignored
+        signal.signal(sig, _stop_on_signal)
     try:
         server = LocalServer(args.port, threads=args.threads, log_path=args.log).start()
     except LlmError as err:
@@ -195,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         while server.running():
             time.sleep(0.5)
-    except (KeyboardInterrupt, _Stop):
+    except _Stop:
         pass
     finally:
         for sig in (signal.SIGTERM, signal.SIGINT):  # a second signal must not cut the stop short
@@ -205,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 class _Stop(Exception):
-    """SIGTERM (or the parent's death) asked the wrapper to stop."""
+    """SIGTERM, SIGINT (Ctrl-C) or the parent's death asked the wrapper to stop."""
 
 
 def _stop_on_signal(signum: int, frame: FrameType | None) -> None:

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -80,6 +81,11 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
             ex.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # rclpy's SIGINT handler shut the context down between the executor's check of it
+        # and its next wait set: the same stop, reported another way (seen on a loaded host)
+        if node.context.ok():
+            raise
     finally:
         if profiler is not None:
             profiler.disable()
