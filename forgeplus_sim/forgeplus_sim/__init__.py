@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from .catalog import ObjectIdentity, classes_for_task, load_catalog, object_identity
-from .config import DISTURBANCES, FLOWS, GRIPPERS, TASKS, WorldConfig, default_config
+from .config import DISTURBANCES, FLOWS, GRIPPERS, SLIP_DURING, SLIP_MODES, TASKS, WorldConfig, default_config
 from .errors import ConfigError, ForgeplusError, StagingError, UnknownNameError
 from .identity import IdentityError, parse_identity
 from .sensing import ContactReport
@@ -12,6 +12,8 @@ __all__ = [
     "DISTURBANCES",
     "FLOWS",
     "GRIPPERS",
+    "SLIP_DURING",
+    "SLIP_MODES",
     "TASKS",
     "ConfigError",
     "ContactReport",

@@ -13,6 +13,8 @@ __all__ = [
     "GRIPPERS",
     "FLOWS",
     "DISTURBANCES",
+    "SLIP_MODES",
+    "SLIP_DURING",
     "WorldConfig",
     "default_config",
 ]
@@ -21,6 +23,12 @@ TASKS: tuple[str, ...] = ("gear", "bottle")
 GRIPPERS: tuple[str, ...] = ("franka_hand", "robotiq_2f140")
 FLOWS: tuple[str, ...] = ("pinned", "table_pick")
 DISTURBANCES: dict[str, tuple[str, ...]] = {"gear": ("none", "slip"), "bottle": ("none", "aim_error")}
+# How the gear's slip moves the part: "displacement" (the default) moves it slip_m along
+# the approach axis and nothing else, the pads then do what they do; "hand_set_tilt" also
+# rotates it by a tilt drawn from slip_tilt_range_rad (not physics: a labelled option).
+SLIP_MODES: tuple[str, ...] = ("displacement", "hand_set_tilt")
+# When it strikes: mid-carry in staging (the paper), or at a seeded tick of the skill.
+SLIP_DURING: tuple[str, ...] = ("carry", "skill")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -49,7 +57,10 @@ class WorldConfig:
     handoff_xy_noise_m: float = 0.0015  # radius of the uniform disk of hand-off offsets
     target_cell: int = 4  # bottle task: rack cell 0..8
     slip_m: float = 0.005
-    slip_tilt_range_rad: tuple[float, float] = (math.radians(7.5), math.radians(9.5))
+    slip_mode: str = "displacement"
+    slip_during: str = "carry"
+    slip_skill_window_s: float = 1.0  # slip_during "skill": strikes at a seeded tick within this
+    slip_tilt_range_rad: tuple[float, float] = (math.radians(7.5), math.radians(9.5))  # hand_set_tilt only
     aim_error_range_m: tuple[float, float] = (0.016, 0.026)
 
     def __post_init__(self) -> None:
@@ -65,6 +76,12 @@ class WorldConfig:
             raise UnknownNameError("flow", self.flow, FLOWS)
         if self.disturbance not in DISTURBANCES[self.task]:
             raise UnknownNameError(f"disturbance for task {self.task!r}", self.disturbance, DISTURBANCES[self.task])
+        if self.slip_mode not in SLIP_MODES:
+            raise UnknownNameError("slip_mode", self.slip_mode, SLIP_MODES)
+        if self.slip_during not in SLIP_DURING:
+            raise UnknownNameError("slip_during", self.slip_during, SLIP_DURING)
+        if not self.slip_skill_window_s >= self.ctrl_dt_s:
+            raise ConfigError(f"slip_skill_window_s must be at least one tick ({self.ctrl_dt_s} s), got {self.slip_skill_window_s}")
         if not (self.physics_dt_s > 0 and self.ctrl_dt_s > 0):
             raise ConfigError(f"timesteps must be positive, got physics {self.physics_dt_s}, ctrl {self.ctrl_dt_s}")
         ratio = self.ctrl_dt_s / self.physics_dt_s

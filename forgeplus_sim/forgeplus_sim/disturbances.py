@@ -6,45 +6,108 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .world import World
+from .world import World, quat_tilt_rad
 
-__all__ = ["SlipEvent", "apply_slip", "draw_aim_error"]
+__all__ = ["ArmedSlip", "SlipEvent", "apply_slip", "draw_aim_error", "grip_tilt_rad"]
+
+
+def grip_tilt_rad(world: World) -> float:
+    """The part's tilt in the grip [rad]: its up axis against the tool axis (truth)."""
+    truth = world.truth()
+    return quat_tilt_rad(truth.part_up, -truth.tcp_rot[:, 2])
 
 
 @dataclass(frozen=True)
 class SlipEvent:
-    """What an injected slip did: slide along the approach axis and tilt about the pinch axis."""
+    """What an injected slip did, and the tilt in the grip measured around it (truth).
+
+    ``tilt_before_rad`` and ``tilt_rad`` are measured, not drawn: the grip tilt just
+    before the slip and right after it (before the next physics substep). Only the
+    ``hand_set_tilt`` mode rotates the part itself, by ``hand_set_tilt_rad``.
+    """
 
     time_s: float
-    slide_m: float
-    tilt_rad: float  # signed, about the TCP y (pinch) axis
+    mode: str  # WorldConfig.slip_mode that ran
+    during: str  # WorldConfig.slip_during: "carry" (staging) or "skill"
+    slide_m: float  # along the approach axis (TCP z), out of the palm
+    tilt_before_rad: float
+    tilt_rad: float
+    hand_set_tilt_rad: float | None = None  # signed, about the TCP y (pinch) axis; hand_set_tilt only
 
 
 def apply_slip(world: World, rng: np.random.Generator) -> SlipEvent:
-    """Displace the held part in the pinch: slide ``slip_m`` out of the palm and tilt it.
+    """Displace the held part in the pinch by ``slip_m`` along the approach axis.
 
-    The part's free joint is moved relative to the fingers (nothing else changes): the
-    pads keep squeezing, the position settles in the pads within a substep, and the
-    tilt about the pinch axis stays, held by the pad friction (the paper's 7-10 deg).
+    The part's free joint is moved relative to the fingers, out of the palm, keeping
+    its velocity (it moves on with the grip): no rotation is set. Whatever the pads do
+    with it then is physics (measured by benchmarks/probe_slip.py: with these pads and
+    noslip the displacement stays and the part does not tilt, under 0.25 deg).
+
+    ``slip_mode="hand_set_tilt"`` (a labelled, non-physical option) also rotates the
+    part about the pinch axis through the grip point by a tilt drawn from
+    ``slip_tilt_range_rad`` (random sign), which the pad friction then holds.
     """
     cfg = world.config
-    lo, hi = cfg.slip_tilt_range_rad
-    tilt = float(rng.uniform(lo, hi)) * (1.0 if rng.random() < 0.5 else -1.0)
+    # the kinematics of the current state (after mj_step they lag it by one substep)
+    mujoco.mj_forward(world.model, world.data)
     truth = world.truth()
+    before = grip_tilt_rad(world)
     tcp_pos, tcp_rot = truth.tcp_pos_m, truth.tcp_rot
-    pinch_axis = tcp_rot[:, 1]
-    rot = np.empty(9)
-    q_tilt = np.empty(4)
-    mujoco.mju_axisAngle2Quat(q_tilt, pinch_axis, tilt)
-    mujoco.mju_quat2Mat(rot, q_tilt)
-    r_tilt = rot.reshape(3, 3)
-    # rotate about the grip point (the TCP), then slide along the approach axis (TCP z)
-    new_pos = tcp_pos + r_tilt @ (truth.part_pos_m - tcp_pos) + cfg.slip_m * tcp_rot[:, 2]
-    new_quat = np.empty(4)
-    mujoco.mju_mulQuat(new_quat, q_tilt, truth.part_quat)
+    slide = cfg.slip_m * tcp_rot[:, 2]
+    hand_set: float | None = None
+    if cfg.slip_mode == "hand_set_tilt":
+        lo, hi = cfg.slip_tilt_range_rad
+        hand_set = float(rng.uniform(lo, hi)) * (1.0 if rng.random() < 0.5 else -1.0)
+        rot = np.empty(9)
+        q_tilt = np.empty(4)
+        mujoco.mju_axisAngle2Quat(q_tilt, tcp_rot[:, 1], hand_set)
+        mujoco.mju_quat2Mat(rot, q_tilt)
+        # rotate about the grip point (the TCP), then slide along the approach axis
+        new_pos = tcp_pos + rot.reshape(3, 3) @ (truth.part_pos_m - tcp_pos) + slide
+        new_quat = np.empty(4)
+        mujoco.mju_mulQuat(new_quat, q_tilt, truth.part_quat)
+    else:
+        new_pos, new_quat = truth.part_pos_m + slide, truth.part_quat
     world.set_part_pose(new_pos, new_quat, keep_velocity=True)
     mujoco.mj_forward(world.model, world.data)
-    return SlipEvent(time_s=float(world.data.time), slide_m=cfg.slip_m, tilt_rad=tilt)
+    return SlipEvent(time_s=float(world.data.time), mode=cfg.slip_mode, during=cfg.slip_during,
+                     slide_m=cfg.slip_m, tilt_before_rad=before, tilt_rad=grip_tilt_rad(world),
+                     hand_set_tilt_rad=hand_set)
+
+
+class ArmedSlip:
+    """A slip the world applies itself at a given tick after arming (``slip_during="skill"``).
+
+    Staging arms it at the hand-off by appending it to ``world.tick_observers``: it
+    counts the world's ticks from then on and, at the end of tick ``at_tick``, applies
+    :func:`apply_slip` (the observation of that tick and all later ones see it), without
+    the control code's help. It fires once; a world reset (time going back) disarms it.
+    """
+
+    def __init__(self, world: World, at_tick: int, rng: np.random.Generator) -> None:
+        self.at_tick = at_tick
+        self.ticks = 0
+        self.event: SlipEvent | None = None
+        self.disarmed = False
+        self._rng = rng
+        self._armed_time_s = float(world.data.time)
+
+    @property
+    def done(self) -> bool:
+        return self.event is not None or self.disarmed
+
+    def __call__(self, world: World) -> None:
+        if self.done:
+            return
+        if float(world.data.time) < self._armed_time_s:
+            self.disarmed = True  # the world was reset: this slip belonged to another episode
+            return
+        self.ticks += 1
+        if self.ticks >= self.at_tick:
+            self.event = apply_slip(world, self._rng)
+
+    def __repr__(self) -> str:
+        return f"ArmedSlip(at_tick={self.at_tick}, ticks={self.ticks}, event={self.event!r})"
 
 
 def draw_aim_error(world: World, rng: np.random.Generator) -> np.ndarray:

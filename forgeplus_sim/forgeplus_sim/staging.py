@@ -10,12 +10,12 @@ on the realised part height, not on the arm pose.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
-from .disturbances import SlipEvent, apply_slip, draw_aim_error
+from .disturbances import ArmedSlip, SlipEvent, apply_slip, draw_aim_error
 from .drive import DRIVE_KD, DRIVE_KP, joint_drive_torque
 from .errors import StagingError
 from .kinematics import levelling_rotvec, rotation_error, solve_tcp_ik, tcp_down_rot
@@ -77,10 +77,13 @@ class StagingResult:
     grip_pos_error_m: float  # part origin vs the nominal grip, in the TCP frame
     grip_angle_error_rad: float  # part orientation vs the nominal grip
     aim_error_m: np.ndarray  # the observed-target offset (zero unless aim_error)
-    slip: SlipEvent | None
+    slip: SlipEvent | None  # the slip of the carry (slip_during "carry")
     ticks: int
     observation: Observation
     drive_q_ref: np.ndarray  # the joint drive's reference at hand-off (to keep holding)
+    # slip_during "skill": the slip the world will apply itself during the skill (its
+    # ``event`` is set when it has struck); it is one of ``world.tick_observers``
+    armed_slip: ArmedSlip | None = None
 
 
 def nominal_grip(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -213,7 +216,8 @@ def _carry_with_slip(
     slip: list[SlipEvent] = []
 
     def on_tick(k: int, n: int) -> None:
-        if world.config.disturbance == "slip" and not slip and k >= n // 2:
+        cfg = world.config
+        if cfg.disturbance == "slip" and cfg.slip_during == "carry" and not slip and k >= n // 2:
             slip.append(apply_slip(world, rng))
 
     ticks = _move(drive, pos, rot, duration_s, on_tick=on_tick)
@@ -390,7 +394,19 @@ def descend(drive: JointDrive, depth_m: float, duration_s: float, stop_contact_n
 
 
 def stage(world: World, seed: int) -> StagingResult:
-    """Reset ``world`` with ``seed`` and run its configured staging flow to the hand-off."""
-    if world.config.flow == "pinned":
-        return _stage_pinned(world, seed)
-    return _stage_table_pick(world, seed)
+    """Reset ``world`` with ``seed`` and run its configured staging flow to the hand-off.
+
+    With the slip disturbance and ``slip_during="skill"``, the carry has no slip; the
+    result's ``armed_slip`` (added to ``world.tick_observers``) strikes at a seeded tick
+    within ``slip_skill_window_s`` after the hand-off, whatever then ticks the world.
+    """
+    world.tick_observers[:] = [o for o in world.tick_observers if not isinstance(o, ArmedSlip)]
+    cfg = world.config
+    result = _stage_pinned(world, seed) if cfg.flow == "pinned" else _stage_table_pick(world, seed)
+    if cfg.disturbance == "slip" and cfg.slip_during == "skill":
+        rng = np.random.default_rng([seed, 3])
+        at_tick = int(rng.integers(1, max(1, round(cfg.slip_skill_window_s / cfg.ctrl_dt_s)) + 1))
+        armed = ArmedSlip(world, at_tick, rng)
+        world.tick_observers.append(armed)
+        result = replace(result, armed_slip=armed)
+    return result
