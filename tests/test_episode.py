@@ -22,7 +22,7 @@ def test_clean_episode_seats_without_detections() -> None:
 
 
 def test_slip_without_recovery_hovers_and_fails() -> None:
-    world = World(default_config("gear", "franka_hand", disturbance="slip"))
+    world = World(default_config("gear", "franka_hand", disturbance="slip", slip_mode="hand_set_tilt"))
     result = run_episode(world, 0, 10.0, None, SHORT)
     assert not result.seated and result.timed_out
     assert result.detections and result.detections[0]["failure"] in ("hover", "jam")
@@ -30,7 +30,7 @@ def test_slip_without_recovery_hovers_and_fails() -> None:
 
 
 def test_slip_with_regrasp_restores_the_grip_and_seats() -> None:
-    world = World(default_config("gear", "robotiq_2f140", disturbance="slip"))
+    world = World(default_config("gear", "robotiq_2f140", disturbance="slip", slip_mode="hand_set_tilt"))
     result = run_episode(world, 1, 10.0, fixed_decision("regrasp"), EpisodeSettings(step_cap_s=25.0))
     assert [d["action"] for d in result.decisions][:1] == ["regrasp"]
     assert result.seated and result.final_tilt_deg < 1.0
@@ -95,7 +95,7 @@ class _Slow:
 
 
 def test_a_pending_decision_in_lockstep_stops_the_clock() -> None:
-    cfg = default_config("gear", "franka_hand", disturbance="slip")
+    cfg = default_config("gear", "franka_hand", disturbance="slip", slip_mode="hand_set_tilt")
     settings = EpisodeSettings(step_cap_s=6.0, k_max=1)
     now = run_episode(World(cfg), 0, 10.0, fixed_decision("wiggle_search"), settings)
     later = run_episode(World(cfg), 0, 10.0, lambda req: _Slow("wiggle_search", 200), settings)
@@ -107,7 +107,7 @@ def test_a_pending_decision_in_lockstep_stops_the_clock() -> None:
 
 
 def test_a_decision_that_never_comes_becomes_the_safe_default() -> None:
-    cfg = default_config("gear", "franka_hand", disturbance="slip")
+    cfg = default_config("gear", "franka_hand", disturbance="slip", slip_mode="hand_set_tilt")
     waiting: list[int] = []
     world = World(cfg)
     world.tick_observers.append(lambda w: waiting.append(1))

@@ -11,7 +11,7 @@ from forgeplus_sim import World, default_config
 
 
 def test_reasoned_recovers_a_slip_through_regrasp_from_the_signature():
-    world = World(default_config("gear", "franka_hand", disturbance="slip"))
+    world = World(default_config("gear", "franka_hand", disturbance="slip", slip_mode="hand_set_tilt"))
     hook = selector_hook(RecoverySelector(make_backend("reasoned")), "gear", k_max=5)
     result = run_episode(world, 0, 10.0, hook, EpisodeSettings(step_cap_s=30.0))
     actions = [d["action"] for d in result.decisions]
@@ -30,14 +30,14 @@ def _greedy_hook(request: DecisionRequest) -> RecoveryDecision:
 
 
 def test_an_escalation_is_refused_unless_the_episode_allows_it():
-    world = World(default_config("gear", "franka_hand", disturbance="slip"))
+    world = World(default_config("gear", "franka_hand", disturbance="slip", slip_mode="hand_set_tilt"))
     result = run_episode(world, 0, 10.0, _greedy_hook, EpisodeSettings(step_cap_s=8.0, k_max=1))
     assert result.decisions and result.decisions[0]["escalation"].startswith("refused")
     assert result.decisions[0]["f_max_n"] == 10.0 and result.peak_command_n <= 10.0 + 1e-9
 
 
 def test_press_harder_escalates_by_a_quarter_per_attempt_when_allowed():
-    world = World(default_config("gear", "franka_hand", disturbance="slip"))
+    world = World(default_config("gear", "franka_hand", disturbance="slip", slip_mode="hand_set_tilt"))
     hook = selector_hook(make_baseline("press_harder"), "gear", k_max=2)
     result = run_episode(world, 0, 10.0, hook, EpisodeSettings(step_cap_s=12.0, k_max=2, allow_force_escalation=True))
     ceilings = [d["f_max_n"] for d in result.decisions]

@@ -20,7 +20,8 @@ def _serve(conn, config) -> None:
 
 @pytest.mark.parametrize("disturbance, action, seed, cap_s", [("none", None, 3, 12.0), ("slip", "regrasp", 1, 25.0)])
 def test_a_remote_physics_episode_equals_the_in_process_one(disturbance, action, seed, cap_s):
-    config = default_config("gear", "franka_hand", disturbance=disturbance)
+    tilt = {"slip_mode": "hand_set_tilt"} if disturbance == "slip" else {}  # a tilted grip, to regrasp
+    config = default_config("gear", "franka_hand", disturbance=disturbance, **tilt)
     settings = EpisodeSettings(step_cap_s=cap_s)
     hook = fixed_decision(action) if action else None
     local = run_episode(World(config), seed, 10.0, hook, settings)

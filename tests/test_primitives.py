@@ -17,7 +17,9 @@ F_MAX = 10.0
 
 
 def _context(disturbance: str = "none", gripper: str = "franka_hand") -> tuple[PrimitiveContext, list[float]]:
-    world = World(default_config("gear", gripper, disturbance=disturbance))
+    # the slip cases need a tilted grip: the hand-set tilt (the physical displacement leaves none)
+    tilt = {"slip_mode": "hand_set_tilt"} if disturbance == "slip" else {}
+    world = World(default_config("gear", gripper, disturbance=disturbance, **tilt))
     staging = stage(world, 0)
     ctrl = ImpedanceController(world, ForceClamp(F_MAX))
     commands: list[float] = []
