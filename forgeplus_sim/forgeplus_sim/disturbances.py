@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from .sensing import GEOM_GRIPPER, GEOM_PAD, GEOM_PART
 from .world import World, quat_tilt_rad
 
 __all__ = ["ArmedSlip", "SlipEvent", "apply_slip", "draw_aim_error", "grip_tilt_rad"]
@@ -75,19 +76,43 @@ def apply_slip(world: World, rng: np.random.Generator) -> SlipEvent:
                      hand_set_tilt_rad=hand_set)
 
 
+PENETRATION_LIMIT_M = 0.0002  # a skill slip may not push the part deeper than this into the fixture
+
+
+def part_fixture_penetration_m(world: World) -> float:
+    """The deepest penetration [m] of the part into anything but the gripper (0 if none)."""
+    m, d = world.model, world.data
+    cat = world._geom_cat  # noqa: SLF001 (the world's geom categories, same package)
+    deepest = 0.0
+    for c in d.contact[: d.ncon]:
+        a, b = int(c.geom1), int(c.geom2)
+        if (cat[a] == GEOM_PART) == (cat[b] == GEOM_PART):
+            continue
+        other = b if cat[a] == GEOM_PART else a
+        if cat[other] in (GEOM_PAD, GEOM_GRIPPER):
+            continue
+        deepest = max(deepest, -float(c.dist))
+    return deepest
+
+
 class ArmedSlip:
     """A slip the world applies itself at a given tick after arming (``slip_during="skill"``).
 
     Staging arms it at the hand-off by appending it to ``world.tick_observers``: it
     counts the world's ticks from then on and, at the end of tick ``at_tick``, applies
     :func:`apply_slip` (the observation of that tick and all later ones see it), without
-    the control code's help. It fires once; a world reset (time going back) disarms it.
+    the control code's help. A slip that would push the part into the fixture (deeper
+    than ``PENETRATION_LIMIT_M``: a teleport, not a slip, with kilonewton contact
+    forces) is undone and tried again at the next tick; ``struck_tick`` says when it
+    struck. It fires once; a world reset (time going back) disarms it.
     """
 
     def __init__(self, world: World, at_tick: int, rng: np.random.Generator) -> None:
         self.at_tick = at_tick
         self.ticks = 0
         self.event: SlipEvent | None = None
+        self.struck_tick: int | None = None
+        self.blocked_ticks = 0  # ticks at which the slip would have pushed into the fixture
         self.disarmed = False
         self._rng = rng
         self._armed_time_s = float(world.data.time)
@@ -103,11 +128,22 @@ class ArmedSlip:
             self.disarmed = True  # the world was reset: this slip belonged to another episode
             return
         self.ticks += 1
-        if self.ticks >= self.at_tick:
-            self.event = apply_slip(world, self._rng)
+        if self.ticks < self.at_tick:
+            return
+        m, d = world.model, world.data
+        qpos, qvel = d.qpos.copy(), d.qvel.copy()
+        before = part_fixture_penetration_m(world)
+        event = apply_slip(world, self._rng)
+        if part_fixture_penetration_m(world) > max(before, 0.0) + PENETRATION_LIMIT_M:
+            d.qpos[:], d.qvel[:] = qpos, qvel  # blocked by the fixture: not now
+            mujoco.mj_forward(m, d)
+            self.blocked_ticks += 1
+            return
+        self.event, self.struck_tick = event, self.ticks
 
     def __repr__(self) -> str:
-        return f"ArmedSlip(at_tick={self.at_tick}, ticks={self.ticks}, event={self.event!r})"
+        return (f"ArmedSlip(at_tick={self.at_tick}, ticks={self.ticks}, struck_tick={self.struck_tick}, "
+                f"blocked_ticks={self.blocked_ticks}, event={self.event!r})")
 
 
 def draw_aim_error(world: World, rng: np.random.Generator) -> np.ndarray:
