@@ -6,6 +6,18 @@ the cell is) and drives the impedance target: alignment over the target, descent
 a force-guided spiral funnel search when contact stalls, seating under ``F_cmd``, then
 the release and a retract. A part tilted in the grip (the slip) is refused: it hovers
 above the shaft instead of forcing a bore that cannot thread.
+
+Its force is conditioned on the commanded ceiling ``F_cmd`` (``f_max_n``) the way a
+FORGE-style skill's is, so that the conditioning is something to learn. The law: until
+the hub is guided it touches with ``min(search_press_n, press_fraction x F_cmd)`` (3 N
+at most); once the part is ``guided_depth_m`` (10 mm) below the entrance, and while
+seating, it presses ``press_fraction x F_cmd`` (half of the ceiling) downward, whatever
+the ceiling. (Measured: a full press from the entrance on pins the lateral search by
+friction or wedges the hub 1 mm in, and the gear never seats above about 30 N; see
+docs/findings-skill.md.) The impedance spring's pre-load (at most
+``kp_z x max_lead_m``, 3 N) adds to it; the ForceClamp saturates the sum at ``F_cmd``.
+It uses its budget and never exceeds it: a higher ceiling is a harder press, and what
+the contact does with it is physics.
 """
 from __future__ import annotations
 
@@ -42,8 +54,9 @@ class ExpertParams:
     slow_zone_m: float = 0.004  # within this of the seat (or the entrance), descend slowly
     slow_descend_m_per_tick: float = 0.00005
     max_lead_m: float = 0.002  # target at most this far below the TCP (bounds the spring)
-    press_fraction: float = 0.3  # F_cmd = this share of F_max, downward, while inserting...
-    press_max_n: float = 4.0  # ...but never more than this: pressing harder wedges the bore
+    press_fraction: float = 0.5  # engaged: downward press = this share of the commanded ceiling F_cmd
+    search_press_n: float = 3.0  # until the bore is guided, at most this (a hard press pins or wedges it)
+    guided_depth_m: float = 0.010  # this far into the bore, the hub is guided: the full press
     refuse_tilt_rad: float = math.radians(3.0)
     engaged_depth_m: float = 0.001  # below the entrance by this much, the part is engaged
     stall_ticks: int = 30  # contact without descent this long starts the spiral
@@ -133,12 +146,12 @@ class ScriptedExpert:
                 if tcp[2] - target[2] < p.max_lead_m:  # bound the spring's pre-load
                     near = part[2] - seat_z < p.slow_zone_m or abs(part[2] - entrance_z) < p.slow_zone_m * 0.5
                     dpos[2] = -(p.slow_descend_m_per_tick if near else p.descend_m_per_tick)
-                f_cmd[2] = -self._press_n()
+                f_cmd[2] = -self._press_n(engaged=part[2] <= entrance_z - p.guided_depth_m)
                 self._track_stall(part[2], w.last_contact.final_env_normal_n > 0.5)
                 if part[2] - seat_z < task.seat_tolerance_m * 0.8:
                     self._set(ExpertPhase.SEAT)
         elif self.phase is ExpertPhase.SEAT:
-            f_cmd[2] = -self._press_n()
+            f_cmd[2] = -self._press_n(engaged=True)
             if self._ticks_in_phase >= p.seat_ticks:
                 self._set(ExpertPhase.RELEASE)
         elif self.phase is ExpertPhase.RELEASE:
@@ -154,8 +167,11 @@ class ScriptedExpert:
             release = True
         return SkillAction(dpos_m=dpos, drot_rad=np.zeros(3), f_cmd_n=f_cmd, release=release, phase=self.phase.value)
 
-    def _press_n(self) -> float:
-        return min(self.p.press_fraction * self.f_max_n, self.p.press_max_n)
+    def _press_n(self, engaged: bool) -> float:
+        """The force law (module docstring): a fixed share of the commanded ceiling once
+        the bore has engaged; a light touch, never more than that share, before."""
+        full = self.p.press_fraction * self.f_max_n
+        return full if engaged else min(full, self.p.search_press_n)
 
     def _track_stall(self, part_z: float, in_contact: bool) -> None:
         if part_z < self._best_z - 0.0001:
