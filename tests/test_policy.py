@@ -14,7 +14,7 @@ from forgeplus_control import gate
 from forgeplus_control.episode import EpisodeSettings, TickCommand, run_episode
 from forgeplus_control.policy import (ACT_DIM, OBS_DIM, LearnedSkill, MlpPolicy, PolicyError, observation_features,
                                       policy_note, skill_factory)
-from forgeplus_control.train_bc import Dataset, collect, fit
+from forgeplus_control.train_bc import Dataset, TrainingPlan, collect, fit
 from forgeplus_sim import World, default_config
 from forgeplus_sim.staging import stage
 
@@ -115,8 +115,10 @@ def test_a_policy_that_emits_nan_holds_the_arm():
 
 def test_behaviour_cloning_fits_the_expert_and_the_gate_runs_the_checkpoint(tmp_path: Path):
     data = Dataset()
-    seated = collect("gear", "franka_hand", None, "pinned", range(1000, 1002), data)
-    assert seated == [True, True]
+    plan = TrainingPlan(object_classes=("abs_gear",), flows=("pinned",), f_cmd_range_n=(F_MAX, F_MAX),
+                        slip_share=0.0, episodes=2, seed=1000)
+    records = collect(plan, 0, data)
+    assert [r["seated"] for r in records] == [True, True] and [r["seed"] for r in records] == [1000, 1001]
     x, y = data.arrays()
     assert x.shape[1] == OBS_DIM and y.shape[1] == ACT_DIM and len(x) > 500
     assert 0 < y[:, 7].sum() <= 2 * 5  # release labelled on the first ticks of each release only
@@ -169,3 +171,29 @@ def test_the_shipped_checkpoint_seats_a_clean_gear():
                          skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
     assert result.seated and result.peak_command_n <= F_MAX + 1e-9
     assert {p[1] for p in result.phase_log} >= {"staging", "learned"}
+
+
+def test_the_training_plan_is_seeded_and_covers_classes_flows_ceilings_and_the_slip():
+    plan = TrainingPlan(episodes=48)
+    specs = plan.specs(1)
+    assert specs == plan.specs(1) != plan.specs(2)
+    assert [s.seed for s in specs] == list(range(100_048, 100_096))
+    assert {s.object_class for s in specs} == {"abs_gear", "steel_gear"} and {s.flow for s in specs} == {"pinned", "table_pick"}
+    assert sum(s.disturbance == "slip" for s in specs) == 12
+    f = np.array([s.f_cmd_n for s in specs])
+    assert 5.0 <= f.min() and f.max() <= 120.0 and f.min() < 10.0 and f.max() > 60.0  # log-uniform over the range
+    with pytest.raises(ValueError, match="f_cmd_range_n"):
+        TrainingPlan(f_cmd_range_n=(5.0, 500.0))
+
+
+def test_a_warm_start_computes_the_same_function_under_new_standardization():
+    rng = np.random.default_rng(0)
+    xa, ya = rng.normal(size=(300, OBS_DIM)), rng.normal(size=(300, ACT_DIM))
+    ya[:, 7] = rng.random(300) < 0.1
+    first, _ = fit(xa, ya, hidden=(16, 16), epochs=2)
+    xb, yb = rng.normal(3.0, 2.0, size=(300, OBS_DIM)), rng.normal(-1.0, 5.0, size=(300, ACT_DIM))
+    yb[:, 7] = ya[:, 7]
+    again, losses = fit(xb, yb, hidden=(16, 16), epochs=0, init=first)
+    assert losses == [] and not np.allclose(again.obs_mean, first.obs_mean)
+    probe = rng.normal(size=(20, OBS_DIM))
+    assert np.allclose([again(v) for v in probe], [first(v) for v in probe], atol=1e-4)

@@ -3,46 +3,57 @@ behaviour-cloning fit of the deterministic policy (FORGE-plus, sec. "Scripted ex
 permitted for training data only": expert demos, DAgger relabelling of the policy's own
 visited states, BC of the mean; the expert never runs in evaluation).
 
-Round 0 runs the expert and records, every tick it aligns, inserts or seats, the
-learned skill's observation (:func:`~forgeplus_control.policy.observation_features`)
-and the expert's action as the network's 8-dim action; the release is labelled on the
-first ``RELEASE_LABEL_TICKS`` ticks of the expert's release and nothing after (samples
-after the gripper opened carry no decision: label poison, as the paper found). Each
-DAgger round then runs the current policy (the expert's action with probability
-``--beta``), relabels every visited state with the expert's action, adds it to the data
-and refits. Episodes have no disturbance and no recovery: the clean skill.
+Every episode of a round is drawn from the training plan (:class:`TrainingPlan`): an
+object class and a flow in turn, a ceiling ``F_cmd`` log-uniform over ``--f-cmd-range``
+(the skill's conditioning: the expert's press follows it, :mod:`forgeplus_control.expert`),
+and, for a share ``--slip-share`` of the episodes, the in-grip slip with the failure
+detector on and a seeded recovery primitive from the menu (abort excluded) on each
+detected failure, so that the states a tilted part and each primitive hand back are
+visited and labelled too. Round 0 runs the expert and records, every tick it aligns,
+inserts or seats, the learned skill's observation
+(:func:`~forgeplus_control.policy.observation_features`) and the expert's action as the
+network's 8-dim action; the release is labelled on the first ``RELEASE_LABEL_TICKS``
+ticks of the expert's release and nothing after (samples after the gripper opened carry
+no decision: label poison, as the paper found). Each DAgger round then runs the current
+policy (the expert's action with probability ``--beta``), relabels every visited state
+with the expert's action, adds it to the data and refits, warm-started from the last
+round's weights (one basin: the lineage a weight soup can later interpolate).
 
-    .venv/bin/python -m forgeplus_control.train_bc --task gear --gripper franka_hand \\
-        --episodes 16 --dagger-rounds 2 --epochs 40 --out checkpoints/gear_franka.pt
-    .venv/bin/python -m forgeplus_control.gate --policy checkpoints/gear_franka.pt --episodes 16
+    .venv/bin/python -m forgeplus_control.train_bc --task gear --gripper franka_hand \
+        --episodes 48 --dagger-rounds 4 --epochs 40 --out checkpoints/gear_franka_hand.pt
+    .venv/bin/python -m forgeplus_control.gate --policy checkpoints/gear_franka_hand.pt --episodes 16
 
-Prints each round's samples, loss and seated episodes; writes the checkpoint (and
-``<out>.json``: the rounds, to plot) after every round, so a stopped run keeps its last.
+Prints each episode with the round's ETA, and each round's samples, loss and seated
+episodes; writes the checkpoint and ``<out>.json`` (the plan, the seeds, every round's
+data and losses, the checkpoint's sha256) after every round, so a stopped run keeps its last.
+Training seeds start at ``--seed`` (default 100000), far from every evaluation seed.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from forgeplus_sim import GRIPPERS, TASKS, World, default_config
+from forgeplus_sim import FLOWS, GRIPPERS, TASKS, World, classes_for_task, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.world import Observation
 
-from .budgets import default_budget_n
-from .episode import EpisodeSettings, run_episode
+from .clamp import GLOBAL_CAP_N
+from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, run_episode
 from .expert import ExpertPhase, ScriptedExpert
 from .impedance import ImpedanceController
+from .primitives import MENU
 from .policy import ACT_DIM, CONTINUOUS, OBS_DIM, LearnedSkill, MlpPolicy, action_vector, observation_features
 from .skill import SkillAction
 
-__all__ = ["Dataset", "collect", "fit", "main"]
+__all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "fit", "main"]
 
 RELEASE_LABEL_TICKS = 5
 _RECORDED = (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value, ExpertPhase.SEAT.value)
@@ -65,16 +76,16 @@ class Dataset:
 class _Labelled:
     """A skill that records the expert's label at every state it visits, and drives with
     the expert or (a DAgger round) with the learner, the expert's action with probability
-    ``beta``."""
+    ``beta``. With ``detect`` the failure detector watches whoever drives."""
 
     def __init__(self, world: World, ctrl: ImpedanceController, f_max_n: float, data: Dataset,
-                 learner: MlpPolicy | None, beta: float, rng: np.random.Generator) -> None:
+                 learner: MlpPolicy | None, beta: float, rng: np.random.Generator, detect: bool = False) -> None:
         self.expert = ScriptedExpert(world, ctrl, f_max_n)
         self.learned = LearnedSkill(learner, world, ctrl, f_max_n) if learner is not None else None
         if self.learned is not None:
             self.learned.aim_correction_m = self.expert.aim_correction_m
         self.aim_correction_m = self.expert.aim_correction_m
-        self.data, self.beta, self.rng = data, beta, rng
+        self.data, self.beta, self.rng, self.detect = data, beta, rng, detect
         self._released = 0
 
     @property
@@ -92,7 +103,7 @@ class _Labelled:
         return self.expert.done or (self.learned is not None and self.learned.done)
 
     def detects(self, phase: str) -> bool:
-        return False  # the clean skill: no recovery while collecting
+        return self.detect and phase in ("policy", ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value)
 
     def reset(self) -> None:
         self.expert.reset()
@@ -114,29 +125,107 @@ class _Labelled:
         return self.learned.act(obs)
 
 
-def collect(task: str, gripper: str, object_class: str | None, flow: str, seeds: range, data: Dataset,
-            learner: MlpPolicy | None = None, beta: float = 0.0, step_cap_s: float = 15.0,
-            progress: bool = False) -> list[bool]:
-    """Run one episode per seed, adding the labelled states to ``data``; which seated."""
-    config = default_config(task, gripper, object_class, flow=flow)
-    f_max = default_budget_n(config.object_class)
-    settings = EpisodeSettings(k_max=0, step_cap_s=step_cap_s)
-    rng = np.random.default_rng(seeds.start)
-    seated = []
-    for seed in seeds:
-        world = World(config)
-        result = run_episode(world, seed, f_max, None, settings,
-                             skill=lambda w, c, f: _Labelled(w, c, f, data, learner, beta, rng))
-        seated.append(result.seated)
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One training episode: what the world is and the ceiling that conditions the skill."""
+
+    seed: int
+    object_class: str
+    flow: str
+    disturbance: str
+    f_cmd_n: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainingPlan:
+    """What a training run visits; recorded with the checkpoint."""
+
+    task: str = "gear"
+    gripper: str = "franka_hand"
+    object_classes: tuple[str, ...] = ("abs_gear", "steel_gear")
+    flows: tuple[str, ...] = ("pinned", "table_pick")
+    f_cmd_range_n: tuple[float, float] = (5.0, 120.0)  # log-uniform; covers every budget asked of it
+    slip_share: float = 0.25  # of the episodes: the in-grip slip, with detection and recovery
+    episodes: int = 48  # per round
+    seed: int = 100_000  # first training seed; round r, episode i: seed + r * episodes + i
+    step_cap_s: float = 15.0  # clean episodes
+    slip_step_cap_s: float = 30.0  # slip episodes (recoveries take time)
+    k_max: int = 3
+
+    def __post_init__(self) -> None:
+        lo, hi = self.f_cmd_range_n
+        if not 0.0 < lo <= hi <= GLOBAL_CAP_N:
+            raise ValueError(f"f_cmd_range_n must be within (0, {GLOBAL_CAP_N:g}] N and ordered, got {self.f_cmd_range_n}")
+        if not 0.0 <= self.slip_share <= 1.0 or self.episodes < 1:
+            raise ValueError("slip_share is within [0, 1] and episodes at least 1")
+
+    def specs(self, round_: int) -> list[EpisodeSpec]:
+        """The episodes of one round (a pure function of the plan and the round)."""
+        rng = np.random.default_rng([self.seed, round_])
+        lo, hi = np.log(self.f_cmd_range_n[0]), np.log(self.f_cmd_range_n[1])
+        n_slip = round(self.slip_share * self.episodes)
+        out = []
+        for i in range(self.episodes):
+            slip = i % self.episodes >= self.episodes - n_slip if n_slip else False
+            out.append(EpisodeSpec(seed=self.seed + round_ * self.episodes + i,
+                                   object_class=self.object_classes[i % len(self.object_classes)],
+                                   flow=self.flows[(i // len(self.object_classes)) % len(self.flows)],
+                                   disturbance="slip" if slip else "none",
+                                   f_cmd_n=round(float(np.exp(rng.uniform(lo, hi))), 3)))
+        return out
+
+
+def _training_recovery(seed: int) -> RecoveryHook:
+    """A seeded menu action (abort excluded) for each detected failure: the states every
+    primitive hands back get visited."""
+    rng = np.random.default_rng([seed, 7])
+    menu = [a for a in MENU if a != "abort"]
+
+    def hook(request: DecisionRequest) -> RecoveryDecision:
+        del request
+        return RecoveryDecision(str(menu[int(rng.integers(len(menu)))]), {}, source="training:seeded-menu")
+
+    return hook
+
+
+def collect(plan: TrainingPlan, round_: int, data: Dataset, learner: MlpPolicy | None = None,
+            beta: float = 0.0, progress: bool = False) -> list[dict[str, Any]]:
+    """Run the round's episodes, adding the labelled states to ``data``; one record each."""
+    worlds: dict[tuple[str, str, str], World] = {}
+    rng = np.random.default_rng([plan.seed, round_, 1])
+    records: list[dict[str, Any]] = []
+    specs = plan.specs(round_)
+    t0 = time.perf_counter()
+    for k, spec in enumerate(specs):
+        key = (spec.object_class, spec.flow, spec.disturbance)
+        if key not in worlds:
+            worlds[key] = World(default_config(plan.task, plan.gripper, spec.object_class, flow=spec.flow,
+                                               disturbance=spec.disturbance))
+        slip = spec.disturbance != "none"
+        settings = EpisodeSettings(k_max=plan.k_max if slip else 0,
+                                   step_cap_s=plan.slip_step_cap_s if slip else plan.step_cap_s)
+        before = len(data)
+        result = run_episode(worlds[key], spec.seed, spec.f_cmd_n, _training_recovery(spec.seed) if slip else None,
+                             settings, skill=lambda w, c, f: _Labelled(w, c, f, data, learner, beta, rng, detect=slip))
+        records.append({**asdict(spec), "seated": result.seated, "ticks": result.ticks,
+                        "peak_contact_n": round(result.peak_contact_n, 2), "samples": len(data) - before,
+                        "actions": [d["action"] for d in result.decisions]})
         if progress:
-            print(f"    seed {seed}: {'seated' if result.seated else 'not seated'}, {result.ticks} ticks, "
-                  f"peak {result.peak_contact_n:.1f} N; {len(data)} samples", flush=True)
-    return seated
+            done_s = time.perf_counter() - t0
+            eta = done_s / (k + 1) * (len(specs) - k - 1)
+            print(f"    [{k + 1}/{len(specs)}] seed {spec.seed} {spec.object_class} {spec.flow} {spec.disturbance} "
+                  f"F_cmd {spec.f_cmd_n:.1f} N: {'seated' if result.seated else 'not seated'}, peak "
+                  f"{result.peak_contact_n:.1f} N, {len(data)} samples; round ETA {eta:.0f} s", flush=True)
+    return records
 
 
 def fit(x: np.ndarray, y: np.ndarray, hidden: tuple[int, ...] = (256, 256), epochs: int = 40, lr: float = 1e-3,
-        batch: int = 256, seed: int = 0, meta: dict[str, Any] | None = None) -> tuple[MlpPolicy, list[float]]:
-    """Behaviour cloning: standardized MSE on the 7 continuous dims, BCE on the release."""
+        batch: int = 256, seed: int = 0, meta: dict[str, Any] | None = None,
+        init: MlpPolicy | None = None) -> tuple[MlpPolicy, list[float]]:
+    """Behaviour cloning: standardized MSE on the 7 continuous dims, BCE on the release.
+
+    With ``init`` (same layer sizes) the network starts from its weights, re-expressed for
+    this data's standardization, so that it computes the same function at the start."""
     import torch
 
     if len(x) == 0:
@@ -156,6 +245,8 @@ def fit(x: np.ndarray, y: np.ndarray, hidden: tuple[int, ...] = (256, 256), epoc
         if i < len(sizes) - 2:
             layers.append(torch.nn.ELU())
     net = torch.nn.Sequential(*layers)
+    if init is not None:
+        _warm_start([m for m in net if isinstance(m, torch.nn.Linear)], init, obs_mean, obs_std, act_mean, act_std)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     bce = torch.nn.BCEWithLogitsLoss(pos_weight=pos_weight)
     losses = []
@@ -177,21 +268,50 @@ def fit(x: np.ndarray, y: np.ndarray, hidden: tuple[int, ...] = (256, 256), epoc
     return policy, losses
 
 
+def _warm_start(linears: list[Any], init: MlpPolicy, obs_mean: np.ndarray, obs_std: np.ndarray,
+                act_mean: np.ndarray, act_std: np.ndarray) -> None:
+    """Load ``init``'s weights into ``linears``, folded so that the new standardization of
+    inputs and outputs gives the same outputs as ``init`` did."""
+    import torch
+
+    if [w.shape for w in init.weights] != [tuple(m.weight.shape) for m in linears]:
+        raise ValueError(f"warm start needs the same layers: {init.hidden} vs {[m.out_features for m in linears[:-1]]}")
+    weights, biases = [w.copy() for w in init.weights], [b.copy() for b in init.biases]
+    # input: x_old = (x - m0) / s0 = (x_new * s1 + m1 - m0) / s0
+    scale = obs_std / init.obs_std
+    biases[0] = biases[0] + weights[0] @ ((obs_mean - init.obs_mean) / init.obs_std)
+    weights[0] = weights[0] * scale[None, :]
+    # output (continuous dims): y = h_old * s0 + m0 = h_new * s1 + m1
+    k = init.act_std / act_std
+    weights[-1][:CONTINUOUS] *= k[:, None]
+    biases[-1][:CONTINUOUS] = biases[-1][:CONTINUOUS] * k + (init.act_mean - act_mean) / act_std
+    with torch.no_grad():
+        for m, w, b in zip(linears, weights, biases):
+            m.weight.copy_(torch.tensor(w, dtype=torch.float32))
+            m.bias.copy_(torch.tensor(b, dtype=torch.float32))
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m forgeplus_control.train_bc", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    d = TrainingPlan()
     p.add_argument("--task", default="gear", choices=TASKS)
     p.add_argument("--gripper", default="franka_hand", choices=GRIPPERS)
-    p.add_argument("--object-class", default=None, help="default: the task's fragile class")
-    p.add_argument("--flow", default="pinned")
-    p.add_argument("--episodes", type=int, default=16, help="per round")
-    p.add_argument("--seed", type=int, default=1000, help="first seed (rounds take the next ones)")
-    p.add_argument("--dagger-rounds", type=int, default=2)
-    p.add_argument("--beta", type=float, default=0.0, help="DAgger: the expert drives a tick with this probability")
-    p.add_argument("--epochs", type=int, default=40)
+    p.add_argument("--object-classes", nargs="+", default=None, help="default: every class of the task")
+    p.add_argument("--flows", nargs="+", default=list(d.flows), choices=FLOWS)
+    p.add_argument("--f-cmd-range", type=float, nargs=2, default=list(d.f_cmd_range_n), metavar=("LO", "HI"),
+                   help="ceilings [N] drawn log-uniform per episode (default: %(default)s)")
+    p.add_argument("--slip-share", type=float, default=d.slip_share,
+                   help="share of episodes with the in-grip slip and seeded recovery (default: %(default)s)")
+    p.add_argument("--episodes", type=int, default=d.episodes, help="per round")
+    p.add_argument("--seed", type=int, default=d.seed, help="first training seed (rounds take the next ones)")
+    p.add_argument("--dagger-rounds", type=int, default=4)
+    p.add_argument("--beta", type=float, default=0.3, help="DAgger: the expert drives a tick with this probability")
+    p.add_argument("--epochs", type=int, default=40, help="round 0; later rounds warm-start with --dagger-epochs")
+    p.add_argument("--dagger-epochs", type=int, default=15)
     p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--step-cap-s", type=float, default=15.0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads for the fits")
     p.add_argument("--out", type=Path, required=True, help="the checkpoint to write (.pt)")
     return p
 
@@ -203,35 +323,48 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     import torch
 
-    torch.set_num_threads(2)
-    data, learner, rounds = Dataset(), None, []
-    start = time.perf_counter()
+    torch.set_num_threads(args.threads)
     try:
-        for r in range(args.dagger_rounds + 1):
-            seeds = range(args.seed + r * args.episodes, args.seed + (r + 1) * args.episodes)
-            who = "expert" if learner is None else f"policy of round {r - 1} (beta {args.beta:g})"
-            print(f"round {r}: {args.episodes} episodes driven by the {who}", flush=True)
-            seated = collect(args.task, args.gripper, args.object_class, args.flow, seeds, data, learner,
-                             args.beta, args.step_cap_s, progress=True)
-            x, y = data.arrays()
-            meta = {"trained": f"BC + {r} DAgger round(s) on {len(x)} expert-labelled states",
-                    "task": args.task, "gripper": args.gripper,
-                    "object_class": args.object_class or default_config(args.task, args.gripper).object_class,
-                    "flow": args.flow, "rounds": r, "samples": len(x), "seeds": [args.seed, seeds.stop]}
-            learner, losses = fit(x, y, tuple(args.hidden), args.epochs, args.lr, seed=r, meta=meta)
-            rounds.append({"round": r, "driver": who, "seated": sum(seated), "episodes": len(seated),
-                           "samples": len(x), "loss_first": losses[0], "loss_last": losses[-1], "losses": losses,
-                           "wall_s": time.perf_counter() - start})
-            learner.save(args.out)
-            args.out.with_suffix(".json").write_text(json.dumps({"args": vars(args) | {"out": str(args.out)},
-                                                                  "rounds": rounds}, indent=1))
-            print(f"round {r}: {sum(seated)}/{len(seated)} seated by the {who}; {len(x)} samples, "
-                  f"loss {losses[0]:.4f} -> {losses[-1]:.4f}; wrote {args.out}", flush=True)
+        plan = TrainingPlan(task=args.task, gripper=args.gripper,
+                            object_classes=tuple(args.object_classes or classes_for_task(args.task)),
+                            flows=tuple(args.flows), f_cmd_range_n=tuple(args.f_cmd_range),  # type: ignore[arg-type]
+                            slip_share=args.slip_share, episodes=args.episodes, seed=args.seed)
+        return _train(plan, args, torch)
     except (ForgeplusError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    return 0
 
+
+def _train(plan: TrainingPlan, args: argparse.Namespace, torch: Any) -> int:
+    data, learner, rounds = Dataset(), None, []
+    start = time.perf_counter()
+    for r in range(args.dagger_rounds + 1):
+        who = "expert" if learner is None else f"policy of round {r - 1} (beta {args.beta:g})"
+        print(f"round {r}/{args.dagger_rounds}: {plan.episodes} episodes driven by the {who}", flush=True)
+        episodes = collect(plan, r, data, learner, args.beta, progress=True)
+        x, y = data.arrays()
+        meta = {"trained": f"BC + {r} DAgger round(s) on {len(x)} expert-labelled states",
+                "task": plan.task, "gripper": plan.gripper, "object_classes": list(plan.object_classes),
+                "flows": list(plan.flows), "f_cmd_range_n": list(plan.f_cmd_range_n), "rounds": r,
+                "samples": len(x), "seeds": [plan.seed, plan.seed + (r + 1) * plan.episodes]}
+        epochs = args.epochs if learner is None else args.dagger_epochs
+        learner, losses = fit(x, y, tuple(args.hidden), epochs, args.lr, seed=r, meta=meta, init=learner)
+        seated = sum(e["seated"] for e in episodes)
+        rounds.append({"round": r, "driver": who, "seated": seated, "episodes": episodes,
+                       "samples": len(x), "loss_first": losses[0], "loss_last": losses[-1], "losses": losses,
+                       "wall_s": time.perf_counter() - start})
+        learner.save(args.out)
+        sha = hashlib.sha256(args.out.read_bytes()).hexdigest()
+        args.out.with_suffix(".json").write_text(json.dumps(
+            {"args": vars(args) | {"out": str(args.out)}, "plan": asdict(plan), "sha256": sha, "rounds": rounds},
+            indent=1))
+        elapsed = time.perf_counter() - start
+        eta = elapsed / (r + 1) * (args.dagger_rounds - r)
+        print(f"round {r}: {seated}/{len(episodes)} seated by the {who}; {len(x)} samples, "
+              f"loss {losses[0]:.4f} -> {losses[-1]:.4f}; wrote {args.out}; {elapsed:.0f} s so far, ETA {eta:.0f} s",
+              flush=True)
+    print(f"trained {args.out} in {time.perf_counter() - start:.0f} s", flush=True)
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())
