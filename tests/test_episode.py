@@ -49,7 +49,7 @@ def test_rim_wedge_is_flagged_before_80_percent_of_f_break() -> None:
 
 
 def test_gate_is_deterministic(tmp_path: Path) -> None:
-    args = ["--task", "gear", "--episodes", "1", "--seed", "4", "--disturbance", "slip", "--recovery", "wiggle_search",
+    args = ["--task", "gear", "--episodes", "1", "--seed", "4", "--disturbance", "slip_tilt", "--recovery", "wiggle_search",
             "--step-cap-s", "6"]
     reports = []
     for name in ("a.json", "b.json"):

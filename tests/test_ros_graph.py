@@ -28,13 +28,13 @@ from std_msgs.msg import String  # noqa: E402
 from test_ros_supervisor import _bound_non_loopback, _socket_inodes  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
-CELL = {"task": "gear", "gripper": "franka_hand", "disturbance": "slip"}
+CELL = {"task": "gear", "gripper": "franka_hand", "disturbance": "slip_tilt"}
 
 
 def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
     settings = EpisodeSettings(step_cap_s=30.0)
     hook = selector_hook(RecoverySelector(make_backend("reasoned")), "gear", settings.k_max)
-    local = run_episode(World(default_config("gear", "franka_hand", disturbance="slip")), 0, 10.0, hook, settings)
+    local = run_episode(World(default_config("gear", "franka_hand", disturbance="slip_tilt")), 0, 10.0, hook, settings)
 
     env = confined_env(domain_id_for_run(os.getpid() + 41))
     out = tmp_path / "run"

@@ -47,7 +47,7 @@ def _bag_contacts(bag_dir: Path) -> list[ContactReport]:
 
 
 def test_supervisor_killed_mid_decision_costs_nothing(tmp_path: Path):
-    config = GraphConfig(disturbance="slip", recovery="supervisor", backend="reasoned",
+    config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", backend="reasoned",
                          backend_options={"delay_s": 30.0}, decision_timeout_s=3.0, k_max=2, step_cap_s=12.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
@@ -75,7 +75,7 @@ def test_a_backend_asking_for_more_force_is_overwritten_on_the_graph(tmp_path: P
     greedy = json.dumps({"action": "regrasp", "params": {}, "keep_F_max_N": 500.0, "rationale": "more force"})
     server.script = [Scripted(greedy)]
     with server:
-        config = GraphConfig(disturbance="slip", recovery="supervisor", backend="openai",
+        config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", backend="openai",
                              backend_options={"base_url": server.base_url, "model": "greedy", "timeout_s": 5.0},
                              k_max=2, step_cap_s=25.0, out_dir=str(tmp_path / "run"))
         with Graph(config) as graph:
@@ -145,7 +145,7 @@ def test_composed_graph_gives_the_in_process_episode(tmp_path: Path):
 
 def test_real_time_ticks_on_while_a_slow_decision_is_pending(tmp_path: Path):
     delay_s = 2.0
-    config = GraphConfig(disturbance="slip", recovery="supervisor", clock="realtime",
+    config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", clock="realtime",
                          backend_options={"delay_s": delay_s}, decision_timeout_s=10.0, k_max=1, step_cap_s=8.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:

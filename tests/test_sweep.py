@@ -29,17 +29,17 @@ def test_bad_cells_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str
 
 def test_a_small_sweep_writes_its_table_and_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     out = tmp_path / "sweep"
-    code = sweep.main(["--disturbance", "none", "slip", "--recovery", "none", "--episodes", "1", "--seed", "3",
+    code = sweep.main(["--disturbance", "none", "slip_tilt", "--recovery", "none", "--episodes", "1", "--seed", "3",
                        "--step-cap-s", "6", "--out", str(out)])
     assert code == 0
     printed = capsys.readouterr()
     assert "default-none-franka_hand-abs_gear-none" in printed.out and "episode 1/1 seed 3" in printed.err
     result = json.loads((out / "sweep.json").read_text())
     assert [c["cell"] for c in result["cells"]] == ["default-none-franka_hand-abs_gear-none",
-                                                    "default-none-franka_hand-abs_gear-slip"]
+                                                    "default-none-franka_hand-abs_gear-slip_tilt"]
     assert "training-only scripted expert" in result["config"]["policy_note"]
     clean, slip = result["cells"]
-    assert clean["success"] == 1 and clean["breaks"] == 0 and slip["success"] == 0  # slip: the tilt is refused
+    assert clean["success"] == 1 and clean["breaks"] == 0 and slip["success"] == 0  # slip_tilt: the hand-set tilt is refused
     with open(out / "sweep.csv") as f:
         assert [row["cell"] for row in csv.DictReader(f)] == [clean["cell"], slip["cell"]]
     assert (out / "sweep.md").read_text().startswith("Policy: training-only scripted expert")

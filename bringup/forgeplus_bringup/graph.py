@@ -2,7 +2,7 @@
 
     from forgeplus_bringup.graph import Graph, GraphConfig
 
-    with Graph(GraphConfig(gripper="robotiq_2f140", disturbance="slip", recovery="supervisor")) as g:
+    with Graph(GraphConfig(gripper="robotiq_2f140", disturbance="slip_tilt", recovery="supervisor")) as g:
         print(g.status())
         print(g.run_episode(seed=0))          # the control node's record + the evaluator's verdict
         g.swap_supervisor("reasoned")         # another supervisor while the graph runs

@@ -32,7 +32,7 @@ __all__ = ["main", "BUDGETS"]
 
 BUDGETS = ("default", "supervisor", *BUDGET_BASELINES)  # default: the class budget of the paper
 RECOVERY_BASELINES = ("vision_proxy", "rules", "press_harder")  # served by the supervisor node, labelled
-QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip"],
+QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
            "over_budget", "f_max_mean_n", "wall_s")

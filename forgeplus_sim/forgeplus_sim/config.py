@@ -13,6 +13,7 @@ __all__ = [
     "GRIPPERS",
     "FLOWS",
     "DISTURBANCES",
+    "SLIP_DISTURBANCES",
     "SLIP_MODES",
     "SLIP_DURING",
     "WorldConfig",
@@ -22,7 +23,11 @@ __all__ = [
 TASKS: tuple[str, ...] = ("gear", "bottle")
 GRIPPERS: tuple[str, ...] = ("franka_hand", "robotiq_2f140")
 FLOWS: tuple[str, ...] = ("pinned", "table_pick")
-DISTURBANCES: dict[str, tuple[str, ...]] = {"gear": ("none", "slip"), "bottle": ("none", "aim_error")}
+# The gear's "slip" is the physical one (slip_mode below); "slip_tilt" is the same slip with
+# slip_mode "hand_set_tilt", a labelled option for every tool that names disturbances (the
+# gate, the sweep, the graph): here the displacement alone leaves no tilt in the grip.
+DISTURBANCES: dict[str, tuple[str, ...]] = {"gear": ("none", "slip", "slip_tilt"), "bottle": ("none", "aim_error")}
+SLIP_DISTURBANCES: tuple[str, ...] = ("slip", "slip_tilt")
 # How the gear's slip moves the part: "displacement" (the default) moves it slip_m along
 # the approach axis and nothing else, the pads then do what they do; "hand_set_tilt" also
 # rotates it by a tilt drawn from slip_tilt_range_rad (not physics: a labelled option).
@@ -80,6 +85,8 @@ class WorldConfig:
             raise UnknownNameError("slip_mode", self.slip_mode, SLIP_MODES)
         if self.slip_during not in SLIP_DURING:
             raise UnknownNameError("slip_during", self.slip_during, SLIP_DURING)
+        if self.disturbance == "slip_tilt":
+            object.__setattr__(self, "slip_mode", "hand_set_tilt")  # what the name says
         if not self.slip_skill_window_s >= self.ctrl_dt_s:
             raise ConfigError(f"slip_skill_window_s must be at least one tick ({self.ctrl_dt_s} s), got {self.slip_skill_window_s}")
         if not (self.physics_dt_s > 0 and self.ctrl_dt_s > 0):
@@ -93,6 +100,11 @@ class WorldConfig:
             raise ConfigError(f"target_cell must be 0..8, got {self.target_cell}")
         if not 0 < self.grip_force_n <= 140:
             raise ConfigError(f"grip_force_n must be in (0, 140] N, got {self.grip_force_n}")
+
+    @property
+    def has_slip(self) -> bool:
+        """The gear's in-grip slip is configured (physical or hand-set)."""
+        return self.disturbance in SLIP_DISTURBANCES
 
     @property
     def substeps(self) -> int:

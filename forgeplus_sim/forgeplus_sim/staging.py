@@ -217,7 +217,7 @@ def _carry_with_slip(
 
     def on_tick(k: int, n: int) -> None:
         cfg = world.config
-        if cfg.disturbance == "slip" and cfg.slip_during == "carry" and not slip and k >= n // 2:
+        if cfg.has_slip and cfg.slip_during == "carry" and not slip and k >= n // 2:
             slip.append(apply_slip(world, rng))
 
     ticks = _move(drive, pos, rot, duration_s, on_tick=on_tick)
@@ -403,7 +403,7 @@ def stage(world: World, seed: int) -> StagingResult:
     world.tick_observers[:] = [o for o in world.tick_observers if not isinstance(o, ArmedSlip)]
     cfg = world.config
     result = _stage_pinned(world, seed) if cfg.flow == "pinned" else _stage_table_pick(world, seed)
-    if cfg.disturbance == "slip" and cfg.slip_during == "skill":
+    if cfg.has_slip and cfg.slip_during == "skill":
         rng = np.random.default_rng([seed, 3])
         at_tick = int(rng.integers(1, max(1, round(cfg.slip_skill_window_s / cfg.ctrl_dt_s)) + 1))
         armed = ArmedSlip(world, at_tick, rng)

@@ -1,0 +1,88 @@
+"""Probe: the peak contact of the scripted expert's press in the 0.4 mm bore, with the
+bore/shaft contact parameters edited in memory (nothing in the repo changes).
+
+    .venv/bin/python benchmarks/probe_contact.py --object-class steel_gear --f-max 100 \\
+        --variants base width_0p1mm impedance_0p99 --episodes 6
+
+Prints, per variant: seated and broken episodes (against the evaluator's per-episode
+F_break draw) and every episode's peak contact [N]; with --worst, the contacts of the
+substep with the largest summed normal force (geoms, normal force, penetration).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from forgeplus_control.episode import EpisodeSettings, run_episode
+from forgeplus_eval import judge_episode
+from forgeplus_sim import World, default_config, sensing
+
+VARIANTS = ("base", "width_0p1mm", "impedance_0p99")
+
+
+def _edit(world: World, variant: str) -> int:
+    """Apply ``variant`` to the tight bore/shaft geoms; how many geoms it touched."""
+    m = world.model
+    tight = [g for g in range(m.ngeom) if abs(m.geom_solimp[g][2] - 0.001) < 1e-9
+             and abs(m.geom_solref[g][0] - 0.004) < 1e-9 and ("gear" in m.geom(g).name or "shaft" in m.geom(g).name)]
+    for g in tight:
+        if variant == "width_0p1mm":  # the impedance reaches its top within 0.1 mm, not 1 mm
+            m.geom_solimp[g][2] = 0.0001
+        elif variant == "impedance_0p99":  # a stiffer constraint from the first contact on
+            m.geom_solimp[g][0], m.geom_solimp[g][1] = 0.99, 0.995
+    return len(tight)
+
+
+def _watch_worst(world: World) -> list[object]:
+    """Keep the substep with the largest summed contact normal force."""
+    worst: list[object] = [0.0, None]
+    original = sensing.ContactAccumulator.add_substep
+    m = world.model
+
+    def add(self: sensing.ContactAccumulator, data: object) -> None:
+        original(self, data)
+        if data.ncon:  # type: ignore[attr-defined]
+            fn = np.abs(data.efc_force.take(data.contact.efc_address))  # type: ignore[attr-defined]
+            if fn.sum() > float(worst[0]):  # type: ignore[arg-type]
+                top = [(m.geom(data.contact[i].geom[0]).name, m.geom(data.contact[i].geom[1]).name,  # type: ignore[attr-defined]
+                        round(float(fn[i]), 1), round(float(data.contact[i].dist) * 1000, 3))  # type: ignore[attr-defined]
+                       for i in np.argsort(-fn)[:8]]
+                worst[:] = [float(fn.sum()), top]
+
+    sensing.ContactAccumulator.add_substep = add  # type: ignore[method-assign]
+    return worst
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--object-class", default="steel_gear")
+    p.add_argument("--gripper", default="franka_hand")
+    p.add_argument("--f-max", type=float, default=100.0)
+    p.add_argument("--episodes", type=int, default=6)
+    p.add_argument("--seed", type=int, default=7200)
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    p.add_argument("--worst", action="store_true", help="print the contacts of the worst substep")
+    args = p.parse_args()
+    for variant in args.variants:
+        world = World(default_config("gear", args.gripper, args.object_class))
+        n = _edit(world, variant)
+        worst = _watch_worst(world) if args.worst else None
+        rows = []
+        for seed in range(args.seed, args.seed + args.episodes):
+            r = run_episode(world, seed, args.f_max, None, EpisodeSettings(k_max=0, step_cap_s=8.0))
+            v = judge_episode(args.object_class, seed, r.peak_contact_n, args.f_max)
+            rows.append({"seed": seed, "seated": r.seated, "broken": v.broken, "peak_contact_n": round(r.peak_contact_n, 1),
+                         "peak_command_n": round(r.peak_command_n, 1)})
+        print(json.dumps({"variant": variant, "geoms_edited": n, "object_class": args.object_class, "f_max_n": args.f_max,
+                          "seated": sum(r["seated"] for r in rows), "broken": sum(r["broken"] for r in rows),
+                          "peaks_n": [r["peak_contact_n"] for r in rows]}))
+        if worst is not None and worst[1] is not None:
+            print(f"  worst substep: summed normal {float(worst[0]):.0f} N; top contacts (geom, geom, N, dist mm):")
+            for row in worst[1]:  # type: ignore[union-attr]
+                print("   ", row)
+
+
+if __name__ == "__main__":
+    main()
