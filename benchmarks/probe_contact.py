@@ -19,7 +19,7 @@ from forgeplus_control.episode import EpisodeSettings, run_episode
 from forgeplus_eval import judge_episode
 from forgeplus_sim import World, default_config, sensing
 
-VARIANTS = ("base", "width_0p1mm", "impedance_0p99")
+VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh")
 
 
 def _edit(world: World, variant: str) -> int:
@@ -27,6 +27,12 @@ def _edit(world: World, variant: str) -> int:
     m = world.model
     tight = [g for g in range(m.ngeom) if abs(m.geom_solimp[g][2] - 0.001) < 1e-9
              and abs(m.geom_solref[g][0] - 0.004) < 1e-9 and ("gear" in m.geom(g).name or "shaft" in m.geom(g).name)]
+    if variant == "noslip_0":  # no noslip pass (it acts on every contact, the bore's too)
+        m.opt.noslip_iterations = 0
+    if variant == "no_tip_mesh":  # the shaft's chamfered tip collides with nothing
+        for g in range(m.ngeom):
+            if m.geom(g).name.endswith("_shaft_tip"):
+                m.geom_contype[g], m.geom_conaffinity[g] = 0, 0
     for g in tight:
         if variant == "width_0p1mm":  # the impedance reaches its top within 0.1 mm, not 1 mm
             m.geom_solimp[g][2] = 0.0001
