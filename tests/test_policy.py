@@ -179,7 +179,7 @@ def test_the_training_plan_is_seeded_and_covers_classes_flows_ceilings_and_the_s
     assert specs == plan.specs(1) != plan.specs(2)
     assert [s.seed for s in specs] == list(range(100_048, 100_096))
     assert {s.object_class for s in specs} == {"abs_gear", "steel_gear"} and {s.flow for s in specs} == {"pinned", "table_pick"}
-    assert sum(s.disturbance == "slip" for s in specs) == 12
+    assert sum(s.disturbance == "slip_tilt" for s in specs) == 12
     f = np.array([s.f_cmd_n for s in specs])
     assert 5.0 <= f.min() and f.max() <= 120.0 and f.min() < 10.0 and f.max() > 60.0  # log-uniform over the range
     with pytest.raises(ValueError, match="f_cmd_range_n"):

@@ -6,7 +6,8 @@ visited states, BC of the mean; the expert never runs in evaluation).
 Every episode of a round is drawn from the training plan (:class:`TrainingPlan`): an
 object class and a flow in turn, a ceiling ``F_cmd`` log-uniform over ``--f-cmd-range``
 (the skill's conditioning: the expert's press follows it, :mod:`forgeplus_control.expert`),
-and, for a share ``--slip-share`` of the episodes, the in-grip slip with the failure
+and, for a share ``--slip-share`` of the episodes, the tilted in-grip slip (``slip_tilt``:
+the physical slip leaves no tilt in this world) with the failure
 detector on and a seeded recovery primitive from the menu (abort excluded) on each
 detected failure, so that the states a tilted part and each primitive hand back are
 visited and labelled too. Round 0 runs the expert and records, every tick it aligns,
@@ -145,7 +146,9 @@ class TrainingPlan:
     object_classes: tuple[str, ...] = ("abs_gear", "steel_gear")
     flows: tuple[str, ...] = ("pinned", "table_pick")
     f_cmd_range_n: tuple[float, float] = (5.0, 120.0)  # log-uniform; covers every budget asked of it
-    slip_share: float = 0.25  # of the episodes: the in-grip slip, with detection and recovery
+    # of the episodes: the in-grip slip with the hand-set tilt (slip_tilt: the physical slip
+    # leaves no tilt here, docs/findings-skill.md), with detection and recovery
+    slip_share: float = 0.25
     episodes: int = 48  # per round
     seed: int = 100_000  # first training seed; round r, episode i: seed + r * episodes + i
     step_cap_s: float = 15.0  # clean episodes
@@ -170,7 +173,7 @@ class TrainingPlan:
             out.append(EpisodeSpec(seed=self.seed + round_ * self.episodes + i,
                                    object_class=self.object_classes[i % len(self.object_classes)],
                                    flow=self.flows[(i // len(self.object_classes)) % len(self.flows)],
-                                   disturbance="slip" if slip else "none",
+                                   disturbance="slip_tilt" if slip else "none",
                                    f_cmd_n=round(float(np.exp(rng.uniform(lo, hi))), 3)))
         return out
 
