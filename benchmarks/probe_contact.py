@@ -19,7 +19,7 @@ from forgeplus_control.episode import EpisodeSettings, run_episode
 from forgeplus_eval import judge_episode
 from forgeplus_sim import World, default_config, sensing
 
-VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh")
+VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh", "capsule_shaft", "dt_half")
 
 
 def _edit(world: World, variant: str) -> int:
@@ -33,6 +33,24 @@ def _edit(world: World, variant: str) -> int:
         for g in range(m.ngeom):
             if m.geom(g).name.endswith("_shaft_tip"):
                 m.geom_contype[g], m.geom_conaffinity[g] = 0, 0
+    if variant == "capsule_shaft":  # the shafts as capsules (analytic box-capsule contacts), the same top
+        import mujoco
+
+        from forgeplus_sim.models.gear_task import PLATE_THICKNESS_M, SHAFT_HEIGHT_M
+
+        for g in range(m.ngeom):
+            name = m.geom(g).name
+            if name.endswith("_shaft_tip"):
+                m.geom_contype[g], m.geom_conaffinity[g] = 0, 0
+            elif name.endswith("_shaft"):
+                r = float(m.geom_size[g][0])
+                half = (SHAFT_HEIGHT_M - r) / 2
+                m.geom_type[g] = mujoco.mjtGeom.mjGEOM_CAPSULE
+                m.geom_size[g][1] = half
+                m.geom_pos[g][2] = PLATE_THICKNESS_M + half
+                m.geom_rbound[g] = half + r
+                m.geom_aabb[g] = (0.0, 0.0, 0.0, r, r, half + r)
+        mujoco.mj_forward(m, world.data)
     for g in tight:
         if variant == "width_0p1mm":  # the impedance reaches its top within 0.1 mm, not 1 mm
             m.geom_solimp[g][2] = 0.0001
@@ -69,10 +87,20 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=6)
     p.add_argument("--seed", type=int, default=7200)
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    p.add_argument("--grip-force", type=float, default=None, help="grip force [N] (default: the config's)")
     p.add_argument("--worst", action="store_true", help="print the contacts of the worst substep")
     args = p.parse_args()
     for variant in args.variants:
-        world = World(default_config("gear", args.gripper, args.object_class))
+        grip = {"grip_force_n": args.grip_force} if args.grip_force is not None else {}
+        xml = None
+        if variant == "dt_half":  # 16 physics steps per control tick instead of 8
+            from forgeplus_sim.registry import gripper_model, task_model
+            from forgeplus_sim.scene import scene_xml
+
+            grip["physics_dt_s"] = 1.0 / 1920.0
+            cfg = default_config("gear", args.gripper, args.object_class, **grip)
+            xml = scene_xml(task_model(cfg), gripper_model(cfg.gripper), timestep_s=cfg.physics_dt_s)
+        world = World(default_config("gear", args.gripper, args.object_class, **grip), model_xml=xml)
         n = _edit(world, variant)
         worst = _watch_worst(world) if args.worst else None
         rows = []

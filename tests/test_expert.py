@@ -15,8 +15,12 @@ from forgeplus_sim import World, default_config
 def test_the_press_is_half_the_ceiling_once_guided_and_a_light_touch_before(f_cmd, guided, searching):
     world = World(default_config("gear", "franka_hand"))
     expert = ScriptedExpert(world, ImpedanceController(world, ForceClamp(f_cmd)), f_cmd)
-    assert expert._press_n(engaged=True) == pytest.approx(guided)
-    assert expert._press_n(engaged=False) == pytest.approx(searching)
+    assert expert.press_target_n(engaged=True) == pytest.approx(guided)
+    assert expert.press_target_n(engaged=False) == pytest.approx(searching)
+    presses = [expert._press_n(engaged=True) for _ in range(100)]
+    assert presses[0] == pytest.approx(min(1.0, guided))  # at most 1 N more per tick
+    assert max(abs(b - a) for a, b in zip(presses, presses[1:])) <= 1.0 + 1e-12
+    assert presses[-1] == pytest.approx(guided) and max(presses) <= f_cmd
 
 
 def test_a_higher_ceiling_is_a_harder_press_within_the_ceiling():

@@ -12,7 +12,8 @@ FORGE-style skill's is, so that the conditioning is something to learn. The law:
 the hub is guided it touches with ``min(search_press_n, press_fraction x F_cmd)`` (3 N
 at most); once the part is ``guided_depth_m`` (10 mm) below the entrance, and while
 seating, it presses ``press_fraction x F_cmd`` (half of the ceiling) downward, whatever
-the ceiling. (Measured: a full press from the entrance on pins the lateral search by
+the ceiling, changing by at most ``press_rate_n_per_tick`` (1 N, 120 N/s: a step of tens
+of newtons in one tick threw the gear against the shaft). (Measured: a full press from the entrance on pins the lateral search by
 friction or wedges the hub 1 mm in, and the gear never seats above about 30 N; see
 docs/findings-skill.md.) The impedance spring's pre-load (at most
 ``kp_z x max_lead_m``, 3 N) adds to it; the ForceClamp saturates the sum at ``F_cmd``.
@@ -57,6 +58,7 @@ class ExpertParams:
     press_fraction: float = 0.5  # engaged: downward press = this share of the commanded ceiling F_cmd
     search_press_n: float = 3.0  # until the bore is guided, at most this (a hard press pins or wedges it)
     guided_depth_m: float = 0.010  # this far into the bore, the hub is guided: the full press
+    press_rate_n_per_tick: float = 1.0  # the press changes by at most this per tick (120 N/s)
     refuse_tilt_rad: float = math.radians(3.0)
     engaged_depth_m: float = 0.001  # below the entrance by this much, the part is engaged
     stall_ticks: int = 30  # contact without descent this long starts the spiral
@@ -88,6 +90,7 @@ class ScriptedExpert:
         self._best_z = math.inf
         self._stall = 0
         self._spiral_t = 0
+        self._press = 0.0  # the press of the last tick [N] (rate-limited)
 
     @property
     def done(self) -> bool:
@@ -167,11 +170,18 @@ class ScriptedExpert:
             release = True
         return SkillAction(dpos_m=dpos, drot_rad=np.zeros(3), f_cmd_n=f_cmd, release=release, phase=self.phase.value)
 
+    def press_target_n(self, engaged: bool) -> float:
+        """The press the law asks for [N], before its rate limit."""
+        full = self.p.press_fraction * self.f_max_n
+        return full if engaged else min(full, self.p.search_press_n)
+
     def _press_n(self, engaged: bool) -> float:
         """The force law (module docstring): a fixed share of the commanded ceiling once
         the bore has engaged; a light touch, never more than that share, before."""
-        full = self.p.press_fraction * self.f_max_n
-        return full if engaged else min(full, self.p.search_press_n)
+        want = self.press_target_n(engaged)
+        step = self.p.press_rate_n_per_tick
+        self._press = min(max(want, self._press - step), self._press + step)
+        return self._press
 
     def _track_stall(self, part_z: float, in_contact: bool) -> None:
         if part_z < self._best_z - 0.0001:
