@@ -192,8 +192,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except _Stop:
         return 0
-    print(f"llama-server ({server.model.name}) at {server.base_url}, pid {server.pid}; Ctrl-C stops it", flush=True)
-    try:
+    try:  # from here on a signal stops the server whatever line it lands on
+        print(f"llama-server ({server.model.name}) at {server.base_url}, pid {server.pid}; Ctrl-C stops it",
+              flush=True)
         while server.running():
             time.sleep(0.5)
     except _Stop:
