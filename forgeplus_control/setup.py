@@ -7,7 +7,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["py.typed", "data/checkpoints/*.pt", "data/checkpoints/*.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -18,5 +18,6 @@ setup(
     maintainer_email="dev@forgeplus.dev",
     description="Fast layer of FORGE-plus (ROS-free core of the control node).",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["gate = forgeplus_control.gate:main", "control_node = forgeplus_control.control_node:main"]},
+    entry_points={"console_scripts": ["gate = forgeplus_control.gate:main", "control_node = forgeplus_control.control_node:main",
+                                      "train_all = forgeplus_control.train_all:main"]},
 )

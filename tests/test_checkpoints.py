@@ -1,0 +1,57 @@
+"""The registry of committed learned-skill checkpoints: integrity, outputs, the learned default."""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from forgeplus_control.checkpoints import checkpoint_for, manifest, register, registered, regression_inputs
+from forgeplus_control.clamp import GLOBAL_CAP_N
+from forgeplus_control.policy import MlpPolicy, PolicyError, load_skill
+from forgeplus_control.train_bc import TrainingPlan, collect, fit, Dataset
+from forgeplus_sim import GRIPPERS
+
+CELLS = registered()
+
+
+def test_every_gripper_of_the_gear_has_a_registered_checkpoint():
+    assert {("gear", g) for g in GRIPPERS} <= set(CELLS)
+
+
+@pytest.mark.parametrize("cell", sorted(CELLS))
+def test_a_registered_checkpoint_is_what_its_manifest_says(cell):
+    path = CELLS[cell]
+    meta = manifest(path)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == meta["sha256"]
+    lo, hi = meta["plan"]["f_cmd_range_n"]
+    assert lo <= 8.8 and hi >= 100.0 and hi <= GLOBAL_CAP_N  # every budget the benchmark asks of it
+    assert set(meta["plan"]["object_classes"]) == {"abs_gear", "steel_gear"}
+    policy = MlpPolicy.load(path)
+    assert policy.meta["gripper"] == cell[1]
+    out = np.array([policy(v) for v in regression_inputs(policy)])
+    assert np.allclose(out, np.array(meta["regression"]["outputs"]), rtol=1e-6, atol=1e-6)  # the same network
+
+
+def test_learned_is_the_cells_checkpoint_and_a_missing_cell_names_the_ones_there_are():
+    _, note = load_skill("learned", "gear", "robotiq_2f140")
+    assert note.startswith("registered learned policy") and str(CELLS[("gear", "robotiq_2f140")].resolve()) in note
+    with pytest.raises(PolicyError, match=r"no learned checkpoint registered for bottle x franka_hand "
+                                          r"\(cells with one: gear x franka_hand, gear x robotiq_2f140\)"):
+        checkpoint_for("bottle", "franka_hand")
+
+
+def test_register_round_trips_a_trained_checkpoint(tmp_path: Path):
+    plan = TrainingPlan(object_classes=("abs_gear",), flows=("pinned",), slip_share=0.0, episodes=1, seed=1000)
+    data = Dataset()
+    collect(plan, 0, data)
+    x, y = data.arrays()
+    policy, _ = fit(x, y, hidden=(8, 8), epochs=1, meta={"gripper": "franka_hand"})
+    trained = policy.save(tmp_path / "trained" / "gear_franka_hand.pt")
+    trained.with_suffix(".json").write_text(json.dumps({"plan": {"task": "gear", "gripper": "franka_hand"},
+                                                         "rounds": []}))
+    target = register(trained, tmp_path / "registry")
+    assert checkpoint_for("gear", "franka_hand", tmp_path / "registry") == target
+    assert manifest(target)["sha256"] == hashlib.sha256(target.read_bytes()).hexdigest()
