@@ -54,7 +54,7 @@ def test_an_unknown_scheduling_names_the_valid_ones(tmp_path: Path):
 
 
 def test_live_supervisor_swap_mid_run(tmp_path: Path):
-    config = GraphConfig(gripper="franka_hand", disturbance="slip_tilt", recovery="supervisor", k_max=2,
+    config = GraphConfig(policy="expert", gripper="franka_hand", disturbance="slip_tilt", recovery="supervisor", k_max=2,
                          step_cap_s=20.0, decision_timeout_s=5.0, out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         assert set(graph.status().values()) == {"running"}

@@ -64,7 +64,9 @@ def test_gate_is_deterministic(tmp_path: Path) -> None:
     for key in ("episodes", "successes", "breaks", "timeouts", "over_budget", "peak_contact_n", "wall_s", "ticks_per_s"):
         assert key in totals
     assert set(totals["peak_contact_n"]) == {"mean", "p95", "max"}
-    assert "training-only" in reports[0]["config"]["policy_note"]
+    assert reports[0]["config"]["policy_note"].startswith("registered learned policy")  # the default
+    assert gate_main([*args, "--policy", "expert", "--json", str(tmp_path / "expert.json")]) == 0
+    assert "training-only" in json.loads((tmp_path / "expert.json").read_text())["config"]["policy_note"]
 
 
 def test_gate_rejects_bad_options(capsys: object) -> None:

@@ -51,7 +51,8 @@ def test_gate_takes_backends_and_baselines_and_rejects_the_rest(tmp_path, capsys
     from forgeplus_control.gate import main as gate_main
 
     out = tmp_path / "rules.json"
-    args = ["--task", "gear", "--disturbance", "slip_tilt", "--episodes", "1", "--step-cap-s", "5", "--k-max", "1"]
+    args = ["--policy", "expert", "--task", "gear", "--disturbance", "slip_tilt", "--episodes", "1", "--step-cap-s", "5",
+            "--k-max", "1"]  # the expert refuses the tilt: a decision is sure
     assert gate_main([*args, "--recovery", "rules", "--json", str(out)]) == 0
     report = json.loads(out.read_text())
     decision = report["episodes"][0]["decisions"][0]

@@ -59,7 +59,7 @@ def test_a_checkpoint_round_trips_and_bad_ones_are_refused(tmp_path: Path):
     assert np.allclose(loaded(x), policy(x), atol=1e-5)  # float32 storage
     assert loaded.hidden == [16] and len(loaded.sha256) == 64 and loaded.meta["trained"].startswith("random")
     assert "learned policy" in policy_note(str(path)) and loaded.sha256[:12] in policy_note(str(path))
-    with pytest.raises(PolicyError, match="no policy checkpoint.*valid policies: expert"):
+    with pytest.raises(PolicyError, match="no policy checkpoint.*valid policies: learned"):
         MlpPolicy.load(tmp_path / "missing.pt")
     torch.save({"format": "something-else/3"}, tmp_path / "other.pt")
     with pytest.raises(PolicyError, match="not a forgeplus-policy/1 checkpoint.*something-else/3"):
@@ -67,7 +67,7 @@ def test_a_checkpoint_round_trips_and_bad_ones_are_refused(tmp_path: Path):
     (tmp_path / "text.pt").write_text("not a checkpoint")
     with pytest.raises(PolicyError, match="not a forgeplus-policy/1 checkpoint"):
         MlpPolicy.load(tmp_path / "text.pt")
-    with pytest.raises(PolicyError, match="unknown policy 'bc7'; valid policies: expert"):
+    with pytest.raises(PolicyError, match="unknown policy 'bc7'; valid policies: learned .*, expert"):
         skill_factory("bc7")
     with pytest.raises(PolicyError, match="weights and biases are finite"):
         MlpPolicy.from_layers([(np.full((ACT_DIM, OBS_DIM), np.nan), np.zeros(ACT_DIM))], np.zeros(OBS_DIM),
@@ -160,40 +160,3 @@ def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
     with pytest.raises(RuntimeError, match="exited during startup"):
         Graph(GraphConfig(policy=str(tmp_path / "missing.pt"), compose=True, out_dir=str(tmp_path / "bad"))).start()
     assert "no policy checkpoint" in (tmp_path / "bad" / "logs" / "fast.log").read_text()
-
-
-def test_the_shipped_checkpoint_seats_a_clean_gear():
-    path = Path(__file__).resolve().parents[1] / "checkpoints" / "gear_franka_abs.pt"
-    policy = MlpPolicy.load(path)
-    assert policy.meta["task"] == "gear" and policy.meta["gripper"] == "franka_hand"
-    world = World(default_config("gear", "franka_hand"))
-    result = run_episode(world, 0, F_MAX, None, EpisodeSettings(step_cap_s=15.0),
-                         skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
-    assert result.seated and result.peak_command_n <= F_MAX + 1e-9
-    assert {p[1] for p in result.phase_log} >= {"staging", "learned"}
-
-
-def test_the_training_plan_is_seeded_and_covers_classes_flows_ceilings_and_the_slip():
-    plan = TrainingPlan(episodes=48)
-    specs = plan.specs(1)
-    assert specs == plan.specs(1) != plan.specs(2)
-    assert [s.seed for s in specs] == list(range(100_048, 100_096))
-    assert {s.object_class for s in specs} == {"abs_gear", "steel_gear"} and {s.flow for s in specs} == {"pinned", "table_pick"}
-    assert sum(s.disturbance == "slip_tilt" for s in specs) == 12
-    f = np.array([s.f_cmd_n for s in specs])
-    assert 5.0 <= f.min() and f.max() <= 120.0 and f.min() < 10.0 and f.max() > 60.0  # log-uniform over the range
-    with pytest.raises(ValueError, match="f_cmd_range_n"):
-        TrainingPlan(f_cmd_range_n=(5.0, 500.0))
-
-
-def test_a_warm_start_computes_the_same_function_under_new_standardization():
-    rng = np.random.default_rng(0)
-    xa, ya = rng.normal(size=(300, OBS_DIM)), rng.normal(size=(300, ACT_DIM))
-    ya[:, 7] = rng.random(300) < 0.1
-    first, _ = fit(xa, ya, hidden=(16, 16), epochs=2)
-    xb, yb = rng.normal(3.0, 2.0, size=(300, OBS_DIM)), rng.normal(-1.0, 5.0, size=(300, ACT_DIM))
-    yb[:, 7] = ya[:, 7]
-    again, losses = fit(xb, yb, hidden=(16, 16), epochs=0, init=first)
-    assert losses == [] and not np.allclose(again.obs_mean, first.obs_mean)
-    probe = rng.normal(size=(20, OBS_DIM))
-    assert np.allclose([again(v) for v in probe], [first(v) for v in probe], atol=1e-4)

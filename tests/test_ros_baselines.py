@@ -20,7 +20,7 @@ pytestmark = pytest.mark.xdist_group("ros_graph")
 
 def test_vision_proxy_on_the_graph_draws_as_in_process(tmp_path: Path):
     settings = EpisodeSettings(k_max=3, step_cap_s=20.0)
-    config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", backend="vision_proxy", k_max=3, step_cap_s=20.0,
+    config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", backend="vision_proxy", k_max=3, step_cap_s=20.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         results = [graph.run_episode(seed)["control"] for seed in (0, 1)]
@@ -34,7 +34,7 @@ def test_vision_proxy_on_the_graph_draws_as_in_process(tmp_path: Path):
 
 @pytest.mark.parametrize("allowed", [True, False])
 def test_press_harder_escalates_only_where_allowed(tmp_path: Path, allowed: bool):
-    config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", backend="press_harder", k_max=3,
+    config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", backend="press_harder", k_max=3,
                          step_cap_s=15.0, allow_force_escalation=allowed, out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         control = graph.run_episode(seed=0)["control"]

@@ -43,7 +43,8 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         NodeProcess("sim", "forgeplus_sim.sim_node", env, tmp_path, CELL),
         NodeProcess("encoder", "forgeplus_llm.encoder_node", env, tmp_path),
         NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, tmp_path, {"backend": "reasoned"}),
-        NodeProcess("control", "forgeplus_control.control_node", env, tmp_path, {**CELL, "recovery": "supervisor"}),
+        NodeProcess("control", "forgeplus_control.control_node", env, tmp_path,
+                    {**CELL, "recovery": "supervisor", "policy": "expert"}),  # as the in-process run
     ]
     saved = dict(os.environ)
     os.environ.clear()

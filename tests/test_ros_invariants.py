@@ -26,6 +26,7 @@ from rosbags.rosbag2 import Reader  # noqa: E402
 from chat_server import ChatServer, Scripted  # noqa: E402
 from forgeplus_bringup.graph import Graph, GraphConfig  # noqa: E402
 from forgeplus_control.episode import run_episode  # noqa: E402
+from forgeplus_control.policy import load_skill  # noqa: E402
 from forgeplus_interfaces.msg import ContactReport  # noqa: E402
 from forgeplus_sim import World, default_config  # noqa: E402
 from test_ros_supervisor import _bound_non_loopback, _socket_inodes  # noqa: E402
@@ -47,7 +48,7 @@ def _bag_contacts(bag_dir: Path) -> list[ContactReport]:
 
 
 def test_supervisor_killed_mid_decision_costs_nothing(tmp_path: Path):
-    config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", backend="reasoned",
+    config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", backend="reasoned",
                          backend_options={"delay_s": 30.0}, decision_timeout_s=3.0, k_max=2, step_cap_s=12.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
@@ -75,7 +76,7 @@ def test_a_backend_asking_for_more_force_is_overwritten_on_the_graph(tmp_path: P
     greedy = json.dumps({"action": "regrasp", "params": {}, "keep_F_max_N": 500.0, "rationale": "more force"})
     server.script = [Scripted(greedy)]
     with server:
-        config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", backend="openai",
+        config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", backend="openai",
                              backend_options={"base_url": server.base_url, "model": "greedy", "timeout_s": 5.0},
                              k_max=2, step_cap_s=25.0, out_dir=str(tmp_path / "run"))
         with Graph(config) as graph:
@@ -128,7 +129,8 @@ def _fields_naming(word: str, type_name: str) -> list[str]:
 
 
 def test_composed_graph_gives_the_in_process_episode(tmp_path: Path):
-    local = run_episode(World(default_config("gear", "franka_hand")), 2, 10.0, None)
+    skill, _ = load_skill("learned", "gear", "franka_hand")  # the graph's default too
+    local = run_episode(World(default_config("gear", "franka_hand")), 2, 10.0, None, skill=skill)
     config = GraphConfig(recovery="none", compose=True, out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         assert set(graph.status()) == {"fast", "encoder", "supervisor"}
@@ -145,7 +147,7 @@ def test_composed_graph_gives_the_in_process_episode(tmp_path: Path):
 
 def test_real_time_ticks_on_while_a_slow_decision_is_pending(tmp_path: Path):
     delay_s = 2.0
-    config = GraphConfig(disturbance="slip_tilt", recovery="supervisor", clock="realtime",
+    config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", clock="realtime",
                          backend_options={"delay_s": delay_s}, decision_timeout_s=10.0, k_max=1, step_cap_s=8.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.xdist_group("ros_graph")
     (["--budget", "generous"], "unknown budget 'generous'; valid: default"),
     (["--recovery", "pray"], "unknown recovery 'pray'; valid: supervisor, none"),
     (["--gripper", "suction"], "suction"),
-    (["--policy", "missing.pt"], "no policy checkpoint at missing.pt; valid policies: expert"),
+    (["--policy", "missing.pt"], "no policy checkpoint at missing.pt; valid policies: learned"),
 ])
 def test_bad_cells_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str):
     assert sweep.main([*args, "--out", str(tmp_path / "out")]) == 2
@@ -37,12 +37,12 @@ def test_a_small_sweep_writes_its_table_and_bags(tmp_path: Path, capsys: pytest.
     result = json.loads((out / "sweep.json").read_text())
     assert [c["cell"] for c in result["cells"]] == ["default-none-franka_hand-abs_gear-none",
                                                     "default-none-franka_hand-abs_gear-slip_tilt"]
-    assert "training-only scripted expert" in result["config"]["policy_note"]
+    assert result["config"]["policy_note"].startswith("franka_hand: registered learned policy")  # the default
     clean, slip = result["cells"]
-    assert clean["success"] == 1 and clean["breaks"] == 0 and slip["success"] == 0  # slip_tilt: the hand-set tilt is refused
+    assert clean["success"] == 1 and clean["breaks"] == 0 and slip["success"] == 0  # a 7.5-9.5 deg tilt cannot thread
     with open(out / "sweep.csv") as f:
         assert [row["cell"] for row in csv.DictReader(f)] == [clean["cell"], slip["cell"]]
-    assert (out / "sweep.md").read_text().startswith("Policy: training-only scripted expert")
+    assert (out / "sweep.md").read_text().startswith("Policy: franka_hand: registered learned policy")
     for cell in result["cells"]:
         index = [json.loads(x) for x in (out / cell["cell"] / "episodes.jsonl").read_text().splitlines()]
         assert [i["seed"] for i in index] == [3] and (out / cell["cell"] / index[0]["bag"] / "metadata.yaml").exists()

@@ -46,7 +46,7 @@ class GraphConfig:
     object_class: str = ""  # empty: the task's fragile class
     flow: str = "pinned"
     disturbance: str = "none"
-    policy: str = "expert"  # or the path of a learned-policy checkpoint (forgeplus_control.policy)
+    policy: str = "learned"  # the registered checkpoint of the cell; expert; or a checkpoint path
     recovery: str = "supervisor"  # none, a fixed menu action, or supervisor
     backend: str = "reasoned"  # the supervisor's: reasoned, openai, ollama, or vision_proxy, rules, press_harder
     backend_options: dict[str, Any] = field(default_factory=dict)  # base_url, model, timeout_s, retries

@@ -9,8 +9,9 @@ clock stopped (lockstep) up to ``decision_timeout_s``, after which the safe defa
 taken. F_max is this node's: the class budget, ``f_max`` if set, never the supervisor's.
 
 Parameters: ``task``, ``gripper``, ``object_class``, ``flow``, ``disturbance`` (as the sim
-node's), ``policy`` (``expert``: the training-only scripted expert, or the path of a
-learned-policy checkpoint, :mod:`forgeplus_control.policy`), ``recovery``
+node's), ``policy`` (``learned``, the default: the registered checkpoint of the task x
+gripper, :mod:`forgeplus_control.checkpoints`; ``expert``: the training-only scripted
+expert; or the path of a learned-policy checkpoint, :mod:`forgeplus_control.policy`), ``recovery``
 (``none``, a fixed menu action, or ``supervisor``), ``f_max`` (0: the class budget),
 ``k_max``, ``step_cap_s``, ``decision_timeout_s``, ``allow_force_escalation`` (the
 press_harder baseline's cell alone: a decision may raise F_max), ``clock`` (``lockstep``, or ``realtime``:
@@ -97,12 +98,12 @@ class ControlNode(Node):
         self.bus = bus
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
-            ("disturbance", "none"), ("policy", "expert"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
+            ("disturbance", "none"), ("policy", "learned"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
             ("step_cap_s", 30.0), ("decision_timeout_s", 10.0), ("clock", "lockstep"),
             ("allow_force_escalation", False))}
         try:
             self.policy = str(p["policy"])
-            self.skill, self.policy_note = load_skill(self.policy)
+            self.skill, self.policy_note = load_skill(self.policy, str(p["task"]), str(p["gripper"]))
         except PolicyError as err:
             raise ForgeplusError(str(err)) from err
         if p["clock"] not in CLOCKS:

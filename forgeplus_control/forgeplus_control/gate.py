@@ -3,9 +3,11 @@
     .venv/bin/python -m forgeplus_control.gate --task gear --gripper franka_hand \\
         --object-class abs_gear --episodes 64 --flow pinned --json results/gate.json
 
-The policy is ``--policy expert`` (the training-only scripted expert: every report says
-so in its config) or a learned-policy checkpoint (``--policy path.pt``, written by
-:mod:`forgeplus_control.train_bc`; the report names it and its sha256). Breakage is judged after each
+The policy is ``--policy learned`` (the default: the registered checkpoint of the task x
+gripper, :mod:`forgeplus_control.checkpoints`), ``--policy expert`` (the training-only
+scripted expert: every report says so in its config) or a learned-policy checkpoint
+(``--policy path.pt``, written by :mod:`forgeplus_control.train_bc`); the report names
+the checkpoint and its sha256. Breakage is judged after each
 episode by forgeplus_eval from a per-episode F_break draw the loop never sees. The
 report is rewritten after every episode, so an interrupted run keeps what it finished.
 """
@@ -48,7 +50,7 @@ def _code_version() -> str:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m forgeplus_control.gate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default="expert", help=POLICY_CHOICES)
+    p.add_argument("--policy", default="learned", help=POLICY_CHOICES)
     p.add_argument("--task", choices=TASKS, default="gear")
     p.add_argument("--gripper", choices=GRIPPERS, default="franka_hand")
     p.add_argument("--object-class", default=None, help="default: the task's fragile class")
@@ -123,7 +125,7 @@ def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict
 
 def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, object]:
     """Run the gate described by parsed ``args``; returns (and writes) the report."""
-    skill, note = load_skill(str(args.policy))
+    skill, note = load_skill(str(args.policy), args.task, args.gripper)
     valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
     if args.recovery not in valid:
         raise ControlError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")

@@ -57,7 +57,8 @@ OBS_DIM = 34
 ACT_DIM = 8  # dpos (3), drot (3), downward force fraction of F_max (1), release logit (1)
 CONTINUOUS = 7
 CHECKPOINT_FORMAT = "forgeplus-policy/1"
-POLICY_CHOICES = f"expert (the training-only scripted expert) or the path of a {CHECKPOINT_FORMAT} checkpoint"
+POLICY_CHOICES = (f"learned (the registered checkpoint of the task x gripper, forgeplus_control.checkpoints), "
+                  f"expert (the training-only scripted expert) or the path of a {CHECKPOINT_FORMAT} checkpoint")
 EXPERT_NOTE = "training-only scripted expert, not a learned policy"
 
 
@@ -250,25 +251,32 @@ class LearnedSkill:
         return SkillAction(a[0:3].copy(), a[3:6].copy(), np.array([0.0, 0.0, -down]), False, "policy")
 
 
-def load_skill(policy: str) -> tuple[SkillFactory, str]:
-    """The skill of ``policy`` (``expert``, or a checkpoint path, loaded once, here) and
-    what every report says of it in its header."""
+def load_skill(policy: str, task: str = "gear", gripper: str = "franka_hand") -> tuple[SkillFactory, str]:
+    """The skill of ``policy`` (``learned``: the registered checkpoint of ``task`` x
+    ``gripper``; ``expert``; or a checkpoint path), loaded once, here, and what every
+    report says of it in its header."""
     if policy == "expert":
         return (lambda world, controller, f_max_n: ScriptedExpert(world, controller, f_max_n)), EXPERT_NOTE
-    if not policy or not (policy.endswith((".pt", ".pth")) or Path(policy).exists()):
+    registered = policy == "learned"
+    if registered:
+        from .checkpoints import checkpoint_for
+
+        policy = str(checkpoint_for(task, gripper))
+    elif not policy or not (policy.endswith((".pt", ".pth")) or Path(policy).exists()):
         raise PolicyError(f"unknown policy {policy!r}; valid policies: {POLICY_CHOICES}")
     loaded = MlpPolicy.load(policy)
-    return (lambda world, controller, f_max_n: LearnedSkill(loaded, world, controller, f_max_n)), _note(loaded)
+    note = ("registered " if registered else "") + _note(loaded)
+    return (lambda world, controller, f_max_n: LearnedSkill(loaded, world, controller, f_max_n)), note
 
 
-def skill_factory(policy: str) -> SkillFactory:
+def skill_factory(policy: str, task: str = "gear", gripper: str = "franka_hand") -> SkillFactory:
     """The skill of ``policy`` (:func:`load_skill`)."""
-    return load_skill(policy)[0]
+    return load_skill(policy, task, gripper)[0]
 
 
-def policy_note(policy: str) -> str:
+def policy_note(policy: str, task: str = "gear", gripper: str = "franka_hand") -> str:
     """What every report says of ``policy`` in its header (:func:`load_skill`)."""
-    return load_skill(policy)[1]
+    return load_skill(policy, task, gripper)[1]
 
 
 def _note(loaded: MlpPolicy) -> str:

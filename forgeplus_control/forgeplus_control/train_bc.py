@@ -21,8 +21,8 @@ with the expert's action, adds it to the data and refits, warm-started from the 
 round's weights (one basin: the lineage a weight soup can later interpolate).
 
     .venv/bin/python -m forgeplus_control.train_bc --task gear --gripper franka_hand \
-        --episodes 48 --dagger-rounds 4 --epochs 40 --out checkpoints/gear_franka_hand.pt
-    .venv/bin/python -m forgeplus_control.gate --policy checkpoints/gear_franka_hand.pt --episodes 16
+        --episodes 48 --dagger-rounds 4 --epochs 40 --out /tmp/gear_franka_hand.pt
+    .venv/bin/python -m forgeplus_control.gate --policy /tmp/gear_franka_hand.pt --episodes 16
 
 Prints each episode with the round's ETA, and each round's samples, loss and seated
 episodes; writes the checkpoint and ``<out>.json`` (the plan, the seeds, every round's

@@ -10,8 +10,10 @@ own process), runs seeded episodes (episode i of a cell uses seed ``--seed + i``
 cell is reproducible), prints progress and a paper-style table, and writes
 ``sweep.json``, ``sweep.csv`` and ``sweep.md`` to ``--out``, with each cell's bags and
 ``episodes.jsonl`` under ``--out/<cell>/``. Results are rewritten after every episode.
-``--policy`` is ``expert`` (the training-only scripted expert, and every result file
-says so) or the path of a learned-policy checkpoint (``forgeplus_control.train_bc``).
+``--policy`` is ``learned`` (the default: each gripper's registered checkpoint,
+``forgeplus_control.checkpoints``), ``expert`` (the training-only scripted expert, and
+every result file says so) or the path of a learned-policy checkpoint
+(``forgeplus_control.train_bc``).
 """
 from __future__ import annotations
 
@@ -55,8 +57,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--flow", default="pinned")
-    p.add_argument("--policy", default="expert",
-                   help="expert (the training-only scripted expert) or the path of a learned-policy checkpoint")
+    p.add_argument("--policy", default="learned",
+                   help="learned (the default: each gripper's registered checkpoint), expert (the training-only "
+                        "scripted expert) or the path of a learned-policy checkpoint")
     p.add_argument("--step-cap-s", type=float, default=30.0)
     p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
     p.add_argument("--out", type=Path, default=Path("results/sweep"))
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     from forgeplus_control.policy import PolicyError, policy_note
 
     try:
-        note = policy_note(args.policy)
+        note = "; ".join(f"{g}: {policy_note(args.policy, args.task, g)}" for g in args.gripper)
     except PolicyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -140,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
                          disturbance=disturbance, recovery="supervisor" if baseline else recovery,
                          backend=recovery if baseline else args.backend, backend_options={} if baseline else options,
                          allow_force_escalation=recovery == "press_harder", step_cap_s=args.step_cap_s,
-                         policy=str(Path(args.policy).resolve()) if args.policy != "expert" else "expert",
+                         policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
                          out_dir=str(args.out / name))
         records: list[dict[str, Any]] = []
         t_cell = time.perf_counter()
