@@ -19,14 +19,28 @@ from forgeplus_control.episode import EpisodeSettings, run_episode
 from forgeplus_eval import judge_episode
 from forgeplus_sim import World, default_config, sensing
 
-VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh", "capsule_shaft", "dt_half")
+VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh", "capsule_shaft", "dt_half",
+            "pads_width_0p1mm", "pads_stiff")
 
 
-def _edit(world: World, variant: str) -> int:
-    """Apply ``variant`` to the tight bore/shaft geoms; how many geoms it touched."""
+def _edit(world: World, variants: str) -> int:
+    """Apply ``variants`` (names joined by +) to the model; how many bore/shaft geoms there are."""
+    n = 0
+    for variant in variants.split("+"):
+        n = _edit_one(world, variant)
+    return n
+
+
+def _edit_one(world: World, variant: str) -> int:
     m = world.model
     tight = [g for g in range(m.ngeom) if abs(m.geom_solimp[g][2] - 0.001) < 1e-9
              and abs(m.geom_solref[g][0] - 0.004) < 1e-9 and ("gear" in m.geom(g).name or "shaft" in m.geom(g).name)]
+    if variant in ("pads_width_0p1mm", "pads_stiff"):  # the pads' contacts reach full stiffness sooner / harder
+        for g in world.pad_geom_ids:
+            if variant == "pads_width_0p1mm":
+                m.geom_solimp[g][2] = 0.0001
+            else:
+                m.geom_solref[g][0] = 0.002
     if variant == "noslip_0":  # no noslip pass (it acts on every contact, the bore's too)
         m.opt.noslip_iterations = 0
     if variant == "no_tip_mesh":  # the shaft's chamfered tip collides with nothing
@@ -86,14 +100,19 @@ def main() -> None:
     p.add_argument("--f-max", type=float, default=100.0)
     p.add_argument("--episodes", type=int, default=6)
     p.add_argument("--seed", type=int, default=7200)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS),
+                   help=f"each one of {', '.join(VARIANTS)}, or several joined by + (e.g. dt_half+pads_stiff)")
     p.add_argument("--grip-force", type=float, default=None, help="grip force [N] (default: the config's)")
     p.add_argument("--worst", action="store_true", help="print the contacts of the worst substep")
     args = p.parse_args()
+    for v in args.variants:
+        bad = [x for x in v.split("+") if x not in VARIANTS]
+        if bad:
+            p.error(f"unknown variant {bad[0]!r}; valid: {', '.join(VARIANTS)}")
     for variant in args.variants:
         grip = {"grip_force_n": args.grip_force} if args.grip_force is not None else {}
         xml = None
-        if variant == "dt_half":  # 16 physics steps per control tick instead of 8
+        if "dt_half" in variant.split("+"):  # 16 physics steps per control tick instead of 8
             from forgeplus_sim.registry import gripper_model, task_model
             from forgeplus_sim.scene import scene_xml
 
