@@ -9,12 +9,16 @@ In one run, per gripper (gear task, part held at the hand-off, the expert insert
   loop: a held part in contact costs more physics than the scene at rest), the
   controller (command + law, ForceClamp included), the observation, the contact report
   (the simulator's sensing: it runs in the sim node of the graph) and the policy (the
-  training-only expert here; a learned network later);
+  registered learned checkpoint of the gripper by default: its features and its network
+  in numpy; ``--policy expert`` times the training-only expert instead);
+- the learned network's forward pass alone, in numpy (what the loop runs) and in torch
+  (one call per tick, as a torch module would run it), on the same inputs, with their
+  largest difference;
 - the loop's own cost (controller, clamp, observation) as a share of the physics time
   of its ticks. Target of issue 3: at most 25%. Shares that also count the contact
   report, and against the at-rest physics, are printed too.
 
-    .venv/bin/python benchmarks/bench_control.py [--ticks 400]
+    .venv/bin/python benchmarks/bench_control.py [--ticks 400] [--policy learned|expert]
 """
 from __future__ import annotations
 
@@ -27,9 +31,11 @@ from typing import Any
 
 import mujoco
 
+import numpy as np
+
 from forgeplus_control import ForceClamp
-from forgeplus_control.expert import ScriptedExpert
 from forgeplus_control.impedance import ImpedanceController
+from forgeplus_control.policy import LearnedSkill, MlpPolicy, load_skill, observation_features
 from forgeplus_sim import GRIPPERS, World, default_config
 from forgeplus_sim.staging import stage
 
@@ -45,14 +51,15 @@ def _timed(spent: dict[str, float], key: str, fn: Callable[..., Any]) -> Callabl
     return wrapper
 
 
-def run(gripper: str, n: int) -> dict[str, float]:
+def run(gripper: str, n: int, policy: str) -> dict[str, float]:
     world = World(default_config("gear", gripper))
     stage(world, 0)
     start = mujoco.MjData(world.model)
     mujoco.mj_copyData(start, world.model, world.data)
     clamp = ForceClamp(10.0)
     ctrl = ImpedanceController(world, clamp)
-    expert = ScriptedExpert(world, ctrl, 10.0)
+    expert = load_skill(policy, "gear", gripper)[0](world, ctrl, 10.0)
+    obs = world.observe()
     spent: dict[str, float] = defaultdict(float)
     # Time the pieces in place (the wrappers cost well under a microsecond a call).
     originals = {name: getattr(mujoco, name) for name in ("mj_step", "mj_step1", "mj_step2")}
@@ -67,13 +74,13 @@ def run(gripper: str, n: int) -> dict[str, float]:
         t0 = time.perf_counter()
         for _ in range(n):
             t = time.perf_counter()
-            a = expert.act()
+            a = expert.act(obs)
             spent["policy"] += time.perf_counter() - t
             t = time.perf_counter()
             ctrl.command(a.dpos_m, a.drot_rad, a.f_cmd_n)
             world.set_grip(closed=not a.release)
             spent["controller"] += time.perf_counter() - t
-            world.step(law, hold=True)
+            obs = world.step(law, hold=True)
             clamp.record_contact(world.last_contact.peak_env_normal_n)
         loop_s = (time.perf_counter() - t0) / n
     finally:
@@ -93,14 +100,51 @@ def run(gripper: str, n: int) -> dict[str, float]:
     return per_tick
 
 
+def forward_costs(policy: MlpPolicy, features: np.ndarray, repeat: int = 2000) -> dict[str, float]:
+    """The network's forward pass per call [s], numpy and torch, and their largest difference."""
+    import torch
+
+    torch.set_num_threads(1)
+    layers: list[torch.nn.Module] = []
+    for i, (w, b) in enumerate(zip(policy.weights, policy.biases)):
+        lin = torch.nn.Linear(w.shape[1], w.shape[0])
+        with torch.no_grad():
+            lin.weight.copy_(torch.tensor(w, dtype=torch.float32))
+            lin.bias.copy_(torch.tensor(b, dtype=torch.float32))
+        layers.append(lin)
+        if i < len(policy.weights) - 1:
+            layers.append(torch.nn.ELU())
+    net = torch.nn.Sequential(*layers).eval()
+    mean, std = torch.tensor(policy.obs_mean, dtype=torch.float32), torch.tensor(policy.obs_std, dtype=torch.float32)
+
+    def torch_call(x: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            h = net((torch.from_numpy(x.astype(np.float32)) - mean) / std)
+        out = h.numpy().astype(float)
+        out[:7] = out[:7] * policy.act_std + policy.act_mean
+        return out
+
+    diff = max(float(np.max(np.abs(torch_call(x) - policy(x)))) for x in features)
+    costs = {}
+    for name, fn in (("numpy", policy.__call__), ("torch", torch_call)):
+        t0 = time.perf_counter()
+        for k in range(repeat):
+            fn(features[k % len(features)])
+        costs[name] = (time.perf_counter() - t0) / repeat
+    costs["max_abs_diff"] = diff
+    return costs
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ticks", type=int, default=400)
-    n = p.parse_args().ticks
+    p.add_argument("--policy", default="learned", help="learned (the registered checkpoint) or expert")
+    args = p.parse_args()
+    n = args.ticks
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     for gripper in GRIPPERS:
-        r = run(gripper, n)
+        r = run(gripper, n, args.policy)
         own = r["controller"] + r["observation"]
         phys = r["physics"]
         print(f"gear x {gripper}: loop {1 / r['loop']:.0f} ticks/s, raw physics {r['raw steps/s']:.0f} steps/s "
@@ -109,7 +153,18 @@ def main() -> None:
             print(f"    {key:15s} {r[key] * 1e6:8.1f} us/tick  {r[key] / phys * 100:5.1f}% of physics")
         print(f"    own cost (controller, clamp, observation): {own / phys * 100:.1f}% of the loop's physics "
               f"(target <= 25%); with the contact report {(own + r['contact report']) / phys * 100:.1f}%; "
-              f"against the scene at rest {own / r['raw physics'] * 100:.1f}%")
+              f"against the scene at rest {own / r['raw physics'] * 100:.1f}%; policy ({args.policy}) "
+              f"{r['policy'] / phys * 100:.1f}% of the physics")
+        if args.policy == "learned":
+            from forgeplus_control.checkpoints import checkpoint_for
+
+            net = MlpPolicy.load(checkpoint_for("gear", gripper))
+            world = World(default_config("gear", gripper))
+            stage(world, 0)
+            x = np.array([observation_features(world.observe(), f) for f in (5.0, 10.0, 60.0, 120.0)])
+            c = forward_costs(net, x)
+            print(f"    network forward alone: numpy {c['numpy'] * 1e6:.1f} us, torch {c['torch'] * 1e6:.1f} us per "
+                  f"call; largest difference {c['max_abs_diff']:.2e}")
 
 
 if __name__ == "__main__":

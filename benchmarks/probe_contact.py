@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from forgeplus_eval import judge_episode
 from forgeplus_sim import World, default_config, sensing
 
 VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh", "capsule_shaft", "dt_half",
-            "pads_width_0p1mm", "pads_stiff")
+            "pads_width_0p1mm", "pads_stiff", "one_shaft_mesh")
 
 
 def _edit(world: World, variants: str) -> int:
@@ -73,6 +74,44 @@ def _edit_one(world: World, variant: str) -> int:
     return len(tight)
 
 
+def _xml(variant: str, cfg: object, grip: dict[str, float]) -> str | None:
+    """A scene of its own for the variants that change the model's text (None: the shipped one)."""
+    import re
+
+    from forgeplus_sim.models.gear_task import PLATE_THICKNESS_M, SHAFT_CHAMFER_M, SHAFT_HEIGHT_M, SHAFT_RADIUS_M
+    from forgeplus_sim.models.mjcf import vec
+    from forgeplus_sim.registry import gripper_model, task_model
+    from forgeplus_sim.scene import scene_xml
+
+    names = variant.split("+")
+    if not {"dt_half", "one_shaft_mesh"} & set(names):
+        return None
+    if "dt_half" in names:  # 16 physics steps per control tick instead of 8
+        grip["physics_dt_s"] = 1.0 / 1920.0
+        cfg = default_config("gear", cfg.gripper, cfg.object_class, **grip)  # type: ignore[attr-defined]
+    xml = scene_xml(task_model(cfg), gripper_model(cfg.gripper), timestep_s=cfg.physics_dt_s)  # type: ignore[attr-defined]
+    if "one_shaft_mesh" in names:  # the medium shaft and its chamfered tip as one convex mesh (no junction)
+        verts: list[float] = []
+        n = 48
+        for z, r in ((0.0, SHAFT_RADIUS_M), (SHAFT_HEIGHT_M - SHAFT_CHAMFER_M, SHAFT_RADIUS_M),
+                     (SHAFT_HEIGHT_M, SHAFT_RADIUS_M - SHAFT_CHAMFER_M)):
+            for k in range(n):
+                a = 2 * math.pi * k / n
+                verts += [r * math.cos(a), r * math.sin(a), z]
+        xml = xml.replace("</asset>", f'<mesh name="shaft_whole" vertex="{vec(verts)}"/></asset>', 1)
+        shaft = re.search(r'<geom name="medium_shaft" [^>]*/>', xml)
+        tip = re.search(r'<geom name="medium_shaft_tip" [^>]*/>', xml)
+        assert shaft is not None and tip is not None
+        x = re.search(r'pos="([-0-9.e]+) 0 ', tip.group(0))
+        assert x is not None
+        whole = (tip.group(0).replace('name="medium_shaft_tip"', 'name="medium_shaft"')
+                 .replace('mesh="shaft_tip"', 'mesh="shaft_whole"')
+                 .replace(x.group(0), f'pos="{x.group(1)} 0 ').replace(re.search(r'pos="[^"]*"', tip.group(0)).group(0),
+                                                                  f'pos="{x.group(1)} 0 {PLATE_THICKNESS_M}"'))
+        xml = xml.replace(shaft.group(0), whole).replace(tip.group(0), "")
+    return xml
+
+
 def _watch_worst(world: World) -> list[object]:
     """Keep the substep with the largest summed contact normal force."""
     worst: list[object] = [0.0, None]
@@ -111,14 +150,7 @@ def main() -> None:
             p.error(f"unknown variant {bad[0]!r}; valid: {', '.join(VARIANTS)}")
     for variant in args.variants:
         grip = {"grip_force_n": args.grip_force} if args.grip_force is not None else {}
-        xml = None
-        if "dt_half" in variant.split("+"):  # 16 physics steps per control tick instead of 8
-            from forgeplus_sim.registry import gripper_model, task_model
-            from forgeplus_sim.scene import scene_xml
-
-            grip["physics_dt_s"] = 1.0 / 1920.0
-            cfg = default_config("gear", args.gripper, args.object_class, **grip)
-            xml = scene_xml(task_model(cfg), gripper_model(cfg.gripper), timestep_s=cfg.physics_dt_s)
+        xml = _xml(variant, default_config("gear", args.gripper, args.object_class, **grip), grip)  # may set the step
         world = World(default_config("gear", args.gripper, args.object_class, **grip), model_xml=xml)
         n = _edit(world, variant)
         worst = _watch_worst(world) if args.worst else None

@@ -55,3 +55,22 @@ def test_register_round_trips_a_trained_checkpoint(tmp_path: Path):
     target = register(trained, tmp_path / "registry")
     assert checkpoint_for("gear", "franka_hand", tmp_path / "registry") == target
     assert manifest(target)["sha256"] == hashlib.sha256(target.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("cell", sorted(CELLS))
+def test_the_numpy_forward_pass_is_the_torch_network(cell):
+    """The loop runs the weights in numpy (2-3x cheaper per call than torch here,
+    benchmarks/bench_control.py); it must compute what the trained torch network does."""
+    import torch
+
+    policy = MlpPolicy.load(CELLS[cell])
+    raw = torch.load(CELLS[cell], map_location="cpu", weights_only=True)
+    x = regression_inputs(policy, 16)
+    h = (torch.tensor(x, dtype=torch.float32) - raw["obs_mean"]) / raw["obs_std"]
+    for i, (w, b) in enumerate(zip(raw["weights"], raw["biases"])):
+        h = h @ w.T + b
+        if i < len(raw["weights"]) - 1:
+            h = torch.nn.functional.elu(h)
+    expected = h.detach().numpy().astype(float)
+    expected[:, :7] = expected[:, :7] * raw["act_std"].numpy() + raw["act_mean"].numpy()
+    assert np.allclose(np.array([policy(v) for v in x]), expected, rtol=1e-4, atol=1e-4)
