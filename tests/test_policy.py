@@ -160,3 +160,30 @@ def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
     with pytest.raises(RuntimeError, match="exited during startup"):
         Graph(GraphConfig(policy=str(tmp_path / "missing.pt"), compose=True, out_dir=str(tmp_path / "bad"))).start()
     assert "no policy checkpoint" in (tmp_path / "bad" / "logs" / "fast.log").read_text()
+
+
+def test_the_training_plan_is_seeded_and_covers_classes_flows_ceilings_and_the_slip():
+    plan = TrainingPlan(episodes=48)
+    specs = plan.specs(1)
+    assert specs == plan.specs(1) != plan.specs(2)
+    assert [s.seed for s in specs] == list(range(100_048, 100_096))
+    assert {s.object_class for s in specs} == {"abs_gear", "steel_gear"} and {s.flow for s in specs} == {"pinned", "table_pick"}
+    assert sum(s.disturbance == "slip_tilt" for s in specs) == 12
+    f = np.array([s.f_cmd_n for s in specs])
+    assert 5.0 <= f.min() and f.max() <= 120.0 and f.min() < 10.0 and f.max() > 60.0  # log-uniform and uniform
+    assert (f > 85.0).sum() >= 5  # the top of the range is not starved
+    with pytest.raises(ValueError, match="f_cmd_range_n"):
+        TrainingPlan(f_cmd_range_n=(5.0, 500.0))
+
+
+def test_a_warm_start_computes_the_same_function_under_new_standardization():
+    rng = np.random.default_rng(0)
+    xa, ya = rng.normal(size=(300, OBS_DIM)), rng.normal(size=(300, ACT_DIM))
+    ya[:, 7] = rng.random(300) < 0.1
+    first, _ = fit(xa, ya, hidden=(16, 16), epochs=2)
+    xb, yb = rng.normal(3.0, 2.0, size=(300, OBS_DIM)), rng.normal(-1.0, 5.0, size=(300, ACT_DIM))
+    yb[:, 7] = ya[:, 7]
+    again, losses = fit(xb, yb, hidden=(16, 16), epochs=0, init=first)
+    assert losses == [] and not np.allclose(again.obs_mean, first.obs_mean)
+    probe = rng.normal(size=(20, OBS_DIM))
+    assert np.allclose([again(v) for v in probe], [first(v) for v in probe], atol=1e-4)

@@ -4,7 +4,8 @@ permitted for training data only": expert demos, DAgger relabelling of the polic
 visited states, BC of the mean; the expert never runs in evaluation).
 
 Every episode of a round is drawn from the training plan (:class:`TrainingPlan`): an
-object class and a flow in turn, a ceiling ``F_cmd`` log-uniform over ``--f-cmd-range``
+object class and a flow in turn, a ceiling ``F_cmd`` over ``--f-cmd-range`` (log-uniform
+or uniform, half and half)
 (the skill's conditioning: the expert's press follows it, :mod:`forgeplus_control.expert`),
 and, for a share ``--slip-share`` of the episodes, the tilted in-grip slip (``slip_tilt``:
 the physical slip leaves no tilt in this world) with the failure
@@ -145,7 +146,10 @@ class TrainingPlan:
     gripper: str = "franka_hand"
     object_classes: tuple[str, ...] = ("abs_gear", "steel_gear")
     flows: tuple[str, ...] = ("pinned", "table_pick")
-    f_cmd_range_n: tuple[float, float] = (5.0, 120.0)  # log-uniform; covers every budget asked of it
+    f_cmd_range_n: tuple[float, float] = (5.0, 120.0)  # covers every budget asked of it
+    # F_cmd per episode: log-uniform over the range with this probability, else uniform. Log-uniform
+    # alone left 85-115 N to about 10% of the episodes, and the first checkpoints hovered there.
+    f_cmd_log_share: float = 0.5
     # of the episodes: the in-grip slip with the hand-set tilt (slip_tilt: the physical slip
     # leaves no tilt here, docs/findings-skill.md), with detection and recovery
     slip_share: float = 0.25
@@ -159,13 +163,14 @@ class TrainingPlan:
         lo, hi = self.f_cmd_range_n
         if not 0.0 < lo <= hi <= GLOBAL_CAP_N:
             raise ValueError(f"f_cmd_range_n must be within (0, {GLOBAL_CAP_N:g}] N and ordered, got {self.f_cmd_range_n}")
-        if not 0.0 <= self.slip_share <= 1.0 or self.episodes < 1:
-            raise ValueError("slip_share is within [0, 1] and episodes at least 1")
+        if not 0.0 <= self.slip_share <= 1.0 or not 0.0 <= self.f_cmd_log_share <= 1.0 or self.episodes < 1:
+            raise ValueError("slip_share and f_cmd_log_share are within [0, 1], episodes at least 1")
 
     def specs(self, round_: int) -> list[EpisodeSpec]:
         """The episodes of one round (a pure function of the plan and the round)."""
         rng = np.random.default_rng([self.seed, round_])
-        lo, hi = np.log(self.f_cmd_range_n[0]), np.log(self.f_cmd_range_n[1])
+        lo_n, hi_n = self.f_cmd_range_n
+        lo, hi = np.log(lo_n), np.log(hi_n)
         n_slip = round(self.slip_share * self.episodes)
         out = []
         for i in range(self.episodes):
@@ -174,7 +179,8 @@ class TrainingPlan:
                                    object_class=self.object_classes[i % len(self.object_classes)],
                                    flow=self.flows[(i // len(self.object_classes)) % len(self.flows)],
                                    disturbance="slip_tilt" if slip else "none",
-                                   f_cmd_n=round(float(np.exp(rng.uniform(lo, hi))), 3)))
+                                   f_cmd_n=round(float(np.exp(rng.uniform(lo, hi)) if rng.random() < self.f_cmd_log_share
+                                                       else rng.uniform(lo_n, hi_n)), 3)))
         return out
 
 
