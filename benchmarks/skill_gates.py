@@ -78,7 +78,8 @@ def _row(section: str, name: str, report: dict[str, Any]) -> dict[str, Any]:
 
 
 def _markdown(rows: list[dict[str, Any]]) -> str:
-    lines = [f"Policy: {rows[0]['policy']}" if rows else "", ""]
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    lines = [*(f"Policy: {p}" for p in policies), ""]
     cols = ("cell", "f_max_n", "episodes", "seated", "broken", "timeouts", "over_budget", "peak_mean_n", "peak_p95_n",
             "peak_max_n", "peak_command_max_n", "attempts_mean", "actions", "paper_peak_n")
     for section in ("clean", "force", "slip"):
