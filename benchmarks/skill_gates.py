@@ -40,19 +40,19 @@ def _cells(args: argparse.Namespace) -> list[tuple[str, str, list[str]]]:
     out: list[tuple[str, str, list[str]]] = []
     base = ["--policy", args.policy, "--seed", str(args.seed)]
     if "clean" in args.only:
-        for g in GRIPPERS:
+        for g in args.grippers:
             for c in CLASSES:
                 for flow, n in (("pinned", args.episodes_clean), ("table_pick", args.episodes_pick)):
                     out.append(("clean", f"{g}/{c}/{flow}",
                                 [*base, "--gripper", g, "--object-class", c, "--flow", flow, "--episodes", str(n)]))
     if "force" in args.only:
-        for g in GRIPPERS:
+        for g in args.grippers:
             for f in FORCES_N:
                 out.append(("force", f"{g}/abs_gear/{f:g}N",
                             [*base, "--gripper", g, "--object-class", "abs_gear", "--f-max", str(f),
                              "--episodes", str(args.episodes_force)]))
     if "slip" in args.only:
-        for g in GRIPPERS:
+        for g in args.grippers:
             for r in RECOVERIES:
                 out.append(("slip", f"{g}/slip_tilt/{r}",
                             [*base, "--gripper", g, "--disturbance", "slip_tilt", "--recovery", r,
@@ -95,7 +95,9 @@ def _markdown(rows: list[dict[str, Any]]) -> str:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--policy", default="learned")
+    p.add_argument("--policy", default="learned", help="learned (each gripper's registered checkpoint), expert, "
+                                                      "or a checkpoint path (then name its one gripper)")
+    p.add_argument("--grippers", nargs="+", default=list(GRIPPERS), choices=GRIPPERS)
     p.add_argument("--seed", type=int, default=7200)
     p.add_argument("--only", nargs="+", default=["clean", "force", "slip"], choices=["clean", "force", "slip"])
     p.add_argument("--episodes-clean", type=int, default=256)
