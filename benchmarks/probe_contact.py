@@ -21,7 +21,7 @@ from forgeplus_eval import judge_episode
 from forgeplus_sim import World, default_config, sensing
 
 VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh", "capsule_shaft", "dt_half",
-            "pads_width_0p1mm", "pads_stiff", "one_shaft_mesh")
+            "pads_width_0p1mm", "pads_stiff", "one_shaft_mesh", "pads_damped", "fingers_damped")
 
 
 def _edit(world: World, variants: str) -> int:
@@ -42,6 +42,13 @@ def _edit_one(world: World, variant: str) -> int:
                 m.geom_solimp[g][2] = 0.0001
             else:
                 m.geom_solref[g][0] = 0.002
+    if variant == "pads_damped":  # the pads' contacts overdamped (dampratio 2): no bounce off the part
+        for g in world.pad_geom_ids:
+            m.geom_solref[g][1] = 2.0
+    if variant == "fingers_damped":  # the finger slides' damping x5 (100 -> 500 N s/m)
+        for name in ("finger_left", "finger_right"):
+            j = m.joint(name).id
+            m.dof_damping[m.jnt_dofadr[j]] *= 5.0
     if variant == "noslip_0":  # no noslip pass (it acts on every contact, the bore's too)
         m.opt.noslip_iterations = 0
     if variant == "no_tip_mesh":  # the shaft's chamfered tip collides with nothing
