@@ -21,7 +21,7 @@ from forgeplus_eval import judge_episode
 from forgeplus_sim import World, default_config, sensing
 
 VARIANTS = ("base", "width_0p1mm", "impedance_0p99", "noslip_0", "no_tip_mesh", "capsule_shaft", "dt_half",
-            "pads_width_0p1mm", "pads_stiff", "one_shaft_mesh", "pads_damped", "fingers_damped")
+            "pads_width_0p1mm", "pads_stiff", "one_shaft_mesh", "pads_damped", "fingers_damped", "round_hub")
 
 
 def _edit(world: World, variants: str) -> int:
@@ -91,7 +91,7 @@ def _xml(variant: str, cfg: object, grip: dict[str, float]) -> str | None:
     from forgeplus_sim.scene import scene_xml
 
     names = variant.split("+")
-    if not {"dt_half", "one_shaft_mesh"} & set(names):
+    if not {"dt_half", "one_shaft_mesh", "round_hub"} & set(names):
         return None
     if "dt_half" in names:  # 16 physics steps per control tick instead of 8
         grip["physics_dt_s"] = 1.0 / 1920.0
@@ -116,6 +116,14 @@ def _xml(variant: str, cfg: object, grip: dict[str, float]) -> str | None:
                  .replace(x.group(0), f'pos="{x.group(1)} 0 ').replace(re.search(r'pos="[^"]*"', tip.group(0)).group(0),
                                                                   f'pos="{x.group(1)} 0 {PLATE_THICKNESS_M}"'))
         xml = xml.replace(shaft.group(0), whole).replace(tip.group(0), "")
+    if "round_hub" in names:  # the pads grip a round hub (a cylinder only the gripper touches), not the 24-gon
+        from forgeplus_sim.models.gear_task import GEAR_HEIGHT_M, HUB_RADIUS_M
+
+        xml = xml.replace('class="part" contype="64" type="box"', 'class="part" contype="64" conaffinity="11" type="box"')
+        hub = (f'<geom name="gear_hub_grip" class="part" type="cylinder" contype="0" conaffinity="4" margin="0" '
+               f'solref="0.004 1" solimp="0.95 0.99 0.001" size="{HUB_RADIUS_M} {GEAR_HEIGHT_M / 2}" '
+               f'pos="0 0 {GEAR_HEIGHT_M / 2}" group="3"/>')
+        xml = xml.replace('<site name="part_origin"', hub + '<site name="part_origin"', 1)
     return xml
 
 

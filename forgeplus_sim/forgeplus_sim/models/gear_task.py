@@ -10,6 +10,15 @@ that would close the gap), the shaft a cylinder with a convex frustum tip. Bore 
 shaft use margin 0 and the stiff contact of DESIGN.md (solref 0.004 1, solimp
 0.95 0.99 0.001).
 
+The gripper does not touch the bore's boxes either: their outer faces make the hub a
+24-gon, and flat pads squeezing a polygon rock on its face edges (box-box contacts at the
+edges alone), rattle under the bore's jolts and throw the part across the bore (contact
+spikes of 0.5-21 kN in about one steel gear in four at 100 N; docs/findings-skill.md,
+section 3). The gripper grips a round hub instead: a cylinder of the hub's radius that only
+the gripper's geoms collide with (the same tight contact), while the boxes keep the bore.
+Measured: the Franka hand and the expert, steel at 100 N, 24 episodes: 0 broken, peaks
+62-87 N (the 24-gon: 7 broken, up to 3 kN).
+
 The bore's boxes do not touch the supports (the base plate, the table): a gear resting
 on one would make 4 contacts per box, 96 in all, and a tick of it costs 12-20 ms of
 physics. Its footprint instead is a ring of 8 small spheres (radius 1 mm, outer edge
@@ -54,6 +63,8 @@ NEIGHBOUR_RADIUS_M = {"small": 0.0095, "large": 0.0295}
 NEIGHBOUR_HEIGHT_M = 0.010
 
 _TIGHT = 'margin="0" solref="0.004 1" solimp="0.95 0.99 0.001"'
+_GRIPPER_BIT = 4  # the contype of every gripper geom (models/gripper.py, the Franka hand's and 2F-140's links)
+_NOT_GRIPPER = 15 & ~_GRIPPER_BIT  # the part class's conaffinity (15) without the gripper
 
 
 def _shaft(name: str, x: float) -> str:
@@ -77,7 +88,7 @@ def _gear_part(mass_kg: float) -> str:
         q = quat_axis_angle((0.0, 0.0, 1.0), a)
         pos = (centre_r * math.cos(a), centre_r * math.sin(a), GEAR_HEIGHT_M / 2)
         geoms.append(
-            f'<geom name="gear_seg{k}" class="part" contype="64" type="box" {_TIGHT} '
+            f'<geom name="gear_seg{k}" class="part" contype="64" conaffinity="{_NOT_GRIPPER}" type="box" {_TIGHT} '
             f'size="{radial_half:.9g} {tangential_half:.9g} {GEAR_HEIGHT_M / 2}" '
             f'pos="{vec(pos)}" quat="{vec(q)}" rgba="0.85 0.55 0.15 1"/>'
         )
@@ -88,6 +99,10 @@ def _gear_part(mass_kg: float) -> str:
             f'<geom name="gear_foot{k}" class="part" contype="128" conaffinity="16" type="sphere" {_TIGHT} '
             f'size="{FOOT_RADIUS_M}" pos="{vec(pos)}" rgba="0.85 0.55 0.15 1" group="3"/>'
         )
+    geoms.append(  # what the gripper grips: the round hub (the gripper's geoms have contype 4)
+        f'<geom name="gear_hub_grip" class="part" type="cylinder" contype="0" conaffinity="{_GRIPPER_BIT}" {_TIGHT} '
+        f'size="{HUB_RADIUS_M} {GEAR_HEIGHT_M / 2}" pos="0 0 {GEAR_HEIGHT_M / 2}" rgba="0.85 0.55 0.15 1" group="3"/>'
+    )
     r2 = BORE_RADIUS_M**2 + HUB_RADIUS_M**2
     izz = mass_kg * r2 / 2
     ixx = mass_kg * (3 * r2 + GEAR_HEIGHT_M**2) / 12

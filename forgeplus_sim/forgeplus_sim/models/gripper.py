@@ -8,7 +8,8 @@ __all__ = ["GripperModel", "COLLISION_DEFAULTS_XML"]
 # Collision bits shared by every model (contype / conaffinity):
 #   1 static world (fixtures, rack), 2 arm links, 4 gripper, 8 parts, 16 supports (the
 #   table, the gear's base plate), 64 a part's walls that skip the supports, 128 a
-#   part's footprint that touches the supports alone.
+#   part's footprint that touches the supports alone. The gear's bore boxes also skip the
+#   gripper, which grips a round hub (gear_task.py) that only the gripper touches.
 # The arm and the gripper never collide with themselves or each other; parts hit all.
 COLLISION_DEFAULTS_XML = """
 <default class="world_static"><geom contype="1" conaffinity="14" condim="3" friction="0.8 0.005 0.0001"/></default>
