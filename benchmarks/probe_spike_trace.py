@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/probe_spike_trace.py 100 steel_gear 7200 [expert|learned]
 
-Arguments: the ceiling [N], the object class, the seed, the policy (default expert).
+Arguments: the ceiling [N], the object class, the seed, the policy (default expert), the
+step cap [s] (default 8).
 Prints, for the 14 substeps before the spike and 6 after: the time [ms], the summed
 normal force on the part from everything but the pads [N], each pad's normal force on
 it [N], the two finger joints [mm], the finger equality's constraint force [N], the
@@ -12,6 +13,7 @@ from forgeplus_sim import World, default_config, sensing
 from forgeplus_control.episode import run_episode, EpisodeSettings
 f, cls, seed = float(sys.argv[1]), sys.argv[2], int(sys.argv[3])
 policy = sys.argv[4] if len(sys.argv) > 4 else "expert"
+cap_s = float(sys.argv[5]) if len(sys.argv) > 5 else 8.0
 world = World(default_config("gear", "franka_hand", cls))
 m, d = world.model, world.data
 part = m.body("part").id
@@ -45,7 +47,7 @@ skill = None
 if policy != "expert":
     from forgeplus_control.policy import load_skill
     skill = load_skill(policy, "gear", "franka_hand")[0]
-r = run_episode(world, seed, f, None, EpisodeSettings(k_max=0, step_cap_s=8.0), skill=skill)
+r = run_episode(world, seed, f, None, EpisodeSettings(k_max=0, step_cap_s=cap_s), skill=skill)
 print("seated", r.seated, "peak", round(r.peak_contact_n, 1))
 k = int(np.argmax([x[1] for x in rows]))
 print("time_ms env_N pads_N finger_l_mm finger_r_mm eq_force part_v arm_qd")
