@@ -5,7 +5,9 @@ task is the robot's belief about the target, so the expert aims where the robot 
 the cell is) and drives the impedance target: alignment over the target, descent,
 a force-guided spiral funnel search when contact stalls, seating under ``F_cmd``, then
 the release and a retract. A part tilted in the grip (the slip) is refused: it hovers
-above the shaft instead of forcing a bore that cannot thread.
+above the shaft instead of forcing a bore that cannot thread. A part wedged on the
+chamfer off the axis (engaged, stalled, more than 0.15 mm off) is lifted back and
+realigned: the states a learner reaches in DAgger have their way out labelled.
 
 Its force is conditioned on the commanded ceiling ``F_cmd`` (``f_max_n``) the way a
 FORGE-style skill's is, so that the conditioning is something to learn. The law: until
@@ -62,6 +64,10 @@ class ExpertParams:
     refuse_tilt_rad: float = math.radians(3.0)
     engaged_depth_m: float = 0.001  # below the entrance by this much, the part is engaged
     stall_ticks: int = 30  # contact without descent this long starts the spiral
+    # engaged, stalled this long and this far off the axis: a wedge on the chamfer (the radial
+    # clearance is 0.2 mm): lift back to the approach height and realign. The expert alone
+    # never gets there; a learner does, and DAgger needs the way out labelled.
+    wedge_lateral_m: float = 0.00015
     spiral_step_m: float = 0.00005  # spiral radius growth per tick
     spiral_max_m: float = 0.0015
     seat_ticks: int = 12
@@ -139,8 +145,11 @@ class ScriptedExpert:
             if aligned and abs(part[2] - (entrance_z + p.approach_gap_m)) < 0.0005 and not tilted:
                 self._set(ExpertPhase.INSERT)
         elif self.phase is ExpertPhase.INSERT:
-            if tilted:  # refuse a bore that cannot thread: back to hovering above the entrance
+            engaged = part[2] <= entrance_z - p.engaged_depth_m
+            wedged = engaged and self._stall >= p.stall_ticks and float(np.linalg.norm(lateral)) > p.wedge_lateral_m
+            if tilted or wedged:  # refuse a bore that cannot thread, or back out of a wedge and realign
                 self._set(ExpertPhase.ALIGN)
+                self._best_z, self._stall, self._spiral_t = math.inf, 0, 0
             else:
                 if part[2] > entrance_z - p.engaged_depth_m:
                     dpos[:2] = p.align_gain * (goal_xy - target[:2]) + p.align_integral * lateral + self._spiral()
