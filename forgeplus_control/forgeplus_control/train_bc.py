@@ -26,8 +26,13 @@ round's weights (one basin: the lineage a weight soup can later interpolate).
     .venv/bin/python -m forgeplus_control.gate --policy /tmp/gear_franka_hand.pt --episodes 16
 
 Prints each episode with the round's ETA, and each round's samples, loss and seated
-episodes; writes the checkpoint and ``<out>.json`` (the plan, the seeds, every round's
-data and losses, the checkpoint's sha256) after every round, so a stopped run keeps its last.
+episodes. After every round it writes that round's checkpoint (``<out stem>.round<r>.pt``),
+runs a small validation gate (``--validate`` clean pinned episodes per class at the class
+budget, on seeds from 300000: neither training nor evaluation seeds) and copies the round
+that scores best so far (seats minus three per break) to ``--out``: DAgger's rounds do not
+improve monotonically here (a last round broke 6 of 32 ABS gears where an earlier one broke
+none). ``<out>.json`` has the plan, the seeds, every round's data, losses and validation,
+the selected round and the checkpoint's sha256; a stopped run keeps what it finished.
 Training seeds start at ``--seed`` (default 100000), far from every evaluation seed.
 """
 from __future__ import annotations
@@ -35,6 +40,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -47,6 +54,7 @@ from forgeplus_sim import FLOWS, GRIPPERS, TASKS, World, classes_for_task, defau
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.world import Observation
 
+from .budgets import default_budget_n
 from .clamp import GLOBAL_CAP_N
 from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, run_episode
 from .expert import ExpertPhase, ScriptedExpert
@@ -321,6 +329,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--threads", type=int, default=1, help="torch threads for the fits")
+    p.add_argument("--validate", type=int, default=8,
+                   help="after each round, this many clean pinned episodes per class at the class budget; the "
+                        "checkpoint written to --out is the round that scores best (seats - 3 x breaks); 0: the last")
+    p.add_argument("--validate-seed", type=int, default=300_000, help="first validation seed")
     p.add_argument("--out", type=Path, required=True, help="the checkpoint to write (.pt)")
     return p
 
@@ -362,18 +374,55 @@ def _train(plan: TrainingPlan, args: argparse.Namespace, torch: Any) -> int:
         rounds.append({"round": r, "driver": who, "seated": seated, "episodes": episodes,
                        "samples": len(x), "loss_first": losses[0], "loss_last": losses[-1], "losses": losses,
                        "wall_s": time.perf_counter() - start})
-        learner.save(args.out)
+        round_path = learner.save(args.out.with_name(f"{args.out.stem}.round{r}.pt"))
+        check = validate(learner, plan, args.validate, args.validate_seed) if args.validate > 0 else None
+        rounds[-1]["validation"] = check
+        best = max(range(len(rounds)), key=lambda k: (_score(rounds[k]["validation"]) if args.validate > 0 else 0, k))
+        shutil.copyfile(args.out.with_name(f"{args.out.stem}.round{best}.pt"), args.out)
         sha = hashlib.sha256(args.out.read_bytes()).hexdigest()
         args.out.with_suffix(".json").write_text(json.dumps(
-            {"args": vars(args) | {"out": str(args.out)}, "plan": asdict(plan), "sha256": sha, "rounds": rounds},
-            indent=1))
+            {"args": vars(args) | {"out": str(args.out)}, "plan": asdict(plan), "sha256": sha,
+             "selected_round": best, "rounds": rounds}, indent=1))
         elapsed = time.perf_counter() - start
         eta = elapsed / (r + 1) * (args.dagger_rounds - r)
         print(f"round {r}: {seated}/{len(episodes)} seated by the {who}; {len(x)} samples, "
-              f"loss {losses[0]:.4f} -> {losses[-1]:.4f}; wrote {args.out}; {elapsed:.0f} s so far, ETA {eta:.0f} s",
-              flush=True)
-    print(f"trained {args.out} in {time.perf_counter() - start:.0f} s", flush=True)
+              f"loss {losses[0]:.4f} -> {losses[-1]:.4f}; wrote {round_path}"
+              + (f"; validation {_describe(check)}" if check else "")
+              + f"; {args.out} is round {best}; {elapsed:.0f} s so far, ETA {eta:.0f} s", flush=True)
+    print(f"trained {args.out} (round {best}) in {time.perf_counter() - start:.0f} s", flush=True)
     return 0
+
+
+def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int) -> dict[str, dict[str, float]]:
+    """Clean pinned episodes of each class at its class budget, on validation seeds (neither
+    training nor evaluation seeds): seated, broken (the evaluator's per-episode draw), peak."""
+    from forgeplus_eval import judge_episode
+
+    out: dict[str, dict[str, float]] = {}
+    for cls in plan.object_classes:
+        world = World(default_config(plan.task, plan.gripper, cls, flow="pinned"))
+        f_max = default_budget_n(cls)
+        seated = broken = 0
+        peaks = []
+        for i in range(episodes):
+            r = run_episode(world, seed + i, f_max, None, EpisodeSettings(k_max=0, step_cap_s=plan.step_cap_s),
+                            skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
+            seated += int(r.seated)
+            broken += int(judge_episode(cls, seed + i, r.peak_contact_n, f_max).broken)
+            peaks.append(r.peak_contact_n)
+        out[cls] = {"episodes": episodes, "seated": seated, "broken": broken, "peak_max_n": round(max(peaks), 1)}
+    return out
+
+
+def _score(check: dict[str, dict[str, float]] | None) -> float:
+    """Seats minus three per break, over the classes (higher is better)."""
+    if not check:
+        return -math.inf
+    return sum(v["seated"] - 3 * v["broken"] for v in check.values())
+
+
+def _describe(check: dict[str, dict[str, float]]) -> str:
+    return ", ".join(f"{c} {v['seated']}/{v['episodes']} seated {v['broken']} broken" for c, v in check.items())
 
 if __name__ == "__main__":
     sys.exit(main())
