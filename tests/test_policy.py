@@ -187,3 +187,20 @@ def test_a_warm_start_computes_the_same_function_under_new_standardization():
     assert losses == [] and not np.allclose(again.obs_mean, first.obs_mean)
     probe = rng.normal(size=(20, OBS_DIM))
     assert np.allclose([again(v) for v in probe], [first(v) for v in probe], atol=1e-4)
+
+
+def test_training_keeps_every_round_and_writes_the_best_validated_one(tmp_path: Path):
+    from forgeplus_control import train_bc
+
+    out = tmp_path / "g.pt"
+    code = train_bc.main(["--episodes", "1", "--slip-share", "0", "--flows", "pinned", "--dagger-rounds", "1",
+                          "--epochs", "2", "--dagger-epochs", "1", "--hidden", "16", "--validate", "1",
+                          "--out", str(out)])
+    assert code == 0
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    rounds = manifest["rounds"]
+    assert [sorted(r["validation"]) for r in rounds] == [["abs_gear", "steel_gear"]] * 2
+    best = manifest["selected_round"]
+    scores = [sum(v["seated"] - 3 * v["broken"] for v in r["validation"].values()) for r in rounds]
+    assert scores[best] == max(scores) and (best == 1 or scores[0] > scores[1])  # ties go to the later round
+    assert out.read_bytes() == (tmp_path / f"g.round{best}.pt").read_bytes()
