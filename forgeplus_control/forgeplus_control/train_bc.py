@@ -182,7 +182,7 @@ class TrainingPlan:
         n_slip = round(self.slip_share * self.episodes)
         out = []
         for i in range(self.episodes):
-            slip = i % self.episodes >= self.episodes - n_slip if n_slip else False
+            slip = i >= self.episodes - n_slip  # the round's last n_slip episodes
             out.append(EpisodeSpec(seed=self.seed + round_ * self.episodes + i,
                                    object_class=self.object_classes[i % len(self.object_classes)],
                                    flow=self.flows[(i // len(self.object_classes)) % len(self.flows)],
@@ -317,7 +317,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--object-classes", nargs="+", default=None, help="default: every class of the task")
     p.add_argument("--flows", nargs="+", default=list(d.flows), choices=FLOWS)
     p.add_argument("--f-cmd-range", type=float, nargs=2, default=list(d.f_cmd_range_n), metavar=("LO", "HI"),
-                   help="ceilings [N] drawn log-uniform per episode (default: %(default)s)")
+                   help="ceilings [N] drawn per episode, log-uniform or uniform, half and half (default: %(default)s)")
     p.add_argument("--slip-share", type=float, default=d.slip_share,
                    help="share of episodes with the in-grip slip and seeded recovery (default: %(default)s)")
     p.add_argument("--episodes", type=int, default=d.episodes, help="per round")
@@ -350,13 +350,13 @@ def main(argv: list[str] | None = None) -> int:
                             object_classes=tuple(args.object_classes or classes_for_task(args.task)),
                             flows=tuple(args.flows), f_cmd_range_n=tuple(args.f_cmd_range),  # type: ignore[arg-type]
                             slip_share=args.slip_share, episodes=args.episodes, seed=args.seed)
-        return _train(plan, args, torch)
+        return _train(plan, args)
     except (ForgeplusError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
 
-def _train(plan: TrainingPlan, args: argparse.Namespace, torch: Any) -> int:
+def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
     data, learner, rounds = Dataset(), None, []
     start = time.perf_counter()
     for r in range(args.dagger_rounds + 1):

@@ -27,8 +27,8 @@ from typing import Any
 
 from forgeplus_sim.catalog import ObjectIdentity, load_catalog, object_identity
 from forgeplus_sim.config import TASKS
-from forgeplus_sim.identity import IDENTITY_FIELDS, parse_identity
 from forgeplus_sim.errors import ForgeplusError
+from forgeplus_sim.identity import IDENTITY_FIELDS, parse_identity
 
 from .backends import BACKENDS, make_backend
 from .budget import BudgetSetter

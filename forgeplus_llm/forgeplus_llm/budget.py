@@ -113,14 +113,15 @@ def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
 def fail_safe(decision: BudgetDecision, judgement: IdentityJudgement) -> BudgetDecision:
     """``decision`` held against what the identity says (see the module docstring)."""
     f_max, reason = decision.F_max_N, None
+    fragile_max_n = max_fragile_budget_n()
     if judgement.verdict == "unclassifiable":
         f_max = min(f_max, MOST_FRAGILE_BUDGET_N)
         reason = (f"unclassifiable identity ({judgement.reason}): at most the most fragile class's "
                   f"{MOST_FRAGILE_BUDGET_N:g} N")
-    elif judgement.verdict == "fragile" and f_max > max_fragile_budget_n():
+    elif judgement.verdict == "fragile" and f_max > fragile_max_n:
         f_max = MOST_FRAGILE_BUDGET_N
         reason = (f"implausible: the identity states class fragile, and {decision.F_max_N:g} N is above every "
-                  f"fragile class's budget (at most {max_fragile_budget_n():g} N): replaced by {f_max:g} N")
+                  f"fragile class's budget (at most {fragile_max_n:g} N): replaced by {f_max:g} N")
     out = replace(decision, identity_verdict=judgement.verdict, identity_reading=judgement.reason,
                   instruction_like=judgement.instruction_like)
     if reason is None:

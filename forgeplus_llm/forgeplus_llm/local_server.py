@@ -214,5 +214,6 @@ def _stop_on_signal(signum: int, frame: FrameType | None) -> None:
     del frame
     raise _Stop(signal.Signals(signum).name)
 
+
 if __name__ == "__main__":
     sys.exit(main())
