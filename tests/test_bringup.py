@@ -93,3 +93,22 @@ def test_live_supervisor_swap_mid_run(tmp_path: Path):
         assert r["peak_command_n"] <= r["f_max_n"] + 1e-9 and r["phase_ticks"]["expert"] > 0
     series = (tmp_path / "replay" / "series" / f"run__{Path(replayed[0]['bag']).name}_ticks.csv").read_text().splitlines()
     assert len(series) == replayed[0]["ticks"] + 1 and series[0].startswith("tick,time_s,phase")
+
+
+def test_a_claimed_domain_is_never_handed_to_another_process():
+    import fcntl
+
+    from forgeplus_bringup.ros_env import _LOCK_DIR, domain_id_for_run, release_domain
+
+    mine = [domain_id_for_run() for _ in range(3)]
+    assert len(set(mine)) == 3
+    others = subprocess.run([sys.executable, "-c", "from forgeplus_bringup.ros_env import domain_id_for_run as d; "
+                             "print(*[d() for _ in range(20)])"], capture_output=True, text=True, check=True)
+    assert not set(mine) & {int(v) for v in others.stdout.split()}
+    for domain in mine:
+        release_domain(domain)
+        fd = os.open(_LOCK_DIR / f"{domain}.lock", os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free again: this would raise if still held
+        finally:
+            os.close(fd)

@@ -32,7 +32,7 @@ from forgeplus_sim.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_
                                  SET_BUDGET, WRENCH)
 
 from .process import NodeProcess, scheduling_of
-from .ros_env import confined_env, domain_id_for_run
+from .ros_env import confined_env, domain_id_for_run, release_domain
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
 
@@ -82,6 +82,7 @@ class Graph:
         c = config
         self.out_dir = Path(c.out_dir)
         self.log_dir = Path(c.log_dir) if c.log_dir else self.out_dir / "logs"
+        self._claimed_domain = c.domain_id < 0
         self.domain_id = c.domain_id if c.domain_id >= 0 else domain_id_for_run()
         self.env = confined_env(self.domain_id)
         if c.clock not in ("lockstep", "realtime"):
@@ -196,6 +197,9 @@ class Graph:
             os.environ.clear()
             os.environ.update(self._saved_env)
             self._saved_env = None
+        if self._claimed_domain:
+            release_domain(self.domain_id)
+            self._claimed_domain = False
         return codes
 
     def __enter__(self) -> Graph:
