@@ -6,7 +6,16 @@ and the resulting torques are held over the tick's physics steps. Diagonal Carte
 30 N m/rad inserted the held gear cleanly on these machines, DESIGN.md); a
 mass-matrix-weighted law coupled the push sideways, so this law is J^T-based with
 gravity and Coriolis compensation from the model and a null-space posture term.
-The skill moves the target by bounded deltas per control tick.
+The skill moves the target by bounded deltas per control tick, and the target's stretch
+from the TCP is bounded too (as Factory/FORGE clamp the impedance target to within a
+threshold of the fingertip, Isaac Lab ``factory_env``'s ``pos_threshold``): at most
+``max_stretch_lateral_m`` sideways and ``max_stretch_down_m`` below the TCP. Without it
+the target integrated a skill's deltas while the part was stuck (a learned skill, which
+does not see the target, ran it 10-23 mm below and 20 mm beside a wedged gear; the
+release of the wedge then dropped the arm onto the seat at 35 N under a 10 N ceiling,
+docs/findings-skill.md). The bounds sit above everything the scripted expert asks
+(measured: at most 8.9 mm sideways and 5.8 mm down over the gear and bottle tasks), and
+upward (away from contact, the retracts) the target is free.
 """
 from __future__ import annotations
 
@@ -35,12 +44,15 @@ class ImpedanceGains:
     damping_inertia_kgm2: float = 0.04
     max_step_pos_m: float = 0.002  # bounded motion of the target per control tick
     max_step_rot_rad: float = 0.02
+    max_stretch_lateral_m: float = 0.010  # the target at most this far beside the TCP (3 N at 300 N/m)
+    max_stretch_down_m: float = 0.006  # and at most this far below it (9 N at 1500 N/m); upward: free
     max_moment_nm: float = 5.0
     kp_null: float = 10.0  # posture [N m/rad] in the null space
     kd_null: float = 2.0
 
     def __post_init__(self) -> None:
-        vals = (*self.kp_pos, self.kp_rot, self.damping_mass_kg, self.max_step_pos_m, self.max_step_rot_rad)
+        vals = (*self.kp_pos, self.kp_rot, self.damping_mass_kg, self.max_step_pos_m, self.max_step_rot_rad,
+                self.max_stretch_lateral_m, self.max_stretch_down_m)
         if not all(np.isfinite(v) and v > 0 for v in vals):
             raise ControlError(f"impedance gains must be finite and positive, got {self}")
 
@@ -89,14 +101,15 @@ class ImpedanceController:
         self.posture_q = self.world.arm_q()
 
     def command(self, dpos_m: np.ndarray, drot_rad: np.ndarray, f_cmd_n: np.ndarray) -> None:
-        """Move the target by bounded deltas (world frame) and set the force command."""
+        """Move the target by bounded deltas (world frame), keep it within the stretch
+        bounds of the TCP, and set the force command."""
         g = self.gains
         px, py, pz = _finite3(dpos_m)
         n = math.hypot(px, py, pz)
         if n > g.max_step_pos_m:
             k = g.max_step_pos_m / n
             px, py, pz = px * k, py * k, pz * k
-        self.target_pos_m = self.target_pos_m + (px, py, pz)
+        self.target_pos_m = self._stretch_bounded(self.target_pos_m + (px, py, pz))
         rx, ry, rz = _finite3(drot_rad)
         a = math.hypot(rx, ry, rz)
         if a > 0:
@@ -106,6 +119,23 @@ class ImpedanceController:
             mujoco.mju_quat2Mat(r, q)
             self.target_rot = r.reshape(3, 3) @ self.target_rot
         self.f_cmd_n = np.array(f_cmd_n, dtype=float).reshape(3)  # the clamp handles non-finite values
+
+    def _stretch_bounded(self, target: np.ndarray) -> np.ndarray:
+        """``target`` moved (if need be) to within the stretch bounds of the current TCP."""
+        g = self.gains
+        tcp = self.world.data.site_xpos[self.world.tcp_site_id]
+        dx, dy = float(target[0] - tcp[0]), float(target[1] - tcp[1])
+        side = math.hypot(dx, dy)
+        below = float(tcp[2] - target[2])
+        if side <= g.max_stretch_lateral_m and below <= g.max_stretch_down_m:
+            return target
+        out = np.array(target, dtype=float)
+        if side > g.max_stretch_lateral_m:
+            k = g.max_stretch_lateral_m / side
+            out[0], out[1] = tcp[0] + dx * k, tcp[1] + dy * k
+        if below > g.max_stretch_down_m:
+            out[2] = tcp[2] - g.max_stretch_down_m
+        return out
 
     def law(self, world: World) -> np.ndarray:
         """Joint torques [N m] for this control tick.
