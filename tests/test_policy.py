@@ -24,7 +24,7 @@ F_MAX = 10.0
 def _random_policy(seed: int = 0, hidden: int = 16) -> MlpPolicy:
     rng = np.random.default_rng(seed)
     layers = [(rng.normal(0, 0.3, (hidden, OBS_DIM)), rng.normal(0, 0.1, hidden)),
-              (rng.normal(0, 0.3, (ACT_DIM, hidden)), np.r_[np.zeros(ACT_DIM - 1), -5.0])]  # no release
+              (rng.normal(0, 0.3, (ACT_DIM, hidden)), np.r_[np.zeros(ACT_DIM - 1), -50.0])]  # no release
     return MlpPolicy.from_layers(layers, np.zeros(OBS_DIM), np.ones(OBS_DIM), np.zeros(7), np.full(7, 1e-4),
                                  {"trained": "random weights (a test)"})
 
@@ -72,7 +72,7 @@ def test_a_checkpoint_round_trips_and_bad_ones_are_refused(tmp_path: Path):
     with pytest.raises(PolicyError, match="weights and biases are finite"):
         MlpPolicy.from_layers([(np.full((ACT_DIM, OBS_DIM), np.nan), np.zeros(ACT_DIM))], np.zeros(OBS_DIM),
                               np.ones(OBS_DIM), np.zeros(7), np.ones(7))
-    with pytest.raises(PolicyError, match="34 observation dims to 8 action dims"):
+    with pytest.raises(PolicyError, match="40 observation dims .or an earlier set.s: .34, 37, 40.. to 8 action dims"):
         MlpPolicy.from_layers([(np.zeros((8, 30)), np.zeros(8))], np.zeros(OBS_DIM), np.ones(OBS_DIM),
                               np.zeros(7), np.ones(7))
 
@@ -87,7 +87,8 @@ def test_the_clamp_bounds_a_policy_that_asks_for_everything():
     learned = [t for t in ticks if t.phase == "learned"]
     assert len(learned) == result.ticks == 240  # it never released: the step cap ended it
     assert result.saturations > 0  # it asked for more than F_max ...
-    assert max(math.hypot(*t.force_asked_n) for t in learned) > 5 * F_MAX
+    # the force fraction saturates at 1 and the spring's stretch at 6 mm (9 N): about 4 x F_max asked
+    assert max(math.hypot(*t.force_asked_n) for t in learned) > 3 * F_MAX
     assert result.peak_command_n <= F_MAX + 1e-9  # ... and was given at most F_max, every tick
     assert all(math.hypot(*t.force_applied_n) <= F_MAX + 1e-9 for t in learned)
 
@@ -122,7 +123,7 @@ def test_behaviour_cloning_fits_the_expert_and_the_gate_runs_the_checkpoint(tmp_
     x, y = data.arrays()
     assert x.shape[1] == OBS_DIM and y.shape[1] == ACT_DIM and len(x) > 500
     assert 0 < y[:, 7].sum() <= 2 * 5  # release labelled on the first ticks of each release only
-    policy, losses = fit(x, y, hidden=(64, 64), epochs=30, meta={"trained": "a test fit"})
+    policy, losses = fit(x, y, hidden=(64, 64), epochs=60, meta={"trained": "a test fit"})
     assert losses[-1] < 0.5 * losses[0]
     out = np.array([policy(v) for v in x])
     residual = ((out[:, :7] - y[:, :7]) ** 2).sum(0)
@@ -155,7 +156,9 @@ def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
         result = graph.run_episode(seed=0)
     control = result["control"]
     assert control["policy"] == str(ckpt) and control["policy_note"].startswith("learned policy")
-    assert control["ticks"] == 240 and control["peak_command_n"] <= control["f_max_n"] + 1e-9
+    # it never releases: the 2 s cap ends it (a detected jam's recovery may add a few ticks)
+    assert 240 <= control["ticks"] <= 240 + 5 * len(control["decisions"])
+    assert control["peak_command_n"] <= control["f_max_n"] + 1e-9
     assert result["verdict"]["seed"] == 0
     with pytest.raises(RuntimeError, match="exited during startup"):
         Graph(GraphConfig(policy=str(tmp_path / "missing.pt"), compose=True, out_dir=str(tmp_path / "bad"))).start()

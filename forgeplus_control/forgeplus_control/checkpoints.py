@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .policy import OBS_DIM, MlpPolicy, PolicyError
+from .policy import MlpPolicy, PolicyError
 
 __all__ = ["checkpoint_dir", "checkpoint_for", "manifest", "register", "registered", "regression_inputs"]
 
@@ -65,9 +65,9 @@ def checkpoint_for(task: str, gripper: str, folder: Path | None = None) -> Path:
 
 
 def regression_inputs(policy: MlpPolicy, n: int = 4) -> np.ndarray:
-    """Fixed observations in the network's own input range: (n, 34)."""
+    """Fixed observations in the network's own input range: (n, its observation dims)."""
     rng = np.random.default_rng(12345)
-    return rng.normal(size=(n, OBS_DIM)) * policy.obs_std + policy.obs_mean
+    return rng.normal(size=(n, policy.obs_dim)) * policy.obs_std + policy.obs_mean
 
 
 def register(path: Path, folder: Path | None = None) -> Path:

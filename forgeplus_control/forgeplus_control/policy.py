@@ -3,6 +3,7 @@ training-only scripted expert.
 
 The learned skill is an MLP (FORGE-plus, sec. "The skill": a 34-dim observation of
 proprioception, TCP pose, F/T and the part's up axis, conditioned on the force command;
+here 37: the impedance target's stretch from the TCP is added, see below;
 position deltas on the impedance controller, whose per-tick motion is bounded; an 8th
 action dimension decides the release). Its observation is what the fast loop may see
 (:class:`~forgeplus_sim.world.Observation`, noisy), never privileged state:
@@ -18,11 +19,27 @@ dims    feature
 27-29   the part's up axis (world)
 30-32   part position minus the believed target [m]
 33      F_max / 120 N (the force ceiling that conditions the network)
+34-36   the impedance target minus the TCP [m] (the controller's own state)
+37-39   dims 30-32 clipped to +-2 mm (the fine scale of the aim: standardized on
+        their own, a 0.2 mm error is not lost in the 30 mm of the approach)
 ======  ====================================================================
 
+The believed target of the current feature set is the running mean of the target's
+observations since the skill started (:class:`TargetBelief`): the target is a fixed part
+and its observation noise (1 mm) is drawn afresh every tick, so its mean converges (about
+0.07 mm after 200 ticks) where a single observation is 1 mm off at 0.2 mm of radial
+clearance (the legacy set used each tick's observation).
+Dims 34-36 are what FORGE's policy sees through its previous action (the action there is
+the target); here the action is a delta on the target, so without them the target was
+state the network could not see: the expert's labels depend on it (its lateral servo is
+toward the target, its descent stops at a 2 mm lead), and a learner once let it run
+10-23 mm from a wedged gear (docs/findings-skill.md). Checkpoints of the first feature set
+(34 dims, without them) still load and run, on each tick's raw target as they were trained.
+
 Its action (8): target position delta [m] (3), target rotation delta [rad] (3), the
-downward force command as a fraction of F_max (1) and a release logit (1; above 0 the
-gripper opens, the first release latches and a scripted retract follows). Whatever the
+downward force command as a fraction of F_max (1) and a release logit (1; above 0 for
+``RELEASE_CONFIRM_TICKS`` ticks in a row the gripper opens, the release latches and a
+scripted retract follows). Whatever the
 network emits, the impedance controller bounds the motion per tick and the ForceClamp
 saturates the force at F_max: the skill holds no force authority.
 
@@ -49,11 +66,14 @@ from .expert import ScriptedExpert
 from .impedance import ImpedanceController
 from .skill import SkillAction
 
-__all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy", "PolicyError",
-           "Skill", "SkillFactory", "action_vector", "load_skill", "observation_features", "policy_note",
+__all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "LEGACY_OBS_DIM", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy",
+           "PolicyError", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_skill", "observation_features", "policy_note",
            "skill_factory"]
 
-OBS_DIM = 34
+OBS_DIM = 40  # the current feature set; LEGACY_OBS_DIM: the first one (no belief, stretch or fine scale)
+LEGACY_OBS_DIM = 34
+FEATURE_DIMS = (LEGACY_OBS_DIM, 37, OBS_DIM)  # 37: the current set without the fine scale
+FINE_SCALE_M = 0.002
 ACT_DIM = 8  # dpos (3), drot (3), downward force fraction of F_max (1), release logit (1)
 CONTINUOUS = 7
 CHECKPOINT_FORMAT = "forgeplus-policy/1"
@@ -88,11 +108,33 @@ class Skill(Protocol):
 SkillFactory = Callable[[World, ImpedanceController, float], Skill]
 
 
+class TargetBelief:
+    """The believed target position: the running mean of its observations since the
+    skill started (the target is fixed; its observation noise is per tick)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.mean_m = np.zeros(3)
+
+    def update(self, observed_m: np.ndarray) -> np.ndarray:
+        """Take one observation in; the mean so far."""
+        self.n += 1
+        self.mean_m += (observed_m - self.mean_m) / self.n
+        return self.mean_m
+
+
 def observation_features(obs: Observation, f_max_n: float, aim_correction_m: np.ndarray | None = None,
-                         out: np.ndarray | None = None) -> np.ndarray:
-    """The learned skill's 34-dim observation (the table of the module docstring)."""
-    x = np.empty(OBS_DIM) if out is None else out
-    target = obs.target_pos_m if aim_correction_m is None else obs.target_pos_m + aim_correction_m
+                         out: np.ndarray | None = None, target_pos_m: np.ndarray | None = None,
+                         believed_target_m: np.ndarray | None = None, dim: int = OBS_DIM) -> np.ndarray:
+    """The learned skill's observation (the table of the module docstring), its first
+    ``dim`` features (one of :data:`FEATURE_DIMS`); the stretch is from the impedance target
+    ``target_pos_m`` (none if not given). The target is ``believed_target_m`` (a
+    :class:`TargetBelief`'s mean) if given, else this tick's observation of it."""
+    if dim not in FEATURE_DIMS:
+        raise PolicyError(f"an observation has one of {FEATURE_DIMS} features (the current set: {OBS_DIM}), not {dim}")
+    x = np.empty(dim) if out is None else out
+    seen = obs.target_pos_m if believed_target_m is None else believed_target_m
+    target = seen if aim_correction_m is None else seen + aim_correction_m
     x[0:7] = obs.q_rad
     x[7:14] = obs.qd_rad_s
     x[14:17] = obs.ee_pos_m - target
@@ -102,6 +144,10 @@ def observation_features(obs: Observation, f_max_n: float, aim_correction_m: np.
     x[27:30] = obs.part_up
     x[30:33] = obs.part_pos_m - target
     x[33] = f_max_n / GLOBAL_CAP_N
+    if dim > LEGACY_OBS_DIM:
+        x[34:37] = 0.0 if target_pos_m is None else target_pos_m - obs.ee_pos_m
+    if dim > 37:
+        np.clip(x[30:33], -FINE_SCALE_M, FINE_SCALE_M, out=x[37:40])
     return x
 
 
@@ -127,13 +173,14 @@ class MlpPolicy:
 
     def __post_init__(self) -> None:
         dims = [w.shape for w in self.weights]
-        if not dims or dims[0][1] != OBS_DIM or dims[-1][0] != ACT_DIM or any(
+        if not dims or dims[0][1] not in FEATURE_DIMS or dims[-1][0] != ACT_DIM or any(
                 a[0] != b[1] for a, b in zip(dims, dims[1:])) or [b.shape[0] for b in self.biases] != [d[0] for d in dims]:
-            raise PolicyError(f"a policy maps {OBS_DIM} observation dims to {ACT_DIM} action dims through "
-                              f"consistent layers; these layers are {dims}")
+            raise PolicyError(f"a policy maps {OBS_DIM} observation dims (or an earlier set's: {FEATURE_DIMS}) to "
+                              f"{ACT_DIM} action dims through consistent layers; these layers are {dims}")
         if not all(np.all(np.isfinite(a)) for a in (*self.weights, *self.biases)):
             raise PolicyError("a policy's weights and biases are finite numbers")
-        for name, v, n in (("obs_mean", self.obs_mean, OBS_DIM), ("obs_std", self.obs_std, OBS_DIM),
+        obs_dim = dims[0][1]
+        for name, v, n in (("obs_mean", self.obs_mean, obs_dim), ("obs_std", self.obs_std, obs_dim),
                            ("act_mean", self.act_mean, CONTINUOUS), ("act_std", self.act_std, CONTINUOUS)):
             if v.shape != (n,) or not np.all(np.isfinite(v)):
                 raise PolicyError(f"{name} must be {n} finite numbers, not shape {v.shape}")
@@ -141,11 +188,16 @@ class MlpPolicy:
             raise PolicyError("the standard deviations of a policy are positive")
 
     @property
+    def obs_dim(self) -> int:
+        """How many observation features it reads (:data:`FEATURE_DIMS`)."""
+        return int(self.weights[0].shape[1])
+
+    @property
     def hidden(self) -> list[int]:
         return [w.shape[0] for w in self.weights[:-1]]
 
     def __call__(self, features: np.ndarray) -> np.ndarray:
-        """The 8-dim action for one 34-dim observation (continuous dims in SI units)."""
+        """The 8-dim action for one observation (continuous dims in SI units)."""
         h = (features - self.obs_mean) / self.obs_std
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
@@ -164,7 +216,7 @@ class MlpPolicy:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         t = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))  # noqa: E731
-        torch.save({"format": CHECKPOINT_FORMAT, "obs_dim": OBS_DIM, "act_dim": ACT_DIM,
+        torch.save({"format": CHECKPOINT_FORMAT, "obs_dim": self.obs_dim, "act_dim": ACT_DIM,
                     "weights": [t(w) for w in self.weights], "biases": [t(b) for b in self.biases],
                     "obs_mean": t(self.obs_mean), "obs_std": t(self.obs_std),
                     "act_mean": t(self.act_mean), "act_std": t(self.act_std), "meta": dict(self.meta)}, path)
@@ -207,6 +259,10 @@ class LearnedSkill:
 
     RETRACT_M = 0.06
     RETRACT_TICKS = 60
+    # the release fires when the logit has been above 0 this many ticks in a row (the expert's
+    # release is labelled on its first 5 ticks, so a real one lasts): one noisy tick of a
+    # logit near 0 opened the gripper on a steel gear still in the bore (seed 7220)
+    RELEASE_CONFIRM_TICKS = 3
 
     def __init__(self, policy: MlpPolicy, world: World, controller: ImpedanceController, f_max_n: float) -> None:
         self.policy = policy
@@ -217,11 +273,13 @@ class LearnedSkill:
         self.phase = "policy"
         self.nonfinite_ticks = 0  # ticks whose network output was not finite (held instead)
         self._retract_ticks = 0
-        self._x = np.empty(OBS_DIM)
+        self._release_votes = 0  # consecutive ticks with the release logit above 0
+        self._x = np.empty(policy.obs_dim)
+        self._belief = TargetBelief() if policy.obs_dim > LEGACY_OBS_DIM else None  # the legacy set: raw
 
     def reset(self) -> None:
         """Back to the network after a recovery primitive (asked only while it drives)."""
-        self.phase, self._retract_ticks = "policy", 0
+        self.phase, self._retract_ticks, self._release_votes = "policy", 0, 0
 
     @property
     def done(self) -> bool:
@@ -230,7 +288,15 @@ class LearnedSkill:
     def detects(self, phase: str) -> bool:
         return phase == "policy"
 
-    def act(self, obs: Observation | None = None) -> SkillAction:
+    def features(self, obs: Observation) -> np.ndarray:
+        """This tick's observation features (taking the target's observation into the belief)."""
+        believed = None if self._belief is None else self._belief.update(obs.target_pos_m)
+        return observation_features(obs, self.f_max_n, self.aim_correction_m, self._x, self.controller.target_pos_m,
+                                    believed, self._x.shape[0])
+
+    def act(self, obs: Observation | None = None, features: np.ndarray | None = None) -> SkillAction:
+        """The action on ``obs`` (its :meth:`features` unless given: a trainer that keeps
+        its own belief passes them)."""
         zero = np.zeros(3)
         if self.phase != "policy":
             self._retract_ticks += 1
@@ -240,11 +306,12 @@ class LearnedSkill:
         if obs is None:  # nothing seen yet: hold
             return SkillAction(zero, zero, zero, False, "policy")
         with np.errstate(over="ignore", invalid="ignore"):  # a non-finite output is held, below
-            a = self.policy(observation_features(obs, self.f_max_n, self.aim_correction_m, self._x))
+            a = self.policy(self.features(obs) if features is None else features)
         if not np.all(np.isfinite(a)):
             self.nonfinite_ticks += 1
             return SkillAction(zero, zero, zero, False, "policy")
-        if a[CONTINUOUS] > 0.0:
+        self._release_votes = self._release_votes + 1 if a[CONTINUOUS] > 0.0 else 0
+        if self._release_votes >= self.RELEASE_CONFIRM_TICKS:
             self.phase = "retract"
             return SkillAction(zero, zero, zero, True, "release")
         down = min(max(float(a[6]), 0.0), 1.0) * self.f_max_n
