@@ -51,7 +51,12 @@ class ExpertPhase(enum.Enum):
 class ExpertParams:
     align_gain: float = 0.2  # fraction of the target's distance to its goal moved per tick
     align_integral: float = 0.03  # plus this share of the part's lateral error (no steady offset)
-    align_tol_fraction: float = 0.15  # aligned within this share of the task's lateral tolerance
+    # aligned within this share of the task's lateral tolerance (0.5 mm on the gear); the lateral
+    # servo goes on over the approach gap. It was 0.15 (0.15 mm): below the learner's per-tick
+    # part-position noise (0.25 mm), so "aligned: descend" and "not yet: hold" were labels the
+    # learner could not tell apart, and it hovered aligned at the approach height. The expert
+    # seats as before with 0.5 (8 episodes per gripper, class and flow, docs/findings-skill.md).
+    align_tol_fraction: float = 0.5
     approach_gap_m: float = 0.002  # part bottom this far above the entrance before inserting
     descend_m_per_tick: float = 0.00015
     slow_zone_m: float = 0.004  # within this of the seat (or the entrance), descend slowly
@@ -66,8 +71,11 @@ class ExpertParams:
     stall_ticks: int = 30  # contact without descent this long starts the spiral
     # engaged, stalled this long and this far off the axis: a wedge on the chamfer (the radial
     # clearance is 0.2 mm): lift back to the approach height and realign. The expert alone
-    # never gets there; a learner does, and DAgger needs the way out labelled.
-    wedge_lateral_m: float = 0.00015
+    # never gets there; a learner does, and DAgger needs the way out labelled. At 0.15 mm (as
+    # first tried) "lift" and "press on" were labels of states the learner cannot tell apart
+    # (its part-position noise is 0.25 mm a tick), and the 2F-140's learner stopped at the
+    # entrance between them; 0.5 mm is the scale of the alignment tolerance above.
+    wedge_lateral_m: float = 0.0005
     spiral_step_m: float = 0.00005  # spiral radius growth per tick
     spiral_max_m: float = 0.0015
     seat_ticks: int = 12
