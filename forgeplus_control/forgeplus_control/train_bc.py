@@ -17,7 +17,8 @@ inserts or seats, the learned skill's observation
 network's 8-dim action; the release is labelled on the first ``RELEASE_LABEL_TICKS``
 ticks of the expert's release and nothing after (samples after the gripper opened carry
 no decision: label poison, as the paper found). Each DAgger round then runs the current
-policy (the expert's action with probability ``--beta``), relabels every visited state
+policy (the expert's action with probability ``--beta``, decaying by ``--beta-decay`` a
+round), relabels every visited state
 with the expert's action, adds it to the data and refits, warm-started from the last
 round's weights (one basin: the lineage a weight soup can later interpolate).
 
@@ -57,10 +58,11 @@ from forgeplus_sim.world import Observation
 from .budgets import default_budget_n
 from .clamp import GLOBAL_CAP_N
 from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, run_episode
-from .expert import ExpertPhase, ScriptedExpert
+from .expert import ExpertParams, ExpertPhase, ScriptedExpert
 from .impedance import ImpedanceController
 from .primitives import MENU
-from .policy import ACT_DIM, CONTINUOUS, OBS_DIM, LearnedSkill, MlpPolicy, action_vector, observation_features
+from .policy import (ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, LearnedSkill, MlpPolicy, TargetBelief, action_vector,
+                     observation_features)
 from .skill import SkillAction
 
 __all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "fit", "main"]
@@ -71,7 +73,7 @@ _RECORDED = (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value, ExpertPhase.SEAT
 
 @dataclass
 class Dataset:
-    """Observations (n, 34) and the expert's actions (n, 8)."""
+    """Observations (n, 37) and the expert's actions (n, 8)."""
 
     x: list[np.ndarray] = field(default_factory=list)
     y: list[np.ndarray] = field(default_factory=list)
@@ -97,6 +99,7 @@ class _Labelled:
         self.aim_correction_m = self.expert.aim_correction_m
         self.data, self.beta, self.rng, self.detect = data, beta, rng, detect
         self._released = 0
+        self._belief = TargetBelief()
 
     @property
     def f_max_n(self) -> float:
@@ -122,17 +125,23 @@ class _Labelled:
 
     def act(self, obs: Observation | None = None) -> SkillAction:
         label = self.expert.act(obs)
-        if obs is not None:
+        x = None
+        if obs is not None:  # the learner's features of this tick, with the belief of every tick so far
+            x = observation_features(obs, self.f_max_n, self.aim_correction_m,
+                                     target_pos_m=self.expert.controller.target_pos_m,
+                                     believed_target_m=self._belief.update(obs.target_pos_m))
             record = label.phase in _RECORDED
             if label.phase == ExpertPhase.RELEASE.value and self._released < RELEASE_LABEL_TICKS:
                 self._released += 1
                 record = True
             if record:
-                self.data.x.append(observation_features(obs, self.f_max_n, self.aim_correction_m))
+                self.data.x.append(x)
                 self.data.y.append(action_vector(label, self.f_max_n))
         if self.learned is None or self.rng.random() < self.beta:
             return label
-        return self.learned.act(obs)
+        # an earlier feature set is a prefix of this one (the legacy set, on the raw target, computes its own)
+        n = self.learned.policy.obs_dim
+        return self.learned.act(obs, x[:n] if x is not None and n > LEGACY_OBS_DIM else None)
 
 
 @dataclass(frozen=True)
@@ -239,7 +248,8 @@ def collect(plan: TrainingPlan, round_: int, data: Dataset, learner: MlpPolicy |
 def fit(x: np.ndarray, y: np.ndarray, hidden: tuple[int, ...] = (256, 256), epochs: int = 40, lr: float = 1e-3,
         batch: int = 256, seed: int = 0, meta: dict[str, Any] | None = None,
         init: MlpPolicy | None = None) -> tuple[MlpPolicy, list[float]]:
-    """Behaviour cloning: standardized MSE on the 7 continuous dims, BCE on the release.
+    """Behaviour cloning: standardized MSE on the 7 continuous dims, BCE on the release,
+    Adam at ``lr`` decaying to zero over the fit (cosine).
 
     With ``init`` (same layer sizes) the network starts from its weights, re-expressed for
     this data's standardization, so that it computes the same function at the start."""
@@ -265,6 +275,10 @@ def fit(x: np.ndarray, y: np.ndarray, hidden: tuple[int, ...] = (256, 256), epoc
     if init is not None:
         _warm_start([m for m in net if isinstance(m, torch.nn.Linear)], init, obs_mean, obs_std, act_mean, act_std)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
+    # the rate decays to zero over the fit (cosine): a fit that stops at a constant rate stops at
+    # a noisy point of its last steps, and the rounds' closed-loop skills swung with it
+    steps = max(1, epochs * math.ceil(len(xs) / batch))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * min(k, steps) / steps)))
     bce = torch.nn.BCEWithLogitsLoss(pos_weight=pos_weight)
     losses = []
     for _ in range(epochs):
@@ -277,6 +291,7 @@ def fit(x: np.ndarray, y: np.ndarray, hidden: tuple[int, ...] = (256, 256), epoc
             opt.zero_grad()
             loss.backward()
             opt.step()
+            sched.step()
             total += loss.item() * len(idx)
         losses.append(total / len(xs))
     linears = [m for m in net if isinstance(m, torch.nn.Linear)]
@@ -323,7 +338,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=d.episodes, help="per round")
     p.add_argument("--seed", type=int, default=d.seed, help="first training seed (rounds take the next ones)")
     p.add_argument("--dagger-rounds", type=int, default=4)
-    p.add_argument("--beta", type=float, default=0.3, help="DAgger: the expert drives a tick with this probability")
+    p.add_argument("--beta", type=float, default=0.3,
+                   help="DAgger: in round 1 the expert drives a tick with this probability (default: %(default)s)")
+    p.add_argument("--beta-decay", type=float, default=0.6,
+                   help="and in round r with beta x decay^(r-1) (default: %(default)s): the learner's own fixed "
+                        "points (a hover the expert's ticks would nudge it out of) get visited and labelled")
     p.add_argument("--epochs", type=int, default=40, help="round 0; later rounds warm-start with --dagger-epochs")
     p.add_argument("--dagger-epochs", type=int, default=15)
     p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
@@ -339,8 +358,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    if args.episodes < 1 or args.dagger_rounds < 0 or args.epochs < 1 or not 0.0 <= args.beta <= 1.0:
-        print("error: --episodes and --epochs are >= 1, --dagger-rounds >= 0, --beta in [0, 1]", file=sys.stderr)
+    if (args.episodes < 1 or args.dagger_rounds < 0 or args.epochs < 1 or not 0.0 <= args.beta <= 1.0
+            or not 0.0 <= args.beta_decay <= 1.0):
+        print("error: --episodes and --epochs are >= 1, --dagger-rounds >= 0, --beta and --beta-decay in [0, 1]",
+              file=sys.stderr)
         return 2
     import torch
 
@@ -360,9 +381,10 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
     data, learner, rounds = Dataset(), None, []
     start = time.perf_counter()
     for r in range(args.dagger_rounds + 1):
-        who = "expert" if learner is None else f"policy of round {r - 1} (beta {args.beta:g})"
+        beta = args.beta * args.beta_decay ** max(0, r - 1)
+        who = "expert" if learner is None else f"policy of round {r - 1} (beta {beta:.3g})"
         print(f"round {r}/{args.dagger_rounds}: {plan.episodes} episodes driven by the {who}", flush=True)
-        episodes = collect(plan, r, data, learner, args.beta, progress=True)
+        episodes = collect(plan, r, data, learner, beta, progress=True)
         x, y = data.arrays()
         meta = {"trained": f"BC + {r} DAgger round(s) on {len(x)} expert-labelled states",
                 "task": plan.task, "gripper": plan.gripper, "object_classes": list(plan.object_classes),
@@ -382,6 +404,7 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
         sha = hashlib.sha256(args.out.read_bytes()).hexdigest()
         args.out.with_suffix(".json").write_text(json.dumps(
             {"args": vars(args) | {"out": str(args.out)}, "plan": asdict(plan), "sha256": sha,
+             "expert_params": asdict(ExpertParams()), "obs_dim": OBS_DIM,
              "selected_round": best, "rounds": rounds}, indent=1))
         elapsed = time.perf_counter() - start
         eta = elapsed / (r + 1) * (args.dagger_rounds - r)
