@@ -12,8 +12,8 @@ import pytest
 
 from forgeplus_control import gate
 from forgeplus_control.episode import EpisodeSettings, TickCommand, run_episode
-from forgeplus_control.policy import (ACT_DIM, OBS_DIM, LearnedSkill, MlpPolicy, PolicyError, observation_features,
-                                      policy_note, skill_factory)
+from forgeplus_control.policy import (ACT_DIM, LEGACY_OBS_DIM, OBS_DIM, LearnedSkill, MlpPolicy, PolicyError,
+                                      TargetBelief, observation_features, policy_note, skill_factory)
 from forgeplus_control.train_bc import Dataset, TrainingPlan, collect, fit
 from forgeplus_sim import World, default_config
 from forgeplus_sim.staging import stage
@@ -47,6 +47,74 @@ def test_the_observation_is_what_the_fast_loop_sees():
     assert x[33] == pytest.approx(F_MAX / 120.0)
     shifted = observation_features(obs, F_MAX, np.array([0.001, 0.0, 0.0]))
     assert shifted[14] == pytest.approx(x[14] - 0.001)  # a rotate_align correction moves the believed target
+    assert np.allclose(x[34:37], 0.0)  # no impedance target given: no stretch
+    target = obs.ee_pos_m + (0.004, 0.0, -0.002)
+    believed = obs.target_pos_m + (0.0, 0.0005, 0.0)
+    y = observation_features(obs, F_MAX, target_pos_m=target, believed_target_m=believed)
+    assert np.allclose(y[34:37], (0.004, 0.0, -0.002)) and np.allclose(y[31], x[31] - 0.0005)
+    assert np.allclose(y[37:40], np.clip(y[30:33], -0.002, 0.002)) and abs(y[39]) == pytest.approx(0.002)
+    legacy = observation_features(obs, F_MAX, target_pos_m=target, dim=LEGACY_OBS_DIM)
+    assert legacy.shape == (LEGACY_OBS_DIM,) and np.array_equal(legacy, x[:LEGACY_OBS_DIM])
+    with pytest.raises(PolicyError, match="one of .34, 37, 40. features"):
+        observation_features(obs, F_MAX, dim=35)
+
+
+def test_the_believed_target_is_the_mean_of_every_observation_so_far():
+    world = World(default_config("gear", "franka_hand"))
+    stage(world, 0)
+    belief = TargetBelief()
+    seen = [world.observe().target_pos_m for _ in range(400)]
+    for k, v in enumerate(seen, 1):
+        assert np.allclose(belief.update(v), np.mean(seen[:k], axis=0))
+    truth = world.truth().target_pos_m
+    # 1 mm of noise per tick: one observation is about 1 mm off, the mean of 400 about 0.05 mm
+    assert np.linalg.norm(belief.mean_m - truth) < 0.0002 < np.median([np.linalg.norm(v - truth) for v in seen])
+
+
+def test_training_records_the_features_the_deployed_skill_computes():
+    # the same episode driven by the learner (beta 0): each recorded state is what LearnedSkill saw
+    policy = _random_policy(5)
+    seen: list[np.ndarray] = []
+
+    class Recording(LearnedSkill):
+        def features(self, obs):  # what the deployed skill computes, each tick
+            out = super().features(obs).copy()
+            seen.append(out)
+            return out
+
+    world = World(default_config("gear", "franka_hand"))
+    run_episode(world, 3, F_MAX, None, EpisodeSettings(k_max=0, step_cap_s=0.5),
+                skill=lambda w, c, f: Recording(policy, w, c, f))
+    data = Dataset()
+    from forgeplus_control.train_bc import _Labelled
+
+    rng = np.random.default_rng(0)
+    run_episode(world, 3, F_MAX, None, EpisodeSettings(k_max=0, step_cap_s=0.5),
+                skill=lambda w, c, f: _Labelled(w, c, f, data, policy, 0.0, rng))
+    x, _ = data.arrays()
+    assert len(x) > 30 and len(seen) >= len(x)
+    # the expert labels its align/insert ticks; every one is the learner's own feature vector
+    assert np.allclose(x, np.array(seen[:len(x)]))
+
+
+def test_a_release_needs_a_positive_logit_on_consecutive_ticks():
+    world = World(default_config("gear", "franka_hand"))
+    stage(world, 0)
+    from forgeplus_control.clamp import ForceClamp
+    from forgeplus_control.impedance import ImpedanceController
+
+    obs = world.observe()
+    ctrl = ImpedanceController(world, ForceClamp(F_MAX))
+    flicker = LearnedSkill(_constant_policy(np.r_[np.zeros(7), 1.0]), world, ctrl, F_MAX)
+    hold = LearnedSkill(_constant_policy(np.r_[np.zeros(7), -1.0]), world, ctrl, F_MAX)
+    for _ in range(LearnedSkill.RELEASE_CONFIRM_TICKS - 1):  # positive, but not yet long enough
+        assert not flicker.act(obs).release
+    assert not hold.act(obs).release
+    flicker.policy = hold.policy  # one negative tick starts the count over
+    assert not flicker.act(obs).release
+    flicker.policy = _constant_policy(np.r_[np.zeros(7), 1.0])
+    assert [flicker.act(obs).release for _ in range(LearnedSkill.RELEASE_CONFIRM_TICKS)] == [False, False, True]
+    assert flicker.phase == "retract" and flicker.act(obs).release  # latched
 
 
 def test_a_checkpoint_round_trips_and_bad_ones_are_refused(tmp_path: Path):
