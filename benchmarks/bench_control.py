@@ -161,7 +161,7 @@ def main() -> None:
             net = MlpPolicy.load(checkpoint_for("gear", gripper))
             world = World(default_config("gear", gripper))
             stage(world, 0)
-            x = np.array([observation_features(world.observe(), f) for f in (5.0, 10.0, 60.0, 120.0)])
+            x = np.array([observation_features(world.observe(), f, dim=net.obs_dim) for f in (5.0, 10.0, 60.0, 120.0)])
             c = forward_costs(net, x)
             print(f"    network forward alone: numpy {c['numpy'] * 1e6:.1f} us, torch {c['torch'] * 1e6:.1f} us per "
                   f"call; largest difference {c['max_abs_diff']:.2e}")

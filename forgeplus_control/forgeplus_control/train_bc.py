@@ -45,7 +45,7 @@ import math
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -91,8 +91,9 @@ class _Labelled:
     ``beta``. With ``detect`` the failure detector watches whoever drives."""
 
     def __init__(self, world: World, ctrl: ImpedanceController, f_max_n: float, data: Dataset,
-                 learner: MlpPolicy | None, beta: float, rng: np.random.Generator, detect: bool = False) -> None:
-        self.expert = ScriptedExpert(world, ctrl, f_max_n)
+                 learner: MlpPolicy | None, beta: float, rng: np.random.Generator, detect: bool = False,
+                 expert: ExpertParams | None = None) -> None:
+        self.expert = ScriptedExpert(world, ctrl, f_max_n, expert)
         self.learned = LearnedSkill(learner, world, ctrl, f_max_n) if learner is not None else None
         if self.learned is not None:
             self.learned.aim_correction_m = self.expert.aim_correction_m
@@ -175,6 +176,7 @@ class TrainingPlan:
     step_cap_s: float = 15.0  # clean episodes
     slip_step_cap_s: float = 30.0  # slip episodes (recoveries take time)
     k_max: int = 3
+    expert: ExpertParams = field(default_factory=ExpertParams)  # the teacher (--expert-param)
 
     def __post_init__(self) -> None:
         lo, hi = self.f_cmd_range_n
@@ -232,7 +234,8 @@ def collect(plan: TrainingPlan, round_: int, data: Dataset, learner: MlpPolicy |
                                    step_cap_s=plan.slip_step_cap_s if slip else plan.step_cap_s)
         before = len(data)
         result = run_episode(worlds[key], spec.seed, spec.f_cmd_n, _training_recovery(spec.seed) if slip else None,
-                             settings, skill=lambda w, c, f: _Labelled(w, c, f, data, learner, beta, rng, detect=slip))
+                             settings, skill=lambda w, c, f: _Labelled(w, c, f, data, learner, beta, rng, detect=slip,
+                                                                 expert=plan.expert))
         records.append({**asdict(spec), "seated": result.seated, "ticks": result.ticks,
                         "peak_contact_n": round(result.peak_contact_n, 2), "samples": len(data) - before,
                         "actions": [d["action"] for d in result.decisions]})
@@ -335,6 +338,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="ceilings [N] drawn per episode, log-uniform or uniform, half and half (default: %(default)s)")
     p.add_argument("--slip-share", type=float, default=d.slip_share,
                    help="share of episodes with the in-grip slip and seeded recovery (default: %(default)s)")
+    p.add_argument("--expert-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter of the teacher (forgeplus_control.expert.ExpertParams), repeatable; "
+                        "recorded with the checkpoint")
     p.add_argument("--episodes", type=int, default=d.episodes, help="per round")
     p.add_argument("--seed", type=int, default=d.seed, help="first training seed (rounds take the next ones)")
     p.add_argument("--dagger-rounds", type=int, default=4)
@@ -370,11 +376,28 @@ def main(argv: list[str] | None = None) -> int:
         plan = TrainingPlan(task=args.task, gripper=args.gripper,
                             object_classes=tuple(args.object_classes or classes_for_task(args.task)),
                             flows=tuple(args.flows), f_cmd_range_n=tuple(args.f_cmd_range),  # type: ignore[arg-type]
-                            slip_share=args.slip_share, episodes=args.episodes, seed=args.seed)
+                            slip_share=args.slip_share, episodes=args.episodes, seed=args.seed,
+                            expert=expert_params(args.expert_param))
         return _train(plan, args)
     except (ForgeplusError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+
+
+def expert_params(overrides: list[str]) -> ExpertParams:
+    """The teacher's parameters with ``NAME=VALUE`` overrides; the error names the valid names."""
+    valid = {f.name: f for f in fields(ExpertParams)}
+    changes: dict[str, Any] = {}
+    for item in overrides:
+        name, sep, value = item.partition("=")
+        if not sep or name not in valid:
+            raise ValueError(f"--expert-param takes NAME=VALUE with NAME one of {', '.join(valid)}; got {item!r}")
+        kind = type(getattr(ExpertParams(), name))
+        try:
+            changes[name] = kind(float(value)) if kind is int else kind(value)
+        except ValueError as err:
+            raise ValueError(f"--expert-param {name} takes a {kind.__name__}, got {value!r}") from err
+    return replace(ExpertParams(), **changes)
 
 
 def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
@@ -404,7 +427,7 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
         sha = hashlib.sha256(args.out.read_bytes()).hexdigest()
         args.out.with_suffix(".json").write_text(json.dumps(
             {"args": vars(args) | {"out": str(args.out)}, "plan": asdict(plan), "sha256": sha,
-             "expert_params": asdict(ExpertParams()), "obs_dim": OBS_DIM,
+             "expert_params": asdict(plan.expert), "obs_dim": OBS_DIM,
              "selected_round": best, "rounds": rounds}, indent=1))
         elapsed = time.perf_counter() - start
         eta = elapsed / (r + 1) * (args.dagger_rounds - r)
