@@ -144,13 +144,20 @@ class ScriptedExpert:
         goal_xy = tcp[:2] + lateral
         if self.phase is ExpertPhase.ALIGN:
             dpos[:2] = p.align_gain * (goal_xy - target[:2]) + p.align_integral * lateral
-            want_z = tcp[2] + (entrance_z + p.approach_gap_m - part[2])
+            # Down to the approach height; below it (a learner's early descent, what a primitive
+            # hands back) the part is held where it is, lifted only if it is nearly on the
+            # entrance. (It used to be lifted back to the approach height, and from the very state
+            # where an INSERT descends: "up" and "down" for one observation, whose average, a
+            # target above the TCP against a press, held a learner hovering over the entrance.)
+            approach_z = entrance_z + p.approach_gap_m
+            goal_part_z = approach_z if part[2] >= approach_z else max(part[2], entrance_z + 0.5 * p.approach_gap_m)
+            want_z = tcp[2] + (goal_part_z - part[2])
             # bounded approach speed, slower near the approach height (no overshoot onto a rim)
-            gap = part[2] - (entrance_z + p.approach_gap_m)
+            gap = part[2] - approach_z
             vmax = p.descend_m_per_tick if abs(gap) > p.slow_zone_m else p.slow_descend_m_per_tick
             dpos[2] = np.clip(p.align_gain * (want_z - target[2]), -vmax, vmax)
             aligned = np.linalg.norm(lateral) < p.align_tol_fraction * task.lateral_tolerance_m
-            if aligned and abs(part[2] - (entrance_z + p.approach_gap_m)) < 0.0005 and not tilted:
+            if aligned and part[2] - approach_z < 0.0005 and not tilted:
                 self._set(ExpertPhase.INSERT)
         elif self.phase is ExpertPhase.INSERT:
             engaged = part[2] <= entrance_z - p.engaged_depth_m
