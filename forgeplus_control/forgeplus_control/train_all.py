@@ -5,7 +5,8 @@
 
 One :mod:`forgeplus_control.train_bc` process per cell (task x gripper; each checkpoint
 serves both classes and both flows of its gripper), at most ``--jobs`` at a time (default:
-one per core). Every line a process prints is shown with its cell's name; every
+one per core), each with the recipe of its registered checkpoint (:data:`RECIPES`; options
+after ``--`` are added to every cell's, and win). Every line a process prints is shown with its cell's name; every
 ``--status-s`` seconds a status line says each cell's round and the whole run's ETA (from
 the rounds finished so far). Ends with each cell's wall time and the run's, and exits 1
 if any cell failed (its log is in ``<out>/<cell>.log``).
@@ -25,6 +26,14 @@ from pathlib import Path
 __all__ = ["CELLS", "main"]
 
 CELLS: tuple[tuple[str, str], ...] = (("gear", "franka_hand"), ("gear", "robotiq_2f140"))
+# The recipe (train_bc options) of each cell's registered checkpoint: what a run trains by
+# default, so that this one command retrains what is registered (each manifest has its args).
+RECIPES: dict[tuple[str, str], tuple[str, ...]] = {
+    ("gear", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12",
+                              "--beta-decay", "1.0", "--expert-param", "wedge_lateral_m=0.00015"),
+    ("gear", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12",
+                                "--expert-param", "wedge_lateral_m=inf"),
+}
 _ROUND_DONE = re.compile(r"^round (\d+): .* seated")
 
 
@@ -50,8 +59,8 @@ def _parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True, help="folder of the checkpoints (<task>_<gripper>.pt, .json, .log)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cells trained at once (default: cores)")
-    p.add_argument("--episodes", type=int, default=48, help="per round (train_bc --episodes)")
-    p.add_argument("--dagger-rounds", type=int, default=4)
+    p.add_argument("--episodes", type=int, default=None, help="per round (train_bc --episodes; default: the recipe's)")
+    p.add_argument("--dagger-rounds", type=int, default=None, help="default: the recipe's")
     p.add_argument("--status-s", type=float, default=30.0)
     p.add_argument("extra", nargs=argparse.REMAINDER, help="after --: more train_bc options for every cell")
     return p
@@ -87,11 +96,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     extra = [a for a in args.extra if a != "--"]
     args.out.mkdir(parents=True, exist_ok=True)
-    runs = [_Run(f"{task}_{gripper}",
-                 [sys.executable, "-m", "forgeplus_control.train_bc", "--task", task, "--gripper", gripper,
-                  "--episodes", str(args.episodes), "--dagger-rounds", str(args.dagger_rounds),
-                  "--out", str(args.out / f"{task}_{gripper}.pt"), *extra],
-                 args.out / f"{task}_{gripper}.log", args.dagger_rounds) for task, gripper in CELLS]
+    runs = []
+    for task, gripper in CELLS:
+        options = [*RECIPES[(task, gripper)], *extra]  # later options win (argparse)
+        if args.episodes is not None:
+            options += ["--episodes", str(args.episodes)]
+        if args.dagger_rounds is not None:
+            options += ["--dagger-rounds", str(args.dagger_rounds)]
+        rounds = int([v for k, v in zip(options, options[1:]) if k == "--dagger-rounds"][-1])
+        runs.append(_Run(f"{task}_{gripper}",
+                         [sys.executable, "-m", "forgeplus_control.train_bc", "--task", task, "--gripper", gripper,
+                          *options, "--out", str(args.out / f"{task}_{gripper}.pt")],
+                         args.out / f"{task}_{gripper}.log", rounds))
     lock = threading.Lock()
     t0 = time.perf_counter()
     pending, active, readers = list(runs), [], []
