@@ -29,10 +29,8 @@ CELLS: tuple[tuple[str, str], ...] = (("gear", "franka_hand"), ("gear", "robotiq
 # The recipe (train_bc options) of each cell's registered checkpoint: what a run trains by
 # default, so that this one command retrains what is registered (each manifest has its args).
 RECIPES: dict[tuple[str, str], tuple[str, ...]] = {
-    ("gear", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12",
-                              "--beta-decay", "1.0", "--expert-param", "wedge_lateral_m=0.00015"),
-    ("gear", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12",
-                                "--expert-param", "wedge_lateral_m=inf"),
+    ("gear", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
+    ("gear", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
 }
 _ROUND_DONE = re.compile(r"^round (\d+): .* seated")
 
