@@ -209,6 +209,21 @@ class MlpPolicy:
         out[CONTINUOUS] = h[CONTINUOUS]
         return out
 
+    def restandardized(self, obs_mean: np.ndarray, obs_std: np.ndarray, act_mean: np.ndarray,
+                       act_std: np.ndarray) -> MlpPolicy:
+        """The same function with other standardizations of its input and its 7 continuous
+        outputs: the first layer and the last one absorb the change (a warm start, a soup)."""
+        weights, biases = [w.copy() for w in self.weights], [b.copy() for b in self.biases]
+        # input: h = (x - m0) / s0 = ((x - m1) / s1 * s1 + m1 - m0) / s0
+        biases[0] = biases[0] + weights[0] @ ((obs_mean - self.obs_mean) / self.obs_std)
+        weights[0] = weights[0] * (obs_std / self.obs_std)[None, :]
+        # output (continuous dims): y = h_old * s0 + m0 = h_new * s1 + m1
+        k = self.act_std / act_std
+        weights[-1][:CONTINUOUS] *= k[:, None]
+        biases[-1][:CONTINUOUS] = biases[-1][:CONTINUOUS] * k + (self.act_mean - act_mean) / act_std
+        return MlpPolicy(weights, biases, np.array(obs_mean, float), np.array(obs_std, float),
+                         np.array(act_mean, float), np.array(act_std, float), dict(self.meta))
+
     # ---- checkpoints ------------------------------------------------------------------
     def save(self, path: Path) -> Path:
         import torch

@@ -68,6 +68,9 @@ from .skill import SkillAction
 __all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "fit", "main"]
 
 RELEASE_LABEL_TICKS = 5
+# the disturbed share of each task's episodes: the tilted in-grip slip of the gear, the rim
+# wedge (the base aimed beside the cell) of the bottle; detection and recovery on
+TRAINING_DISTURBANCE = {"gear": "slip_tilt", "bottle": "aim_error"}
 _RECORDED = (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value, ExpertPhase.SEAT.value)
 
 
@@ -168,8 +171,9 @@ class TrainingPlan:
     # F_cmd per episode: log-uniform over the range with this probability, else uniform. Log-uniform
     # alone left 85-115 N to about 10% of the episodes, and the first checkpoints hovered there.
     f_cmd_log_share: float = 0.5
-    # of the episodes: the in-grip slip with the hand-set tilt (slip_tilt: the physical slip
-    # leaves no tilt here, docs/findings-skill.md), with detection and recovery
+    # of the episodes: the task's disturbance (TRAINING_DISTURBANCE: on the gear the in-grip slip
+    # with the hand-set tilt, slip_tilt, since the physical slip leaves no tilt here,
+    # docs/findings-skill.md; on the bottle the rim wedge), with detection and recovery
     slip_share: float = 0.25
     episodes: int = 48  # per round
     seed: int = 100_000  # first training seed; round r, episode i: seed + r * episodes + i
@@ -197,7 +201,7 @@ class TrainingPlan:
             out.append(EpisodeSpec(seed=self.seed + round_ * self.episodes + i,
                                    object_class=self.object_classes[i % len(self.object_classes)],
                                    flow=self.flows[(i // len(self.object_classes)) % len(self.flows)],
-                                   disturbance="slip_tilt" if slip else "none",
+                                   disturbance=TRAINING_DISTURBANCE[self.task] if slip else "none",
                                    f_cmd_n=round(float(np.exp(rng.uniform(lo, hi)) if rng.random() < self.f_cmd_log_share
                                                        else rng.uniform(lo_n, hi_n)), 3)))
         return out
@@ -311,17 +315,9 @@ def _warm_start(linears: list[Any], init: MlpPolicy, obs_mean: np.ndarray, obs_s
 
     if [w.shape for w in init.weights] != [tuple(m.weight.shape) for m in linears]:
         raise ValueError(f"warm start needs the same layers: {init.hidden} vs {[m.out_features for m in linears[:-1]]}")
-    weights, biases = [w.copy() for w in init.weights], [b.copy() for b in init.biases]
-    # input: x_old = (x - m0) / s0 = (x_new * s1 + m1 - m0) / s0
-    scale = obs_std / init.obs_std
-    biases[0] = biases[0] + weights[0] @ ((obs_mean - init.obs_mean) / init.obs_std)
-    weights[0] = weights[0] * scale[None, :]
-    # output (continuous dims): y = h_old * s0 + m0 = h_new * s1 + m1
-    k = init.act_std / act_std
-    weights[-1][:CONTINUOUS] *= k[:, None]
-    biases[-1][:CONTINUOUS] = biases[-1][:CONTINUOUS] * k + (init.act_mean - act_mean) / act_std
+    folded = init.restandardized(obs_mean, obs_std, act_mean, act_std)
     with torch.no_grad():
-        for m, w, b in zip(linears, weights, biases):
+        for m, w, b in zip(linears, folded.weights, folded.biases):
             m.weight.copy_(torch.tensor(w, dtype=torch.float32))
             m.bias.copy_(torch.tensor(b, dtype=torch.float32))
 
