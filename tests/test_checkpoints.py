@@ -12,7 +12,7 @@ from forgeplus_control.checkpoints import checkpoint_for, manifest, register, re
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_control.policy import MlpPolicy, PolicyError, load_skill
 from forgeplus_control.train_bc import TrainingPlan, collect, fit, Dataset
-from forgeplus_sim import GRIPPERS
+from forgeplus_sim import GRIPPERS, classes_for_task
 
 CELLS = registered()
 
@@ -28,19 +28,25 @@ def test_a_registered_checkpoint_is_what_its_manifest_says(cell):
     assert hashlib.sha256(path.read_bytes()).hexdigest() == meta["sha256"]
     lo, hi = meta["plan"]["f_cmd_range_n"]
     assert lo <= 8.8 and hi >= 100.0 and hi <= GLOBAL_CAP_N  # every budget the benchmark asks of it
-    assert set(meta["plan"]["object_classes"]) == {"abs_gear", "steel_gear"}
+    assert set(meta["plan"]["object_classes"]) == set(classes_for_task(cell[0]))  # one checkpoint, every class
     policy = MlpPolicy.load(path)
     assert policy.meta["gripper"] == cell[1]
     out = np.array([policy(v) for v in regression_inputs(policy)])
     assert np.allclose(out, np.array(meta["regression"]["outputs"]), rtol=1e-6, atol=1e-6)  # the same network
 
 
-def test_learned_is_the_cells_checkpoint_and_a_missing_cell_names_the_ones_there_are():
+def test_learned_is_the_cells_checkpoint_and_a_missing_cell_names_the_ones_there_are(tmp_path: Path):
+    import shutil
+
+    for suffix in (".pt", ".json"):  # a registry of one cell
+        shutil.copy(CELLS[("gear", "franka_hand")].with_suffix(suffix), tmp_path)
     _, note = load_skill("learned", "gear", "robotiq_2f140")
     assert note.startswith("registered learned policy") and str(CELLS[("gear", "robotiq_2f140")].resolve()) in note
+    for task in ("gear", "bottle"):
+        assert load_skill("learned", task, "franka_hand")[1].startswith("registered learned policy")
     with pytest.raises(PolicyError, match=r"no learned checkpoint registered for bottle x franka_hand "
-                                          r"\(cells with one: gear x franka_hand, gear x robotiq_2f140\)"):
-        checkpoint_for("bottle", "franka_hand")
+                                          r"\(cells with one: gear x franka_hand\)"):
+        checkpoint_for("bottle", "franka_hand", tmp_path)
 
 
 def test_register_round_trips_a_trained_checkpoint(tmp_path: Path):

@@ -30,11 +30,12 @@ def test_expert_params_take_names_and_values_and_name_the_valid_ones():
 def test_train_all_trains_every_cell_in_parallel_with_its_recipe(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     # the smallest run: one expert episode per cell, no DAgger round, no validation
     code = train_all.main(["--out", str(tmp_path), "--episodes", "1", "--dagger-rounds", "0", "--status-s", "1", "--",
-                           "--epochs", "1", "--validate", "0", "--object-classes", "abs_gear", "--flows", "pinned",
+                           "--epochs", "1", "--validate", "0", "--flows", "pinned",
                            "--expert-param", "stall_ticks=31"])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "trained 2/2 cells" in out and out.count("] done in ") == 2
+    n = len(train_all.CELLS)
+    assert f"trained {n}/{n} cells" in out and out.count("] done in ") == n
     for task, gripper in train_all.CELLS:
         meta = json.loads((tmp_path / f"{task}_{gripper}.json").read_text())
         assert (tmp_path / f"{task}_{gripper}.pt").is_file() and meta["plan"]["gripper"] == gripper

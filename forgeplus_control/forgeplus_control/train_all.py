@@ -25,12 +25,15 @@ from pathlib import Path
 
 __all__ = ["CELLS", "main"]
 
-CELLS: tuple[tuple[str, str], ...] = (("gear", "franka_hand"), ("gear", "robotiq_2f140"))
+CELLS: tuple[tuple[str, str], ...] = (("gear", "franka_hand"), ("gear", "robotiq_2f140"),
+                                      ("bottle", "franka_hand"), ("bottle", "robotiq_2f140"))
 # The recipe (train_bc options) of each cell's registered checkpoint: what a run trains by
 # default, so that this one command retrains what is registered (each manifest has its args).
 RECIPES: dict[tuple[str, str], tuple[str, ...]] = {
     ("gear", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
     ("gear", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
+    ("bottle", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
+    ("bottle", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
 }
 _ROUND_DONE = re.compile(r"^round (\d+): .* seated")
 
