@@ -3,7 +3,7 @@ training-only scripted expert.
 
 The learned skill is an MLP (FORGE-plus, sec. "The skill": a 34-dim observation of
 proprioception, TCP pose, F/T and the part's up axis, conditioned on the force command;
-here 37: the impedance target's stretch from the TCP is added, see below;
+here 40: the impedance target's stretch and a fine-scale aim error are added, see below;
 position deltas on the impedance controller, whose per-tick motion is bounded; an 8th
 action dimension decides the release). Its observation is what the fast loop may see
 (:class:`~forgeplus_sim.world.Observation`, noisy), never privileged state:
@@ -67,7 +67,8 @@ from .impedance import ImpedanceController
 from .skill import SkillAction
 
 __all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "LEGACY_OBS_DIM", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy",
-           "PolicyError", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_skill", "observation_features", "policy_note",
+           "PolicyError", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_skill", "observation_features",
+           "policy_note",
            "skill_factory"]
 
 OBS_DIM = 40  # the current feature set; LEGACY_OBS_DIM: the first one (no belief, stretch or fine scale)

@@ -29,12 +29,8 @@ CELLS: tuple[tuple[str, str], ...] = (("gear", "franka_hand"), ("gear", "robotiq
                                       ("bottle", "franka_hand"), ("bottle", "robotiq_2f140"))
 # The recipe (train_bc options) of each cell's registered checkpoint: what a run trains by
 # default, so that this one command retrains what is registered (each manifest has its args).
-RECIPES: dict[tuple[str, str], tuple[str, ...]] = {
-    ("gear", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
-    ("gear", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
-    ("bottle", "franka_hand"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
-    ("bottle", "robotiq_2f140"): ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12"),
-}
+RECIPE: tuple[str, ...] = ("--episodes", "48", "--dagger-rounds", "7", "--dagger-epochs", "25", "--validate", "12")
+RECIPES: dict[tuple[str, str], tuple[str, ...]] = {cell: RECIPE for cell in CELLS}  # one recipe serves every cell
 _ROUND_DONE = re.compile(r"^round (\d+): .* seated")
 
 

@@ -76,7 +76,7 @@ _RECORDED = (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value, ExpertPhase.SEAT
 
 @dataclass
 class Dataset:
-    """Observations (n, 37) and the expert's actions (n, 8)."""
+    """Observations (n, OBS_DIM) and the expert's actions (n, 8)."""
 
     x: list[np.ndarray] = field(default_factory=list)
     y: list[np.ndarray] = field(default_factory=list)
