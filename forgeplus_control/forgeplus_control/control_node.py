@@ -52,14 +52,31 @@ __all__ = ["ControlNode", "close_control", "main"]
 
 class _PendingAnswer:
     """A decision in flight: the encoder node's signature of the window, then the
-    supervisor's answer to it. ``poll`` spins the I/O node (up to ``wait_s``)."""
+    supervisor's answer to it. ``poll`` spins the I/O node (up to ``wait_s``).
 
-    def __init__(self, encoding: rclpy.task.Future, ask: SelectRecovery.Request, select: rclpy.client.Client,
+    Each request goes out only once its client has matched the server (``service_is_ready``):
+    a request sent before discovery has matched both directions is dropped by DDS and its
+    answer never comes, which under load cost whole decisions to the timeout."""
+
+    def __init__(self, encode: rclpy.client.Client, encode_request: EncodeSignature.Request,
+                 ask: SelectRecovery.Request, select: rclpy.client.Client,
                  executor: SingleThreadedExecutor, wait_s: float) -> None:
-        self._future, self._ask, self._select = encoding, ask, select
-        self._executor, self._wait_s, self._selecting = executor, wait_s, False
+        self._encode, self._encode_request, self._ask, self._select = encode, encode_request, ask, select
+        self._executor, self._wait_s = executor, wait_s
+        self._future: rclpy.task.Future | None = None
+        self._selecting = False
+
+    def _send(self) -> None:
+        client = self._select if self._selecting else self._encode
+        if client.service_is_ready():
+            self._future = client.call_async(self._ask if self._selecting else self._encode_request)
+        else:
+            self._executor.spin_once(timeout_sec=max(self._wait_s, 0.001))  # discovery goes on
 
     def poll(self) -> RecoveryDecision | None:
+        if self._future is None:
+            self._send()
+            return None
         if not self._future.done():
             self._executor.spin_once(timeout_sec=self._wait_s)
         if not self._future.done():
@@ -70,7 +87,8 @@ class _PendingAnswer:
                 return RecoveryDecision(SAFE_ACTION, {}, source="encoder",
                                         record={"fallback_reason": f"encoder: {encoded.error}"})
             self._ask.signature = encoded.signature
-            self._future, self._selecting = self._select.call_async(self._ask), True
+            self._future, self._selecting = None, True
+            self._send()
             return None
         r = self._future.result()
         record = json.loads(r.record_json) if r.record_json else {}
@@ -144,8 +162,10 @@ class ControlNode(Node):
             ask = SelectRecovery.Request(task=task, episode_seed=seed, attempt=request.attempt, k_max=k_max,
                                          f_max_n=request.f_max_n, previous_failures=[f for f, _ in request.previous],
                                          previous_actions=[a for _, a in request.previous])
-            encoding = self._encode.call_async(_encode_request(task, request))
-            return _PendingAnswer(encoding, ask, self._select, self.link.executor, wait_s)
+            answer = _PendingAnswer(self._encode, _encode_request(task, request), ask, self._select,
+                                    self.link.executor, wait_s)
+            answer.poll()  # sends the encoding request now if the encoder is matched
+            return answer
 
         return hook
 
