@@ -135,6 +135,15 @@ class EpisodeResult:
     phase_log: list[tuple[int, str, int]]  # (first tick, phase label, attempt), run-length
     saturations: int
     kill_switch_ticks: int
+    # The skill's release (the first tick its action opened the gripper; primitives' own
+    # openings are not it): when, the part's contact force then [N], whether the part had
+    # geometrically reached its seat then (TaskOutcome.reached_seat: upright, on target, not
+    # above the seat tolerance), and ``bad_release``: it opened before the seat, or the part
+    # did not stand seated after it (fallen, tilted, lifted with the gripper).
+    release_tick: int | None = None
+    release_contact_n: float | None = None
+    seated_at_release: bool | None = None
+    bad_release: bool = False
 
 
 @dataclass(frozen=True)
@@ -215,6 +224,7 @@ def run_episode(
         detections: list[dict[str, object]] = []
 
         seen: list[Observation] = []  # the observation of the last tick
+        release: tuple[int, float, bool] | None = None  # (tick, contact force [N], seated) of the skill's release
 
         def tick() -> bool:
             seen[:] = [ctrl.tick()]
@@ -232,6 +242,8 @@ def run_episode(
                 f_cmd = np.zeros(3)
                 kill_ticks += 1
             ctrl.command(dpos, action.drot_rad, f_cmd)
+            if action.release and release is None:
+                release = (log.ticks - start + 1, float(world.last_contact.peak_env_normal_n), task_outcome(world).reached_seat)
             world.set_grip(closed=not action.release)
             tick()
             if not expert.detects(action.phase):
@@ -300,6 +312,10 @@ def run_episode(
             phase_log=log.log,
             saturations=sum(c.stats.saturations for c in clamps),
             kill_switch_ticks=kill_ticks,
+            release_tick=None if release is None else release[0],
+            release_contact_n=None if release is None else release[1],
+            seated_at_release=None if release is None else release[2],
+            bad_release=release is not None and not (release[2] and outcome.seated),
         )
     finally:
         world.tick_observers.remove(log)

@@ -32,7 +32,7 @@ from .errors import ControlError
 from .policy import POLICY_CHOICES, load_skill
 from .primitives import MENU
 
-__all__ = ["main", "run_gate"]
+__all__ = ["main", "release_totals", "run_gate"]
 
 
 def _code_version() -> str:
@@ -118,8 +118,21 @@ def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict
         "attempts_mean": float(np.mean([int(r["attempts"]) for r in records])) if records else 0.0,
         "peak_contact_n": {"mean": float(peaks.mean()), "p95": float(np.percentile(peaks, 95)), "max": float(peaks.max())},
         "overshoot_n_max": max((float(r["overshoot_n"]) for r in records), default=0.0),
+        **release_totals(records),
         "wall_s": wall_s,
         "ticks_per_s": ticks / wall_s if wall_s > 0 else 0.0,
+    }
+
+
+def release_totals(records: list[dict[str, object]]) -> dict[str, object]:
+    """How the skill's releases went over episode ``records`` (:class:`EpisodeResult`
+    fields): how many fired, how many were bad, and the contact force when they fired [N]."""
+    forces = np.array([float(r["release_contact_n"]) for r in records if r.get("release_tick") is not None])
+    return {
+        "releases": int(forces.size),
+        "bad_releases": sum(bool(r.get("bad_release")) for r in records),
+        "release_contact_n": ({"mean": float(forces.mean()), "p95": float(np.percentile(forces, 95)),
+                               "max": float(forces.max())} if forces.size else None),
     }
 
 
@@ -159,7 +172,8 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
         report["totals"] = _totals(records, time.perf_counter() - t0, ticks)
         if progress:
             print(f"[{i + 1}/{args.episodes}] seed {seed}: {'SEATED' if result.success else 'fail'}"
-                  f"{' BROKEN' if verdict.broken else ''}{' timeout' if result.timed_out else ''} "
+                  f"{' BROKEN' if verdict.broken else ''}{' timeout' if result.timed_out else ''}"
+                  f"{' BAD-RELEASE' if result.bad_release else ''} "
                   f"attempts {result.attempts} peak {result.peak_contact_n:.1f} N "
                   f"decisions {[d['action'] for d in result.decisions]}", file=sys.stderr, flush=True)
         if args.json is not None:

@@ -171,6 +171,7 @@ class EvaluatorNode(Node):
         self.recorder.write_private(time.time_ns(), {"verdict": record})
         summary = {**record, "seated": result.get("seated"), "success": result.get("success"),
                    "timed_out": result.get("timed_out"), "attempts": result.get("attempts"),
+                   "bad_release": result.get("bad_release"), "release_contact_n": result.get("release_contact_n"),
                    "decisions": [d.get("action") for d in result.get("decisions", [])],
                    "control_peak_contact_n": result.get("peak_contact_n"), "config": ep["config"]}
         self.recorder.end(summary)

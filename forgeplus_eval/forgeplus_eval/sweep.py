@@ -37,7 +37,7 @@ RECOVERY_BASELINES = ("vision_proxy", "rules", "press_harder")  # served by the 
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
-           "over_budget", "f_max_mean_n", "wall_s")
+           "over_budget", "bad_releases", "release_mean_n", "f_max_mean_n", "wall_s")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -68,6 +68,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _row(name: str, records: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
     peaks = np.array([float(r["verdict"]["peak_contact_n"]) for r in records]) if records else np.zeros(1)
+    released = [float(r["control"]["release_contact_n"]) for r in records
+                if r["control"].get("release_contact_n") is not None]
     return {
         "cell": name, "episodes": len(records),
         "success": sum(bool(r["control"]["success"]) for r in records),
@@ -76,6 +78,8 @@ def _row(name: str, records: list[dict[str, Any]], wall_s: float) -> dict[str, A
         "attempts_mean": round(float(np.mean([r["control"]["attempts"] for r in records])) if records else 0.0, 2),
         "peak_mean_n": round(float(peaks.mean()), 2), "peak_max_n": round(float(peaks.max()), 2),
         "over_budget": sum(bool(r["verdict"]["over_budget"]) for r in records),
+        "bad_releases": sum(bool(r["control"].get("bad_release")) for r in records),
+        "release_mean_n": round(float(np.mean(released)), 2) if released else None,
         "f_max_mean_n": round(float(np.mean([r["f_max_n"] for r in records])) if records else 0.0, 2),
         "wall_s": round(wall_s, 1),
     }

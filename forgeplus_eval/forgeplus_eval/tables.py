@@ -19,6 +19,6 @@ def write_tables(out: Path, stem: str, columns: Sequence[str], rows: Sequence[Ma
         w.writeheader()
         w.writerows(rows)
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(str(r[c]) for c in columns) + " |" for r in rows]
+    lines += ["| " + " | ".join("-" if r[c] is None else str(r[c]) for c in columns) + " |" for r in rows]
     (out / f"{stem}.md").write_text((f"{preamble}\n\n" if preamble else "") + "\n".join(lines) + "\n")
     return lines
