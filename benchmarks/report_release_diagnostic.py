@@ -19,23 +19,9 @@ import json
 import numpy as np
 
 from forgeplus_control.policy import LEGACY_OBS_DIM
+from forgeplus_control.release_head import fit_logistic
 from forgeplus_control.train_bc import Dataset, TrainingPlan, collect
 from forgeplus_sim import GRIPPERS, TASKS, classes_for_task
-
-
-def fit_logistic(x: np.ndarray, y: np.ndarray, ridge: float = 1e-3, iters: int = 50) -> np.ndarray:
-    """Weights (bias last) of a ridge-regularized logistic regression by Newton's method."""
-    a = np.c_[x, np.ones(len(x))]
-    w = np.zeros(a.shape[1])
-    for _ in range(iters):
-        p = 1.0 / (1.0 + np.exp(-np.clip(a @ w, -50, 50)))
-        grad = a.T @ (p - y) / len(y) + ridge * np.r_[w[:-1], 0.0]
-        hess = (a * (p * (1 - p))[:, None]).T @ a / len(y) + ridge * np.eye(len(w))
-        step = np.linalg.solve(hess, grad)
-        w -= step
-        if np.abs(step).max() < 1e-10:
-            break
-    return w
 
 
 def auc(score: np.ndarray, y: np.ndarray) -> float:

@@ -29,7 +29,9 @@ def test_expert_params_take_names_and_values_and_name_the_valid_ones():
 
 def test_train_all_trains_every_cell_in_parallel_with_its_recipe(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     # the smallest run: one expert episode per cell, no DAgger round, no validation
-    code = train_all.main(["--out", str(tmp_path), "--episodes", "1", "--dagger-rounds", "0", "--status-s", "1", "--",
+    # (the bc and soup stages; a head needs a trunk that seats: tests/test_release_head.py)
+    code = train_all.main(["--out", str(tmp_path), "--episodes", "1", "--dagger-rounds", "0", "--status-s", "1",
+                           "--stages", "bc", "soup", "--soup-alphas", "0", "1", "--soup-episodes", "1", "--",
                            "--epochs", "1", "--validate", "0", "--flows", "pinned",
                            "--expert-param", "stall_ticks=31"])
     out = capsys.readouterr().out
@@ -38,6 +40,9 @@ def test_train_all_trains_every_cell_in_parallel_with_its_recipe(tmp_path: Path,
     assert f"trained {n}/{n} cells" in out and out.count("] done in ") == n
     for task, gripper in train_all.CELLS:
         meta = json.loads((tmp_path / f"{task}_{gripper}.json").read_text())
+        # the soup of round 0 (the last trained) with the selected one, swept over both alphas
+        assert [row["alpha"] for row in meta["soup"]["sweep"]] == [0.0, 1.0]
+        assert (tmp_path / f"{task}_{gripper}.soup.log").is_file()
         assert (tmp_path / f"{task}_{gripper}.pt").is_file() and meta["plan"]["gripper"] == gripper
         assert meta["plan"]["episodes"] == 1 and len(meta["rounds"]) == 1  # the overrides won over the recipe
         assert meta["expert_params"]["stall_ticks"] == 31  # options after -- reach every cell

@@ -85,6 +85,8 @@ def register(path: Path, folder: Path | None = None) -> Path:
     x = regression_inputs(policy)
     meta["regression"] = {"inputs": "forgeplus_control.checkpoints.regression_inputs",
                           "outputs": [policy(v).tolist() for v in x]}
+    if policy.release_head is not None:
+        meta["regression"]["release_logits"] = [policy.release_head.logit(v) for v in x]
     target.with_suffix(".json").write_text(json.dumps(meta, indent=1))
     return target
 

@@ -39,18 +39,26 @@ toward the target, its descent stops at a 2 mm lead), and a learner once let it 
 Its action (8): target position delta [m] (3), target rotation delta [rad] (3), the
 downward force command as a fraction of F_max (1) and a release logit (1; above 0 for
 ``RELEASE_CONFIRM_TICKS`` ticks in a row the gripper opens, the release latches and a
-scripted retract follows). Whatever the
+scripted retract follows). A checkpoint may carry an input-skip release head
+(:class:`ReleaseHead`, trained by :mod:`forgeplus_control.release_head`): one linear layer
+on raw features (of dims 0-33, the observation and F_cmd: by default the part's height over
+its believed target and F_cmd) with the standardization folded
+in and its own threshold; then the head alone decides the release (the mean of its logit
+over its window of ticks above its threshold) and the trunk's release logit is not read.
+Whatever the
 network emits, the impedance controller bounds the motion per tick and the ForceClamp
 saturates the force at F_max: the skill holds no force authority.
 
 A checkpoint (``forgeplus-policy/1``) is a ``torch.save`` of plain tensors and numbers
 (loaded with ``weights_only=True``): the layers' weights and biases, the standardization
-of the observation and of the 7 continuous action dimensions, and a ``meta`` mapping
-(how it was trained). :mod:`forgeplus_control.train_bc` writes them.
+of the observation and of the 7 continuous action dimensions, a ``meta`` mapping (how it
+was trained) and, if it has one, the ``release_head`` (weight, bias, threshold, meta). :mod:`forgeplus_control.train_bc` writes them.
 """
 from __future__ import annotations
 
 import hashlib
+import math
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,8 +74,8 @@ from .expert import ScriptedExpert
 from .impedance import ImpedanceController
 from .skill import SkillAction
 
-__all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "LEGACY_OBS_DIM", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy",
-           "PolicyError", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_skill", "observation_features",
+__all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "HEAD_DIM", "HEAD_INPUTS", "HEAD_WINDOW_TICKS", "LEGACY_OBS_DIM", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy",
+           "PolicyError", "ReleaseHead", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_skill", "observation_features",
            "policy_note",
            "skill_factory"]
 
@@ -158,6 +166,60 @@ def action_vector(action: SkillAction, f_max_n: float) -> np.ndarray:
     return np.array([*action.dpos_m, *action.drot_rad, down, 1.0 if action.release else 0.0])
 
 
+HEAD_DIM = LEGACY_OBS_DIM  # the release head reads raw features only: the observation and F_cmd (dims 0-33)
+# the ones it reads by default: the part's height over the believed target (32) and F_cmd (33).
+# On all 34 the fit also weighed the arm's joints and TCP pose, which vary with the flow and the
+# grasp, and no threshold lay between a gear head's pre-seat and seated ticks; with the F/T
+# force it read a jam pressed at 47 N 1.2 mm above the seat as a seat (a jam presses as hard as
+# a seat does, and the logit grows with the force); with the lateral offset it never fired on a
+# glass bottle standing at its seat 9.4 mm off the cell's axis (the cell is wider than the
+# bottle): docs/findings-skill.md, section 12
+HEAD_INPUTS = (32, 33)
+# the head's logit is averaged over this many ticks before it is held against the threshold:
+# the part's position is observed with 0.25 mm of noise a tick, the gear's seat tolerance is
+# 0.6 mm, and a gear stalled 0.93 mm up had three noisy ticks in a row cross a per-tick
+# threshold; a mean of 8 has a third of the noise (67 ms at 120 Hz)
+HEAD_WINDOW_TICKS = 8
+
+
+@dataclass
+class ReleaseHead:
+    """The input-skip release head: ``logit = weight . x[inputs] + bias`` on the raw
+    (unstandardized) features; the gripper opens once the logit's mean over the last
+    ``window_ticks`` ticks is above ``threshold``, which was set on these very numbers
+    (after the standardization was folded in) under that rule."""
+
+    weight: np.ndarray  # (len(inputs),)
+    bias: float
+    threshold: float
+    meta: dict[str, Any] = field(default_factory=dict)
+    inputs: tuple[int, ...] = HEAD_INPUTS  # feature indices, all below HEAD_DIM
+    window_ticks: int = HEAD_WINDOW_TICKS  # the logit's running mean over this many ticks is what crosses
+
+    def __post_init__(self) -> None:
+        self.weight = np.asarray(self.weight, dtype=float)
+        self.inputs = tuple(int(i) for i in self.inputs)
+        if not self.inputs or len(set(self.inputs)) != len(self.inputs) or not all(
+                0 <= i < HEAD_DIM for i in self.inputs):
+            raise PolicyError(f"a release head reads distinct raw features (indices 0-{HEAD_DIM - 1}), "
+                              f"not {self.inputs}")
+        if self.weight.shape != (len(self.inputs),) or not np.all(np.isfinite(self.weight)) or not (
+                math.isfinite(self.bias) and math.isfinite(self.threshold)):
+            raise PolicyError(f"a release head is one finite weight per input ({len(self.inputs)}), a finite "
+                              f"bias and threshold; got weights of shape {self.weight.shape}")
+        if int(self.window_ticks) < 1:
+            raise PolicyError(f"a release head averages its logit over at least 1 tick, not {self.window_ticks}")
+        self.window_ticks = int(self.window_ticks)
+        self._index = np.array(self.inputs)
+
+    def logit(self, features: np.ndarray) -> float:
+        return float(self.weight @ features[self._index]) + self.bias
+
+    def logits(self, features: np.ndarray) -> np.ndarray:
+        """The logit of each row of ``features`` (n, >= HEAD_DIM)."""
+        return features[:, self._index] @ self.weight + self.bias
+
+
 @dataclass
 class MlpPolicy:
     """The network in numpy (a few matrix products a tick; torch only to train and load)."""
@@ -171,6 +233,7 @@ class MlpPolicy:
     meta: dict[str, Any] = field(default_factory=dict)
     path: str = ""
     sha256: str = ""
+    release_head: ReleaseHead | None = None  # if set, it alone decides the release
 
     def __post_init__(self) -> None:
         dims = [w.shape for w in self.weights]
@@ -223,7 +286,8 @@ class MlpPolicy:
         weights[-1][:CONTINUOUS] *= k[:, None]
         biases[-1][:CONTINUOUS] = biases[-1][:CONTINUOUS] * k + (self.act_mean - act_mean) / act_std
         return MlpPolicy(weights, biases, np.array(obs_mean, float), np.array(obs_std, float),
-                         np.array(act_mean, float), np.array(act_std, float), dict(self.meta))
+                         np.array(act_mean, float), np.array(act_std, float), dict(self.meta),
+                         release_head=self.release_head)  # on the raw features: unchanged
 
     # ---- checkpoints ------------------------------------------------------------------
     def save(self, path: Path) -> Path:
@@ -232,10 +296,17 @@ class MlpPolicy:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         t = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))  # noqa: E731
-        torch.save({"format": CHECKPOINT_FORMAT, "obs_dim": self.obs_dim, "act_dim": ACT_DIM,
-                    "weights": [t(w) for w in self.weights], "biases": [t(b) for b in self.biases],
-                    "obs_mean": t(self.obs_mean), "obs_std": t(self.obs_std),
-                    "act_mean": t(self.act_mean), "act_std": t(self.act_std), "meta": dict(self.meta)}, path)
+        raw: dict[str, Any] = {"format": CHECKPOINT_FORMAT, "obs_dim": self.obs_dim, "act_dim": ACT_DIM,
+                               "weights": [t(w) for w in self.weights], "biases": [t(b) for b in self.biases],
+                               "obs_mean": t(self.obs_mean), "obs_std": t(self.obs_std),
+                               "act_mean": t(self.act_mean), "act_std": t(self.act_std), "meta": dict(self.meta)}
+        head = self.release_head
+        if head is not None:  # float64: the threshold was set on exactly these numbers
+            raw["release_head"] = {"weight": torch.from_numpy(np.asarray(head.weight, dtype=np.float64)),
+                                   "bias": float(head.bias), "threshold": float(head.threshold),
+                                   "inputs": list(head.inputs), "window_ticks": head.window_ticks,
+                                   "meta": dict(head.meta)}
+        torch.save(raw, path)
         return path
 
     @classmethod
@@ -256,6 +327,11 @@ class MlpPolicy:
             n = lambda v: v.detach().cpu().numpy().astype(float)  # noqa: E731
             policy = cls([n(w) for w in raw["weights"]], [n(b) for b in raw["biases"]], n(raw["obs_mean"]),
                          n(raw["obs_std"]), n(raw["act_mean"]), n(raw["act_std"]), dict(raw.get("meta", {})))
+            head = raw.get("release_head")
+            if head is not None:
+                policy.release_head = ReleaseHead(n(head["weight"]), float(head["bias"]), float(head["threshold"]),
+                                                  dict(head.get("meta", {})), tuple(head["inputs"]),
+                                                  int(head["window_ticks"]))
         except (KeyError, AttributeError, TypeError) as err:
             raise PolicyError(f"{path}: a {CHECKPOINT_FORMAT} checkpoint lacks or mistypes {err}") from err
         policy.path, policy.sha256 = str(path.resolve()), hashlib.sha256(path.read_bytes()).hexdigest()
@@ -290,12 +366,14 @@ class LearnedSkill:
         self.nonfinite_ticks = 0  # ticks whose network output was not finite (held instead)
         self._retract_ticks = 0
         self._release_votes = 0  # consecutive ticks with the release logit above 0
+        self._head_logits: deque[float] = deque()  # the release head's last logits
         self._x = np.empty(policy.obs_dim)
         self._belief = TargetBelief() if policy.obs_dim > LEGACY_OBS_DIM else None  # the legacy set: raw
 
     def reset(self) -> None:
         """Back to the network after a recovery primitive (asked only while it drives)."""
         self.phase, self._retract_ticks, self._release_votes = "policy", 0, 0
+        self._head_logits.clear()
 
     @property
     def done(self) -> bool:
@@ -310,6 +388,27 @@ class LearnedSkill:
         return observation_features(obs, self.f_max_n, self.aim_correction_m, self._x, self.controller.target_pos_m,
                                     believed, self._x.shape[0])
 
+    @property
+    def confirm_ticks(self) -> int:
+        """Ticks in a row :meth:`wants_release` must say yes before the gripper opens (the
+        release head's own rule already spans its window)."""
+        return 1 if self.policy.release_head is not None else self.RELEASE_CONFIRM_TICKS
+
+    def head_says(self, head: ReleaseHead, features: np.ndarray) -> bool:
+        """Take this tick's logit of ``head`` in; whether the mean of its window is above
+        the threshold (never before the window is full)."""
+        logits = self._head_logits
+        logits.append(head.logit(features))
+        while len(logits) > head.window_ticks:
+            logits.popleft()
+        return len(logits) == head.window_ticks and sum(logits) / head.window_ticks > head.threshold
+
+    def wants_release(self, features: np.ndarray, action: np.ndarray) -> bool:
+        """Whether this tick asks for the release: the release head's rule if the checkpoint
+        has one (:meth:`head_says`), else the trunk's release logit above 0."""
+        head = self.policy.release_head
+        return self.head_says(head, features) if head is not None else bool(action[CONTINUOUS] > 0.0)
+
     def act(self, obs: Observation | None = None, features: np.ndarray | None = None) -> SkillAction:
         """The action on ``obs`` (its :meth:`features` unless given: a trainer that keeps
         its own belief passes them)."""
@@ -321,13 +420,14 @@ class LearnedSkill:
             return SkillAction(np.array([0.0, 0.0, self.RETRACT_M / self.RETRACT_TICKS]), zero, zero, True, "retract")
         if obs is None:  # nothing seen yet: hold
             return SkillAction(zero, zero, zero, False, "policy")
+        x = self.features(obs) if features is None else features
         with np.errstate(over="ignore", invalid="ignore"):  # a non-finite output is held, below
-            a = self.policy(self.features(obs) if features is None else features)
+            a = self.policy(x)
         if not np.all(np.isfinite(a)):
             self.nonfinite_ticks += 1
             return SkillAction(zero, zero, zero, False, "policy")
-        self._release_votes = self._release_votes + 1 if a[CONTINUOUS] > 0.0 else 0
-        if self._release_votes >= self.RELEASE_CONFIRM_TICKS:
+        self._release_votes = self._release_votes + 1 if self.wants_release(x, a) else 0
+        if self._release_votes >= self.confirm_ticks:
             self.phase = "retract"
             return SkillAction(zero, zero, zero, True, "release")
         down = min(max(float(a[6]), 0.0), 1.0) * self.f_max_n
@@ -365,6 +465,7 @@ def policy_note(policy: str, task: str = "gear", gripper: str = "franka_hand") -
 def _note(loaded: MlpPolicy) -> str:
     m = loaded.meta
     cell = " x ".join(str(m[k]) for k in ("task", "gripper", "object_class", "flow") if m.get(k))
-    facts = [f"sha256 {loaded.sha256[:12]}", f"hidden {loaded.hidden}"] + [f for f in (
+    release = "release head" if loaded.release_head is not None else "trunk release"
+    facts = [f"sha256 {loaded.sha256[:12]}", f"hidden {loaded.hidden}", release] + [f for f in (
         str(m.get("trained", "")), f"trained on {cell}" if cell else "") if f]
     return f"learned policy {loaded.path} ({', '.join(facts)})"

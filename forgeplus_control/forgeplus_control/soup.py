@@ -12,8 +12,10 @@ round to round, so ``a`` is first re-expressed in ``b``'s (the same function,
 class of the task at its class budget, on validation seeds (300000 on: neither training nor
 evaluation seeds, so that the gates on 7200 on judge the choice without having made it),
 writes each soup and ``sweep.json`` (alpha against each class's seated and broken counts)
-under ``--out``, and the best-scoring soup (seats minus three per break; ties: the larger
-alpha) as ``<task>_<gripper>.pt`` with a manifest that records the sweep and the choice.
+under ``--out``, and the best-scoring soup (seats minus three per break and per bad
+release; ties: the lowest joint force tails, each class's peak p95 over its budget summed,
+as the paper chose its alpha) as ``<task>_<gripper>.pt`` with a manifest that records the sweep
+and the choice.
 
     .venv/bin/python -m forgeplus_control.soup /tmp/final/gear_franka_hand.round3.pt \\
         /tmp/final/gear_franka_hand.round7.pt --alphas 0 0.15 0.5 0.85 1 --episodes 12 --out /tmp/soup
@@ -49,6 +51,12 @@ def soup(a: MlpPolicy, b: MlpPolicy, alpha: float) -> MlpPolicy:
     return MlpPolicy([mix(x, y) for x, y in zip(fa.weights, b.weights)],
                      [mix(x, y) for x, y in zip(fa.biases, b.biases)],
                      b.obs_mean.copy(), b.obs_std.copy(), b.act_mean.copy(), b.act_std.copy(), meta)
+
+
+def _force_tails(check: dict[str, dict[str, float]]) -> float:
+    """The joint force tails of a validation: each class's peak p95 over its budget, summed
+    (the paper chose its soup's alpha by them)."""
+    return sum(float(v["peak_p95_n"]) / float(v["f_max_n"]) for v in check.values())
 
 
 def _name(p: MlpPolicy) -> str:
@@ -93,13 +101,15 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
         (args.out / "sweep.json").write_text(json.dumps({"a": str(args.a), "b": str(args.b), "seed": args.seed,
                                                           "episodes": args.episodes, "rows": rows}, indent=1))
         eta = (time.perf_counter() - t0) / (k + 1) * (len(args.alphas) - k - 1)
-        print(f"alpha {alpha:g}: " + ", ".join(f"{c} {v['seated']}/{v['episodes']} seated {v['broken']} broken"
+        print(f"alpha {alpha:g}: " + ", ".join(f"{c} {v['seated']}/{v['episodes']} seated {v['broken']} broken "
+                                              f"{v['bad_releases']} bad releases, peak p95 {v['peak_p95_n']} N"
                                               for c, v in check.items()) + f"; ETA {eta:.0f} s", flush=True)
-    best = max(rows, key=lambda r: (r["score"], r["alpha"]))
+    best = max(rows, key=lambda r: (r["score"], -_force_tails(r["validation"])))
     chosen = MlpPolicy.load(best["checkpoint"])
     target = chosen.save(args.out / f"{plan.task}_{plan.gripper}.pt")
     meta["soup"] = {"a": str(args.a), "b": str(args.b), "sweep": rows, "alpha": best["alpha"],
-                    "chosen_by": "seats - 3 x breaks on the validation seeds; ties: the larger alpha"}
+                    "chosen_by": "seats - 3 x (breaks + bad releases) on the validation seeds; ties: the "
+                                 "lowest joint force tails (sum over classes of peak p95 / F_max)"}
     meta["sha256"] = hashlib.sha256(target.read_bytes()).hexdigest()
     target.with_suffix(".json").write_text(json.dumps(meta, indent=1))
     print(f"chose alpha {best['alpha']:g}: {target} (register it with python -m forgeplus_control.checkpoints "

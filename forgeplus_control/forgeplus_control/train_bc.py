@@ -464,27 +464,31 @@ def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int) ->
     for cls in plan.object_classes:
         world = World(default_config(plan.task, plan.gripper, cls, flow="pinned"))
         f_max = default_budget_n(cls)
-        seated = broken = 0
+        seated = broken = bad = 0
         peaks = []
         for i in range(episodes):
             r = run_episode(world, seed + i, f_max, None, EpisodeSettings(k_max=0, step_cap_s=plan.step_cap_s),
                             skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
             seated += int(r.seated)
             broken += int(judge_episode(cls, seed + i, r.peak_contact_n, f_max).broken)
+            bad += int(r.bad_release)
             peaks.append(r.peak_contact_n)
-        out[cls] = {"episodes": episodes, "seated": seated, "broken": broken, "peak_max_n": round(max(peaks), 1)}
+        out[cls] = {"episodes": episodes, "seated": seated, "broken": broken, "bad_releases": bad,
+                    "f_max_n": f_max, "peak_max_n": round(max(peaks), 1),
+                    "peak_p95_n": round(float(np.percentile(peaks, 95)), 1)}
     return out
 
 
 def _score(check: dict[str, dict[str, float]] | None) -> float:
-    """Seats minus three per break, over the classes (higher is better)."""
+    """Seats minus three per break and per bad release, over the classes (higher is better)."""
     if not check:
         return -math.inf
-    return sum(v["seated"] - 3 * v["broken"] for v in check.values())
+    return sum(v["seated"] - 3 * v["broken"] - 3 * v.get("bad_releases", 0) for v in check.values())
 
 
 def _describe(check: dict[str, dict[str, float]]) -> str:
-    return ", ".join(f"{c} {v['seated']}/{v['episodes']} seated {v['broken']} broken" for c, v in check.items())
+    return ", ".join(f"{c} {v['seated']}/{v['episodes']} seated {v['broken']} broken "
+                     f"{v.get('bad_releases', 0)} bad releases" for c, v in check.items())
 
 if __name__ == "__main__":
     sys.exit(main())

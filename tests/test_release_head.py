@@ -1,0 +1,139 @@
+"""The input-skip release head: it extends a checkpoint without touching its trunk, it
+alone decides the release, the standardization is folded into it and the threshold is
+set on the folded numbers; its training data stops where the gripper opens; and every
+episode scores its release (when, at what force, whether it was bad)."""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from forgeplus_control.checkpoints import checkpoint_for, regression_inputs
+from forgeplus_control.episode import EpisodeSettings, run_episode
+from forgeplus_control.policy import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, LearnedSkill, MlpPolicy, ReleaseHead
+from forgeplus_control.release_head import (ORACLE_HOLD_TICKS, HeadData, choose_threshold, collect_head_data,
+                                            fit_logistic, fold, train_head)
+from forgeplus_control.train_bc import TrainingPlan
+from forgeplus_sim import World, default_config
+
+
+def _head(bias: float, threshold: float = 0.0, window_ticks: int = HEAD_WINDOW_TICKS) -> ReleaseHead:
+    return ReleaseHead(np.zeros(len(HEAD_INPUTS)), bias, threshold, window_ticks=window_ticks)
+
+
+def test_the_head_leaves_the_trunk_bit_identical(tmp_path: Path):
+    base = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    rng = np.random.default_rng(3)
+    head = ReleaseHead(rng.normal(size=4), 0.3, 1.7, {"fit": {"note": "a test"}}, inputs=(0, 9, 23, 33),
+                       window_ticks=5)
+    path = replace(base, release_head=head).save(tmp_path / "with_head.pt")
+    loaded = MlpPolicy.load(path)
+    assert loaded.sha256 != base.sha256 and loaded.release_head is not None
+    for a, b in zip([*loaded.weights, *loaded.biases], [*base.weights, *base.biases]):
+        assert np.array_equal(a, b)
+    for name in ("obs_mean", "obs_std", "act_mean", "act_std"):
+        assert np.array_equal(getattr(loaded, name), getattr(base, name))
+    x = np.vstack([regression_inputs(base, 16), rng.normal(size=(16, base.obs_dim)) * base.obs_std + base.obs_mean])
+    for v in x:  # every output of the trunk, the arm's and its own release logit, bit for bit
+        assert np.array_equal(loaded(v), base(v))
+    # the head comes back as it was saved: the threshold was set on exactly these numbers
+    assert np.array_equal(loaded.release_head.weight, head.weight)
+    assert (loaded.release_head.bias, loaded.release_head.threshold) == (head.bias, head.threshold)
+    assert (loaded.release_head.inputs, loaded.release_head.window_ticks) == (head.inputs, 5)
+    assert loaded.release_head.logit(x[0]) == head.logit(x[0])
+
+
+def test_the_head_alone_decides_the_release():
+    policy = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    world = World(default_config("gear", "franka_hand"))
+    x, trunk_says_release = np.zeros(policy.obs_dim), np.r_[np.zeros(7), 5.0]
+
+    def skill(head: ReleaseHead) -> LearnedSkill:
+        return LearnedSkill(replace(policy, release_head=head), world, None, 10.0)  # type: ignore[arg-type]
+
+    quiet = skill(_head(-1.0, window_ticks=1))
+    assert not quiet.wants_release(x, trunk_says_release)  # the trunk's logit is not read
+    assert skill(_head(2.0, threshold=1.5, window_ticks=1)).wants_release(x, -trunk_says_release)
+    assert not skill(_head(2.0, threshold=2.5, window_ticks=1)).wants_release(x, trunk_says_release)
+    # the window: the mean of the last 3 logits, never before 3 have come
+    windowed = skill(ReleaseHead(np.r_[1.0, np.zeros(len(HEAD_INPUTS) - 1)], 0.0, 1.0, window_ticks=3))
+    part_x = HEAD_INPUTS[0]
+    said = []
+    for value in (5.0, 5.0, 5.0, -4.0, 0.0, 0.0):
+        x[part_x] = value
+        said.append(windowed.wants_release(x, trunk_says_release))
+    assert said == [False, False, True, True, False, False]  # means 5, 2, 1/3, -4/3
+    assert windowed.confirm_ticks == 1 and quiet.confirm_ticks == 1
+    assert LearnedSkill(policy, world, None, 10.0).confirm_ticks == LearnedSkill.RELEASE_CONFIRM_TICKS  # type: ignore[arg-type]
+
+
+def test_folding_the_standardization_keeps_every_logit():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 5)) * [1.0, 100.0, 0.01, 3.0, 0.5] + [0.0, 50.0, -1.0, 2.0, 7.0]
+    y = (x[:, 1] - 50.0) / 100.0 + x[:, 2] / 0.01 + rng.normal(0, 0.5, 400) > 0
+    mean, std = x.mean(0), x.std(0)
+    w_z = fit_logistic((x - mean) / std, y)
+    w, b = fold(w_z, mean, std)
+    assert np.allclose(x @ w + b, np.c_[(x - mean) / std, np.ones(400)] @ w_z, atol=1e-9)
+    assert ((x @ w + b > 0) == y).mean() > 0.8  # and the fit learned something
+
+
+def test_the_threshold_sits_above_every_window_before_the_seat():
+    # two episodes; the logit rises at the seat; episode 0 has a 3-tick bump to 4 before it, and
+    # episode 1 a 1-tick spike to 9 (in a mean over 3 ticks it counts for 3)
+    logit = np.r_[[0, 4, 4, 4, 0, 0, 6, 6, 6, 6], [0, 9, 0, 0, 0, 0, 8, 8, 8, 8]].astype(float)
+    seated = np.r_[[False] * 5 + [True] * 5, [False] * 5 + [True] * 5]
+    y = np.r_[[False] * 6 + [True] * 4, [False] * 6 + [True] * 4]
+    episode = np.repeat([0, 1], 10)
+    t = choose_threshold(logit, y, seated, episode, window=3)
+    assert t["floor"] == 4.0 and t["ceiling"] == 6.0 and t["separable"]
+    assert t["threshold"] == 5.0 and t["would_not_fire"] == 0
+    # no gap: just above the floor, and the episodes that would then not fire are counted
+    t = choose_threshold(np.where(logit == 6.0, 3.0, logit), y, seated, episode, window=3)
+    assert not t["separable"] and t["threshold"] > 4.0 and t["would_not_fire"] == 1
+
+
+def test_head_data_stop_where_the_gripper_opens():
+    policy = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    plan = TrainingPlan(task="gear", gripper="franka_hand", episodes=2, slip_share=0.0, seed=500_000)
+    data = HeadData()
+    records = collect_head_data(policy, plan, 0, data)
+    x, y, seated, episode = data.arrays()
+    assert x.shape == (len(y), HEAD_DIM) and set(episode) == {0, 1}
+    for e, record in enumerate(records):
+        assert record["seated"] and record["opened_by"] == "label" and not record["bad_release"]
+        labels = y[episode == e]
+        # the label opens on the tick after ORACLE_HOLD_TICKS positive ones; the last
+        # recorded tick is the one that opened: nothing after it
+        held = ORACLE_HOLD_TICKS + 1
+        assert labels.sum() == held and labels[-held:].all()
+        assert seated[episode == e][-held:].all()
+    head, fit = train_head(x, y, seated, episode)
+    assert np.all(np.isfinite(head.weight)) and head.threshold == fit["threshold"]
+    # the deployed rule (LearnedSkill's own window) replayed on these very ticks: the threshold
+    # keeps every window that ends before the seat shut
+    world = World(default_config("gear", "franka_hand"))
+    for e in (0, 1):
+        skill = LearnedSkill(replace(policy, release_head=head), world, None, 10.0)  # type: ignore[arg-type]
+        full = np.zeros((int((episode == e).sum()), policy.obs_dim))
+        full[:, :HEAD_DIM] = x[episode == e]
+        fired = [skill.wants_release(v, np.zeros(8)) for v in full]
+        assert not any(f and not s for f, s in zip(fired, seated[episode == e]))
+
+
+def test_every_episode_scores_its_release():
+    policy = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    world = World(default_config("gear", "franka_hand", "abs_gear"))
+    settings = EpisodeSettings(k_max=0, step_cap_s=6.0)
+    eager = replace(policy, release_head=_head(1.0))  # opens once its window is full, far above the shaft
+    r = run_episode(world, 7200, 10.0, None, settings,
+                    skill=lambda w, c, f: LearnedSkill(eager, w, c, f))
+    # the first tick sees nothing yet; the window fills on the next ones, and the last opens
+    assert r.release_tick == HEAD_WINDOW_TICKS + 1 and r.seated_at_release is False and r.bad_release
+    assert r.release_contact_n == pytest.approx(0.0, abs=1e-9) and not r.seated
+    r = run_episode(world, 7200, 10.0, None, replace(settings, step_cap_s=15.0),
+                    skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
+    assert r.seated and r.release_tick is not None and r.seated_at_release and not r.bad_release
+    assert r.release_contact_n is not None and r.release_contact_n >= 0.0
