@@ -70,7 +70,8 @@ def _row(section: str, name: str, report: dict[str, Any]) -> dict[str, Any]:
            "peak_max_n": round(t["peak_contact_n"]["max"], 1),
            "peak_command_max_n": round(max(float(e["peak_command_n"]) for e in eps), 1),
            "attempts_mean": round(t["attempts_mean"], 2),
-           "bad_releases": t["bad_releases"],
+           "bad_releases": t["bad_releases"], "early_releases": t["early_releases"],
+           "releases_not_seated_after": t["releases_not_seated_after"],
            "release_mean_n": round(t["release_contact_n"]["mean"], 1) if t["release_contact_n"] else "",
            "release_max_n": round(t["release_contact_n"]["max"], 1) if t["release_contact_n"] else "",
            "actions": sorted({d["action"] for e in eps for d in e["decisions"]})}
@@ -84,8 +85,8 @@ def _markdown(rows: list[dict[str, Any]]) -> str:
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     lines = [*(f"Policy: {p}" for p in policies), ""]
     cols = ("cell", "f_max_n", "episodes", "seated", "broken", "timeouts", "over_budget", "peak_mean_n", "peak_p95_n",
-            "peak_max_n", "peak_command_max_n", "bad_releases", "release_mean_n", "release_max_n", "attempts_mean",
-            "actions", "paper_peak_n")
+            "peak_max_n", "peak_command_max_n", "bad_releases", "early_releases", "release_mean_n", "release_max_n",
+            "attempts_mean", "actions", "paper_peak_n")
     for section in ("clean", "force", "slip"):
         part = [r for r in rows if r["section"] == section]
         if not part:

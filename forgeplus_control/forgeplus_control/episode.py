@@ -243,7 +243,8 @@ def run_episode(
                 kill_ticks += 1
             ctrl.command(dpos, action.drot_rad, f_cmd)
             if action.release and release is None:
-                release = (log.ticks - start + 1, float(world.last_contact.peak_env_normal_n), task_outcome(world).reached_seat)
+                release = (log.ticks - start + 1, float(world.last_contact.peak_env_normal_n),
+                           task_outcome(world).reached_seat)
             world.set_grip(closed=not action.release)
             tick()
             if not expert.detects(action.phase):

@@ -127,10 +127,14 @@ def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict
 def release_totals(records: list[dict[str, object]]) -> dict[str, object]:
     """How the skill's releases went over episode ``records`` (:class:`EpisodeResult`
     fields): how many fired, how many were bad, and the contact force when they fired [N]."""
-    forces = np.array([float(r["release_contact_n"]) for r in records if r.get("release_tick") is not None])
+    released = [r for r in records if r.get("release_tick") is not None]
+    forces = np.array([float(r["release_contact_n"]) for r in released])
     return {
         "releases": int(forces.size),
         "bad_releases": sum(bool(r.get("bad_release")) for r in records),
+        # the two ways a release is bad: it opened before the seat; the part did not stand seated after
+        "early_releases": sum(not r["seated_at_release"] for r in released),
+        "releases_not_seated_after": sum(not r["seated"] for r in released),
         "release_contact_n": ({"mean": float(forces.mean()), "p95": float(np.percentile(forces, 95)),
                                "max": float(forces.max())} if forces.size else None),
     }
