@@ -33,6 +33,13 @@ def test_a_registered_checkpoint_is_what_its_manifest_says(cell):
     assert policy.meta["gripper"] == cell[1]
     out = np.array([policy(v) for v in regression_inputs(policy)])
     assert np.allclose(out, np.array(meta["regression"]["outputs"]), rtol=1e-6, atol=1e-6)  # the same network
+    # the learned release: a head whose logits on the same inputs are the manifest's, and the
+    # manifest's record of how it was fitted (the rounds, the threshold on the folded weights)
+    head = policy.release_head
+    assert head is not None and "release_head" in meta
+    logits = [head.logit(v) for v in regression_inputs(policy)]
+    assert np.allclose(logits, meta["regression"]["release_logits"], rtol=1e-9, atol=1e-9)
+    assert head.threshold == meta["release_head"]["rounds"][-1]["fit"]["threshold"]
 
 
 def test_learned_is_the_cells_checkpoint_and_a_missing_cell_names_the_ones_there_are(tmp_path: Path):

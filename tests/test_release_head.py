@@ -137,3 +137,19 @@ def test_every_episode_scores_its_release():
                     skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
     assert r.seated and r.release_tick is not None and r.seated_at_release and not r.bad_release
     assert r.release_contact_n is not None and r.release_contact_n >= 0.0
+
+
+def test_gate_totals_count_each_kind_of_bad_release():
+    from forgeplus_control.gate import release_totals
+
+    records = [
+        {"release_tick": 300, "release_contact_n": 2.0, "seated_at_release": True, "seated": True, "bad_release": False},
+        {"release_tick": 250, "release_contact_n": 0.0, "seated_at_release": False, "seated": True, "bad_release": True},
+        {"release_tick": 280, "release_contact_n": 6.0, "seated_at_release": True, "seated": False, "bad_release": True},
+        {"release_tick": None, "release_contact_n": None, "seated_at_release": None, "seated": True,
+         "bad_release": False},  # never released: not a bad release
+    ]
+    t = release_totals(records)
+    assert (t["releases"], t["bad_releases"], t["early_releases"], t["releases_not_seated_after"]) == (3, 2, 1, 1)
+    assert t["release_contact_n"]["mean"] == pytest.approx(8.0 / 3) and t["release_contact_n"]["max"] == 6.0
+    assert release_totals(records[3:])["release_contact_n"] is None

@@ -12,9 +12,9 @@ round to round, so ``a`` is first re-expressed in ``b``'s (the same function,
 class of the task at its class budget, on validation seeds (300000 on: neither training nor
 evaluation seeds, so that the gates on 7200 on judge the choice without having made it),
 writes each soup and ``sweep.json`` (alpha against each class's seated and broken counts)
-under ``--out``, and the best-scoring soup (seats minus three per break and per bad
-release; ties: the lowest joint force tails, each class's peak p95 over its budget summed,
-as the paper chose its alpha) as ``<task>_<gripper>.pt`` with a manifest that records the sweep
+under ``--out``, and the best-scoring soup (seats minus three per break; ties: the lowest
+joint force tails, each class's peak p95 over its budget summed, as the paper chose its
+alpha) as ``<task>_<gripper>.pt`` with a manifest that records the sweep
 and the choice.
 
     .venv/bin/python -m forgeplus_control.soup /tmp/final/gear_franka_hand.round3.pt \\
@@ -108,8 +108,8 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
     chosen = MlpPolicy.load(best["checkpoint"])
     target = chosen.save(args.out / f"{plan.task}_{plan.gripper}.pt")
     meta["soup"] = {"a": str(args.a), "b": str(args.b), "sweep": rows, "alpha": best["alpha"],
-                    "chosen_by": "seats - 3 x (breaks + bad releases) on the validation seeds; ties: the "
-                                 "lowest joint force tails (sum over classes of peak p95 / F_max)"}
+                    "chosen_by": "seats - 3 x breaks on the validation seeds; ties: the lowest joint force "
+                                 "tails (sum over classes of peak p95 / F_max)"}
     meta["sha256"] = hashlib.sha256(target.read_bytes()).hexdigest()
     target.with_suffix(".json").write_text(json.dumps(meta, indent=1))
     print(f"chose alpha {best['alpha']:g}: {target} (register it with python -m forgeplus_control.checkpoints "

@@ -480,10 +480,13 @@ def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int) ->
 
 
 def _score(check: dict[str, dict[str, float]] | None) -> float:
-    """Seats minus three per break and per bad release, over the classes (higher is better)."""
+    """Seats minus three per break, over the classes (higher is better). The trunk's own
+    release is not scored: the release head fitted after it decides the release of the
+    registered checkpoint (scored, it picked a Franka round-2 trunk over round 7 for the
+    bad releases of a logit the head replaces)."""
     if not check:
         return -math.inf
-    return sum(v["seated"] - 3 * v["broken"] - 3 * v.get("bad_releases", 0) for v in check.values())
+    return sum(v["seated"] - 3 * v["broken"] for v in check.values())
 
 
 def _describe(check: dict[str, dict[str, float]]) -> str:
