@@ -47,17 +47,17 @@ from typing import Any
 
 import numpy as np
 
-from forgeplus_sim import GRIPPERS, TASKS, World, classes_for_task, default_config
+from forgeplus_sim import GRIPPERS, TASKS, World, classes_for_task
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.outcome import task_outcome
 
 from .budgets import default_budget_n
-from .episode import EpisodeSettings, run_episode
+from .episode import run_episode
 from .errors import ControlError
 from .impedance import ImpedanceController
 from .policy import (HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, POLICY_CHOICES, LearnedSkill, MlpPolicy, PolicyError,
                      ReleaseHead)
-from .train_bc import EpisodeSpec, TrainingPlan, _training_recovery
+from .train_bc import EpisodeSpec, TrainingPlan, episode_setup
 
 __all__ = ["HeadData", "HeadPlan", "choose_threshold", "collect_head_data", "fit_logistic", "fold", "main", "train_head"]
 
@@ -139,13 +139,7 @@ def collect_head_data(policy: MlpPolicy, plan: TrainingPlan, round_: int, data: 
     specs = plan.specs(round_)
     t0 = time.perf_counter()
     for k, spec in enumerate(specs):
-        key = (spec.object_class, spec.flow, spec.disturbance)
-        if key not in worlds:
-            worlds[key] = World(default_config(plan.task, plan.gripper, spec.object_class, flow=spec.flow,
-                                               disturbance=spec.disturbance))
-        slip = spec.disturbance != "none"
-        settings = EpisodeSettings(k_max=plan.k_max if slip else 0,
-                                   step_cap_s=plan.slip_step_cap_s if slip else plan.step_cap_s)
+        world, settings, hook = episode_setup(plan, spec, worlds)
         index = first_episode + k
         before = len(data.y)
         made: list[_HeadCollector] = []
@@ -154,8 +148,7 @@ def collect_head_data(policy: MlpPolicy, plan: TrainingPlan, round_: int, data: 
             made.append(_HeadCollector(policy, w, c, f, data, i, head))
             return made[-1]
 
-        result = run_episode(worlds[key], spec.seed, spec.f_cmd_n, _training_recovery(spec.seed) if slip else None,
-                             settings, skill=skill)
+        result = run_episode(world, spec.seed, spec.f_cmd_n, hook, settings, skill=skill)
         opened_by = made[-1].opened_by if result.release_tick is not None else ""
         records.append({**asdict(spec), "seated": result.seated, "bad_release": result.bad_release,
                         "release_tick": result.release_tick, "opened_by": opened_by, "samples": len(data.y) - before,

@@ -65,7 +65,7 @@ from .policy import (ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, LearnedSkill,
                      observation_features)
 from .skill import SkillAction
 
-__all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "fit", "main"]
+__all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "episode_setup", "fit", "main"]
 
 RELEASE_LABEL_TICKS = 5
 # the disturbed share of each task's episodes: the tilted in-grip slip of the gear, the rim
@@ -220,6 +220,20 @@ def _training_recovery(seed: int) -> RecoveryHook:
     return hook
 
 
+def episode_setup(plan: TrainingPlan, spec: EpisodeSpec, worlds: dict[tuple[str, str, str], World]
+                  ) -> tuple[World, EpisodeSettings, RecoveryHook | None]:
+    """The world (one per class, flow and disturbance, kept in ``worlds``), the settings and
+    the recovery hook of a training episode: a disturbed one detects and recovers."""
+    key = (spec.object_class, spec.flow, spec.disturbance)
+    if key not in worlds:
+        worlds[key] = World(default_config(plan.task, plan.gripper, spec.object_class, flow=spec.flow,
+                                           disturbance=spec.disturbance))
+    slip = spec.disturbance != "none"
+    settings = EpisodeSettings(k_max=plan.k_max if slip else 0,
+                               step_cap_s=plan.slip_step_cap_s if slip else plan.step_cap_s)
+    return worlds[key], settings, _training_recovery(spec.seed) if slip else None
+
+
 def collect(plan: TrainingPlan, round_: int, data: Dataset, learner: MlpPolicy | None = None,
             beta: float = 0.0, progress: bool = False) -> list[dict[str, Any]]:
     """Run the round's episodes, adding the labelled states to ``data``; one record each."""
@@ -229,17 +243,12 @@ def collect(plan: TrainingPlan, round_: int, data: Dataset, learner: MlpPolicy |
     specs = plan.specs(round_)
     t0 = time.perf_counter()
     for k, spec in enumerate(specs):
-        key = (spec.object_class, spec.flow, spec.disturbance)
-        if key not in worlds:
-            worlds[key] = World(default_config(plan.task, plan.gripper, spec.object_class, flow=spec.flow,
-                                               disturbance=spec.disturbance))
-        slip = spec.disturbance != "none"
-        settings = EpisodeSettings(k_max=plan.k_max if slip else 0,
-                                   step_cap_s=plan.slip_step_cap_s if slip else plan.step_cap_s)
+        world, settings, hook = episode_setup(plan, spec, worlds)
+        slip = hook is not None
         before = len(data)
-        result = run_episode(worlds[key], spec.seed, spec.f_cmd_n, _training_recovery(spec.seed) if slip else None,
-                             settings, skill=lambda w, c, f: _Labelled(w, c, f, data, learner, beta, rng, detect=slip,
-                                                                 expert=plan.expert))
+        result = run_episode(world, spec.seed, spec.f_cmd_n, hook, settings,
+                             skill=lambda w, c, f: _Labelled(w, c, f, data, learner, beta, rng, detect=slip,
+                                                             expert=plan.expert))
         records.append({**asdict(spec), "seated": result.seated, "ticks": result.ticks,
                         "peak_contact_n": round(result.peak_contact_n, 2), "samples": len(data) - before,
                         "actions": [d["action"] for d in result.decisions]})
