@@ -1,4 +1,4 @@
-"""The learned gear skill's gates, force response and slip runs, as files (issue 12's measurements).
+"""The learned skills' gates, force response and slip runs, as files (issues 12 and 13).
 
     .venv/bin/python benchmarks/skill_gates.py --out results/skill                  # everything
     .venv/bin/python benchmarks/skill_gates.py --out /tmp/s --only force --episodes-force 4
@@ -14,7 +14,12 @@ after every cell, with progress and an ETA on stderr:
 - ``force``: the ABS gear, clean and pinned, at ``--f-max`` 5, 10, 20, 33, 60, 120 N on each
   gripper (``--episodes-force``, 16): seated, broken, peak contact, peak command;
 - ``slip``: the tilted slip (``slip_tilt``) with recovery none, regrasp, reasoned and
-  press_harder on each gripper (``--episodes-slip``, 16).
+  press_harder on each gripper (``--episodes-slip``, 16);
+- ``bottle``: the bottle into the rack, both grippers x both classes at the class budget,
+  pinned (``--episodes-bottle``, 64).
+
+Every row counts the bad releases (opened before the seat, or the part not standing
+seated after) and the contact force when the release fired.
 """
 from __future__ import annotations
 
@@ -30,6 +35,8 @@ from forgeplus_control.gate import run_gate
 
 GRIPPERS = ("franka_hand", "robotiq_2f140")
 CLASSES = ("abs_gear", "steel_gear")
+BOTTLE_CLASSES = ("glass_bottle", "robust_bottle")
+SECTIONS = ("clean", "bottle", "force", "slip")
 FORCES_N = (5.0, 10.0, 20.0, 33.0, 60.0, 120.0)
 RECOVERIES = ("none", "regrasp", "reasoned", "press_harder")
 PAPER = {"abs_gear/pinned": "15.9 mean", "abs_gear/table_pick": "5.4 mean", "steel_gear/pinned": "35.6 / 57.6 (mean / p95)"}
@@ -45,6 +52,11 @@ def _cells(args: argparse.Namespace) -> list[tuple[str, str, list[str]]]:
                 for flow, n in (("pinned", args.episodes_clean), ("table_pick", args.episodes_pick)):
                     out.append(("clean", f"{g}/{c}/{flow}",
                                 [*base, "--gripper", g, "--object-class", c, "--flow", flow, "--episodes", str(n)]))
+    if "bottle" in args.only:
+        for g in args.grippers:
+            for c in BOTTLE_CLASSES:
+                out.append(("bottle", f"{g}/{c}/pinned", [*base, "--task", "bottle", "--gripper", g, "--object-class",
+                                                         c, "--episodes", str(args.episodes_bottle)]))
     if "force" in args.only:
         for g in args.grippers:
             for f in FORCES_N:
@@ -87,7 +99,7 @@ def _markdown(rows: list[dict[str, Any]]) -> str:
     cols = ("cell", "f_max_n", "episodes", "seated", "broken", "timeouts", "over_budget", "peak_mean_n", "peak_p95_n",
             "peak_max_n", "peak_command_max_n", "bad_releases", "early_releases", "release_mean_n", "release_max_n",
             "attempts_mean", "actions", "paper_peak_n")
-    for section in ("clean", "force", "slip"):
+    for section in SECTIONS:
         part = [r for r in rows if r["section"] == section]
         if not part:
             continue
@@ -104,9 +116,10 @@ def main() -> int:
                                                       "or a checkpoint path (then name its one gripper)")
     p.add_argument("--grippers", nargs="+", default=list(GRIPPERS), choices=GRIPPERS)
     p.add_argument("--seed", type=int, default=7200)
-    p.add_argument("--only", nargs="+", default=["clean", "force", "slip"], choices=["clean", "force", "slip"])
+    p.add_argument("--only", nargs="+", default=list(SECTIONS), choices=SECTIONS)
     p.add_argument("--episodes-clean", type=int, default=256)
     p.add_argument("--episodes-pick", type=int, default=64)
+    p.add_argument("--episodes-bottle", type=int, default=64)
     p.add_argument("--episodes-force", type=int, default=16)
     p.add_argument("--episodes-slip", type=int, default=16)
     args = p.parse_args()
