@@ -136,6 +136,7 @@ def test_every_episode_scores_its_release():
     r = run_episode(world, 7200, 10.0, None, replace(settings, step_cap_s=15.0),
                     skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
     assert r.seated and r.release_tick is not None and r.seated_at_release and not r.bad_release
+    assert r.release_height_m is not None and r.release_height_m <= 0.0006  # at or below the seat tolerance
     assert r.release_contact_n is not None and r.release_contact_n >= 0.0
 
 

@@ -143,6 +143,7 @@ class EpisodeResult:
     release_tick: int | None = None
     release_contact_n: float | None = None
     seated_at_release: bool | None = None
+    release_height_m: float | None = None  # the part's height over its seat then (truth)
     bad_release: bool = False
 
 
@@ -224,7 +225,7 @@ def run_episode(
         detections: list[dict[str, object]] = []
 
         seen: list[Observation] = []  # the observation of the last tick
-        release: tuple[int, float, bool] | None = None  # (tick, contact force [N], seated) of the skill's release
+        release: tuple[int, float, bool, float] | None = None  # the skill's release: tick, force [N], seated, height [m]
 
         def tick() -> bool:
             seen[:] = [ctrl.tick()]
@@ -243,8 +244,9 @@ def run_episode(
                 kill_ticks += 1
             ctrl.command(dpos, action.drot_rad, f_cmd)
             if action.release and release is None:
-                release = (log.ticks - start + 1, float(world.last_contact.peak_env_normal_n),
-                           task_outcome(world).reached_seat)
+                at = task_outcome(world)
+                release = (log.ticks - start + 1, float(world.last_contact.peak_env_normal_n), at.reached_seat,
+                           at.height_error_m)
             world.set_grip(closed=not action.release)
             tick()
             if not expert.detects(action.phase):
@@ -316,6 +318,7 @@ def run_episode(
             release_tick=None if release is None else release[0],
             release_contact_n=None if release is None else release[1],
             seated_at_release=None if release is None else release[2],
+            release_height_m=None if release is None else release[3],
             bad_release=release is not None and not (release[2] and outcome.seated),
         )
     finally:
