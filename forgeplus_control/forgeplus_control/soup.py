@@ -8,8 +8,9 @@ round to round, so ``a`` is first re-expressed in ``b``'s (the same function,
 :meth:`~forgeplus_control.policy.MlpPolicy.restandardized`) and then ``alpha x a +
 (1 - alpha) x b`` is taken of every weight and bias.
 
-``python -m forgeplus_control.soup A B`` sweeps ``alpha`` on clean pinned episodes of every
-class of the task at its class budget, on validation seeds (300000 on: neither training nor
+``python -m forgeplus_control.soup A B`` sweeps ``alpha`` on clean episodes of every class
+of the task and every flow it was trained on (a 2F-140 soup chosen on pinned episodes alone
+timed out 3 of 64 table picks), at its class budget, on validation seeds (300000 on: neither training nor
 evaluation seeds, so that the gates on 7200 on judge the choice without having made it),
 writes each soup and ``sweep.json`` (alpha against each class's seated and broken counts)
 under ``--out``, and the best-scoring soup (seats minus three per break; ties: the lowest
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("a", type=Path, help="checkpoint weighted by alpha")
     p.add_argument("b", type=Path, help="checkpoint weighted by 1 - alpha (its standardization and manifest are kept)")
     p.add_argument("--alphas", type=float, nargs="+", default=[0.0, 0.15, 0.3, 0.5, 0.7, 0.85, 1.0])
-    p.add_argument("--episodes", type=int, default=12, help="clean pinned episodes per class and alpha")
+    p.add_argument("--episodes", type=int, default=12, help="clean episodes per class, flow and alpha")
     p.add_argument("--seed", type=int, default=300_000, help="first validation seed")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
@@ -96,7 +97,7 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
     for k, alpha in enumerate(args.alphas):
         mixed = soup(a, b, alpha)
         path = mixed.save(args.out / f"soup_{alpha:g}.pt")
-        check = validate(mixed, plan, args.episodes, args.seed)
+        check = validate(mixed, plan, args.episodes, args.seed, flows=tuple(meta["plan"]["flows"]))
         rows.append({"alpha": alpha, "checkpoint": str(path), "validation": check, "score": _score(check)})
         (args.out / "sweep.json").write_text(json.dumps({"a": str(args.a), "b": str(args.b), "seed": args.seed,
                                                           "episodes": args.episodes, "rows": rows}, indent=1))

@@ -464,14 +464,16 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
     return 0
 
 
-def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int) -> dict[str, dict[str, float]]:
-    """Clean pinned episodes of each class at its class budget, on validation seeds (neither
-    training nor evaluation seeds): seated, broken (the evaluator's per-episode draw), peak."""
+def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int,
+             flows: tuple[str, ...] = ("pinned",)) -> dict[str, dict[str, float]]:
+    """Clean episodes of each class (and each of ``flows``: a key ``class/flow`` for any but
+    the pinned one) at its class budget, on validation seeds (neither training nor
+    evaluation seeds): seated, broken (the evaluator's per-episode draw), bad releases, peak."""
     from forgeplus_eval import judge_episode
 
     out: dict[str, dict[str, float]] = {}
-    for cls in plan.object_classes:
-        world = World(default_config(plan.task, plan.gripper, cls, flow="pinned"))
+    for cls, flow in ((c, f) for c in plan.object_classes for f in flows):
+        world = World(default_config(plan.task, plan.gripper, cls, flow=flow))
         f_max = default_budget_n(cls)
         seated = broken = bad = 0
         peaks = []
@@ -482,7 +484,8 @@ def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int) ->
             broken += int(judge_episode(cls, seed + i, r.peak_contact_n, f_max).broken)
             bad += int(r.bad_release)
             peaks.append(r.peak_contact_n)
-        out[cls] = {"episodes": episodes, "seated": seated, "broken": broken, "bad_releases": bad,
+        out[cls if flow == "pinned" else f"{cls}/{flow}"] = {
+                    "episodes": episodes, "seated": seated, "broken": broken, "bad_releases": bad,
                     "f_max_n": f_max, "peak_max_n": round(max(peaks), 1),
                     "peak_p95_n": round(float(np.percentile(peaks, 95)), 1)}
     return out
