@@ -84,6 +84,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cells trained at once (default: cores)")
     p.add_argument("--episodes", type=int, default=None, help="per round (train_bc --episodes; default: the recipe's)")
     p.add_argument("--dagger-rounds", type=int, default=None, help="default: the recipe's")
+    p.add_argument("--cells", nargs="+", default=[f"{t}_{g}" for t, g in CELLS],
+                   choices=[f"{t}_{g}" for t, g in CELLS], help="the cells to train (default: all)")
     p.add_argument("--stages", nargs="+", default=list(STAGES), choices=STAGES,
                    help="the stages to run, in this order (default: all)")
     p.add_argument("--soup-round", type=int, default=SOUP_ROUND, help="the BC round souped with the selected one "
@@ -175,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     extra = [a for a in args.extra if a != "--"]
     args.out.mkdir(parents=True, exist_ok=True)
     runs, trunks = [], {}
-    for task, gripper in CELLS:
+    for task, gripper in (c for c in CELLS if f"{c[0]}_{c[1]}" in args.cells):
         stages, trunks[f"{task}_{gripper}"] = _stages(task, gripper, args, extra)
         runs.append(_Run(f"{task}_{gripper}", stages, args.out))
     lock = threading.Lock()
