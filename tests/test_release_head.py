@@ -66,7 +66,8 @@ def test_the_head_alone_decides_the_release():
         said.append(windowed.wants_release(x, trunk_says_release))
     assert said == [False, False, True, True, False, False]  # means 5, 2, 1/3, -4/3
     assert windowed.confirm_ticks == 1 and quiet.confirm_ticks == 1
-    assert LearnedSkill(policy, world, None, 10.0).confirm_ticks == LearnedSkill.RELEASE_CONFIRM_TICKS  # type: ignore[arg-type]
+    trunk_only = replace(policy, release_head=None)
+    assert LearnedSkill(trunk_only, world, None, 10.0).confirm_ticks == LearnedSkill.RELEASE_CONFIRM_TICKS  # type: ignore[arg-type]
 
 
 def test_folding_the_standardization_keeps_every_logit():
