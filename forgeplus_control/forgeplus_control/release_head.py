@@ -227,7 +227,8 @@ def choose_threshold(logit: np.ndarray, y: np.ndarray, seated: np.ndarray, episo
 
 
 def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.ndarray, ridge: float = 1e-3,
-               inputs: tuple[int, ...] = HEAD_INPUTS) -> tuple[ReleaseHead, dict[str, Any]]:
+               inputs: tuple[int, ...] = HEAD_INPUTS,
+               window_ticks: int = HEAD_WINDOW_TICKS) -> tuple[ReleaseHead, dict[str, Any]]:
     """Fit, fold, and set the threshold on the folded weights (see the module docstring).
     The fit leaves out the ticks between the seat and the label (at the seat, not yet
     labelled: neither a release to learn nor one to avoid); the threshold sees every tick."""
@@ -239,12 +240,12 @@ def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.nda
     mean, std = z[fit_on].mean(0), np.maximum(z[fit_on].std(0), 1e-9)
     w_z = fit_logistic((z[fit_on] - mean) / std, y[fit_on], ridge=ridge, balanced=True)
     weight, bias = fold(w_z, mean, std)
-    head = ReleaseHead(weight, bias, 0.0, inputs=inputs, window_ticks=HEAD_WINDOW_TICKS)
+    head = ReleaseHead(weight, bias, 0.0, inputs=inputs, window_ticks=window_ticks)
     logit = head.logits(x)  # on the folded numbers, as deployed
-    chosen = choose_threshold(logit, y, seated, episode, HEAD_WINDOW_TICKS)
+    chosen = choose_threshold(logit, y, seated, episode, window_ticks)
     head.threshold = chosen["threshold"]
     fit = {**chosen, "ticks": len(y), "positives": int(y.sum()), "ridge": ridge, "inputs": list(inputs),
-           "window_ticks": HEAD_WINDOW_TICKS}
+           "window_ticks": window_ticks}
     head.meta = {"fit": fit}
     return head, fit
 
@@ -262,6 +263,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--budget-share", type=float, default=HeadPlan().budget_share,
                    help="of the episodes, those at the class budget (the rest: the training plan's F_cmd range)")
     p.add_argument("--ridge", type=float, default=1e-3)
+    p.add_argument("--window-ticks", type=int, default=HEAD_WINDOW_TICKS,
+                   help="the logit's running mean over this many ticks is what crosses the threshold")
     p.add_argument("--inputs", type=int, nargs="+", default=list(HEAD_INPUTS),
                    help=f"the raw features the head reads (indices 0-{HEAD_DIM - 1}; policy.py's table)")
     p.add_argument("--out", type=Path, required=True)
@@ -291,14 +294,15 @@ def main(argv: list[str] | None = None) -> int:
                     episodes=args.episodes, seed=args.seed, budget_share=args.budget_share)
     data, head, rounds = HeadData(), None, []
     report: dict[str, Any] = {"trunk": trunk.path, "trunk_sha256": trunk.sha256, "plan": asdict(plan),
-                              "inputs": list(args.inputs), "ridge": args.ridge,
+                              "inputs": list(args.inputs), "ridge": args.ridge, "window_ticks": args.window_ticks,
                               "label_delay_ticks": LABEL_DELAY_TICKS, "oracle_hold_ticks": ORACLE_HOLD_TICKS,
                               "fallback_ticks": FALLBACK_TICKS, "rounds": rounds}
     t0 = time.perf_counter()
     for r in range(args.rounds):
         print(f"round {r}: {'the label opens' if head is None else 'the head opens'}", flush=True)
         records = collect_head_data(trunk, plan, r, data, head, first_episode=r * args.episodes, progress=True)
-        head, fit = train_head(*data.arrays(), ridge=args.ridge, inputs=tuple(args.inputs))
+        head, fit = train_head(*data.arrays(), ridge=args.ridge, inputs=tuple(args.inputs),
+                               window_ticks=args.window_ticks)
         rounds.append({"round": r, "episodes": records, "fit": fit,
                        "bad_releases": sum(bool(e["bad_release"]) for e in records),
                        "seated": sum(bool(e["seated"]) for e in records),
