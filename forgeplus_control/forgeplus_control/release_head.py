@@ -10,8 +10,8 @@ trained on is what it will see (the paper's traps are the requirements here):
 - **Labels** (training only, from the world's geometric truth): a tick is positive once the
   part has stood at its seat (:attr:`~forgeplus_sim.outcome.TaskOutcome.reached_seat`:
   upright, on target, not above the seat tolerance; a gear pressed past it into its seat
-  counts) for ``LABEL_DELAY_TICKS`` (5) ticks in a row. The paper's 20-tick settle taught the head to
-  wait while the seating press went on, and that broke parts.
+  counts) for ``LABEL_DELAY_TICKS`` (5) ticks in a row. The paper's 20-tick settle taught
+  the head to wait while the seating press went on, and that broke parts.
 - **No post-open sample**: a tick is recorded only while the gripper is still closed; what
   comes after the gripper opened carries no release decision (label poison).
 - **Rounds**: round 0 opens the gripper by the label (``ORACLE_HOLD_TICKS`` after it turns
@@ -33,7 +33,10 @@ Episodes follow :class:`HeadPlan`: the training plan (both classes, both flows, 
 over 5-120 N, a quarter disturbed with seeded primitives) with half of them at the class
 budget instead (the budgets the head decides under), on seeds from 500000,
 far from training (100000), validation (300000) and evaluation (below 100000). The output is
-the checkpoint with the head; ``<out>.json`` holds the rounds, the fit and the threshold.
+the checkpoint with the head (and each round's, ``<stem>.round<r>.pt``); ``<out>.json`` is the
+trunk's manifest with ``release_head``: the rounds, their episodes, fits and thresholds;
+``<stem>.data.npz`` keeps the recorded ticks to look into. What failed first, and why:
+``docs/findings-skill.md``, section 12.
 """
 from __future__ import annotations
 
@@ -258,7 +261,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="gear", choices=TASKS)
     p.add_argument("--gripper", default="franka_hand", choices=GRIPPERS)
     p.add_argument("--episodes", type=int, default=48, help="per round")
-    p.add_argument("--rounds", type=int, default=3, help="round 0 opens by the label; later ones by the head")
+    p.add_argument("--rounds", type=int, default=4, help="round 0 opens by the label; later ones by the head")
     p.add_argument("--seed", type=int, default=HEAD_SEED)
     p.add_argument("--budget-share", type=float, default=HeadPlan().budget_share,
                    help="of the episodes, those at the class budget (the rest: the training plan's F_cmd range)")
