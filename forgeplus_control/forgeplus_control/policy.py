@@ -75,7 +75,7 @@ from .impedance import ImpedanceController
 from .skill import SkillAction
 
 __all__ = ["ACT_DIM", "CHECKPOINT_FORMAT", "HEAD_DIM", "HEAD_INPUTS", "HEAD_WINDOW_TICKS", "LEGACY_OBS_DIM", "OBS_DIM", "POLICY_CHOICES", "LearnedSkill", "MlpPolicy",
-           "PolicyError", "ReleaseHead", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_skill", "observation_features",
+           "PolicyError", "ReleaseHead", "Skill", "SkillFactory", "TargetBelief", "action_vector", "load_policy", "load_skill", "observation_features",
            "policy_note",
            "skill_factory"]
 
@@ -440,16 +440,21 @@ def load_skill(policy: str, task: str = "gear", gripper: str = "franka_hand") ->
     report says of it in its header."""
     if policy == "expert":
         return (lambda world, controller, f_max_n: ScriptedExpert(world, controller, f_max_n)), EXPERT_NOTE
-    registered = policy == "learned"
-    if registered:
+    loaded = load_policy(policy, task, gripper)
+    note = ("registered " if policy == "learned" else "") + _note(loaded)
+    return (lambda world, controller, f_max_n: LearnedSkill(loaded, world, controller, f_max_n)), note
+
+
+def load_policy(policy: str, task: str = "gear", gripper: str = "franka_hand") -> MlpPolicy:
+    """The network of a learned ``policy``: ``learned`` (the registered checkpoint of
+    ``task`` x ``gripper``) or a checkpoint path; anything else (the expert too) is refused."""
+    if policy == "learned":
         from .checkpoints import checkpoint_for
 
         policy = str(checkpoint_for(task, gripper))
     elif not policy or not (policy.endswith((".pt", ".pth")) or Path(policy).exists()):
         raise PolicyError(f"unknown policy {policy!r}; valid policies: {POLICY_CHOICES}")
-    loaded = MlpPolicy.load(policy)
-    note = ("registered " if registered else "") + _note(loaded)
-    return (lambda world, controller, f_max_n: LearnedSkill(loaded, world, controller, f_max_n)), note
+    return MlpPolicy.load(policy)
 
 
 def skill_factory(policy: str, task: str = "gear", gripper: str = "franka_hand") -> SkillFactory:

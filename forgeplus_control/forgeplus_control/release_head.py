@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -59,7 +60,7 @@ from .episode import run_episode
 from .errors import ControlError
 from .impedance import ImpedanceController
 from .policy import (HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, POLICY_CHOICES, LearnedSkill, MlpPolicy, PolicyError,
-                     ReleaseHead)
+                     ReleaseHead, load_policy)
 from .train_bc import EpisodeSpec, TrainingPlan, episode_setup
 
 __all__ = ["HeadData", "HeadPlan", "choose_threshold", "collect_head_data", "fit_logistic", "fold", "main", "train_head"]
@@ -198,10 +199,8 @@ def _fire_levels(logit: np.ndarray, mask: np.ndarray, window: int) -> np.ndarray
     t (the highest threshold at which the release would fire at t); -inf where fewer ticks."""
     out = np.full(len(logit), -np.inf)
     sums = np.r_[0.0, np.cumsum(logit)]
-    for t in np.flatnonzero(mask):
-        if t + 1 >= window:
-            out[t] = (sums[t + 1] - sums[t + 1 - window]) / window
-    return out
+    out[window - 1:] = (sums[window:] - sums[:-window]) / window  # the window ending at each tick
+    return np.where(mask, out, -np.inf)
 
 
 def choose_threshold(logit: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.ndarray,
@@ -274,20 +273,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load_trunk(policy: str, task: str, gripper: str) -> MlpPolicy:
-    if policy == "expert":
-        raise ControlError("a release head extends a learned checkpoint, not the scripted expert")
-    if policy == "learned":
-        from .checkpoints import checkpoint_for
-
-        policy = str(checkpoint_for(task, gripper))
-    return MlpPolicy.load(policy)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        trunk = _load_trunk(args.policy, args.task, args.gripper)
+        if args.policy == "expert":
+            raise ControlError("a release head extends a learned checkpoint, not the scripted expert")
+        trunk = load_policy(args.policy, args.task, args.gripper)
         if args.rounds < 1 or args.episodes < 1:
             raise ControlError("--rounds and --episodes must be at least 1")
     except (ForgeplusError, ControlError, PolicyError) as err:
@@ -304,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in range(args.rounds):
         print(f"round {r}: {'the label opens' if head is None else 'the head opens'}", flush=True)
         records = collect_head_data(trunk, plan, r, data, head, first_episode=r * args.episodes, progress=True)
-        head, fit = train_head(*data.arrays(), ridge=args.ridge, inputs=tuple(args.inputs),
+        x, y, seated, episode = data.arrays()
+        head, fit = train_head(x, y, seated, episode, ridge=args.ridge, inputs=tuple(args.inputs),
                                window_ticks=args.window_ticks)
         rounds.append({"round": r, "episodes": records, "fit": fit,
                        "bad_releases": sum(bool(e["bad_release"]) for e in records),
@@ -316,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
               f"(floor {fit['floor']:.3f}, ceiling {fit['ceiling']:.3f}), {fit['would_not_fire']} would not fire; "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
         _save(trunk, head, args, report, time.perf_counter() - t0, r)
-        x, y, seated, episode = data.arrays()  # the ticks, to look into (not a checkpoint)
+        # the ticks, to look into (not a checkpoint)
         np.savez_compressed(args.out.with_suffix(".data.npz"), x=x, y=y, seated=seated, episode=episode)
     return 0
 
@@ -328,7 +320,7 @@ def _save(trunk: MlpPolicy, head: ReleaseHead, args: argparse.Namespace, report:
                       "episodes_per_round": args.episodes})
     extended = replace(trunk, release_head=head, meta={**trunk.meta, "release_head": "input-skip"})
     extended.save(args.out)
-    extended.save(args.out.with_suffix(f".round{round_}.pt"))
+    shutil.copyfile(args.out, args.out.with_suffix(f".round{round_}.pt"))
     report["wall_s"] = round(wall_s, 1)
     side = Path(trunk.path).with_suffix(".json")  # the trunk's manifest (its training), with the head's
     base = json.loads(side.read_text()) if side.is_file() else {}

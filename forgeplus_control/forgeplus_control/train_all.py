@@ -67,7 +67,6 @@ class _Run:
     ended_s: float | None = None
     failed: str = ""
     done_units: int = 0
-    last: str = ""
     reader: threading.Thread | None = None
 
     def progress(self) -> float:
@@ -106,9 +105,8 @@ def _reader(run: _Run, stage: _Stage, lock: threading.Lock) -> None:
             log.write(line)
             log.flush()
             line = line.rstrip()
-            with lock:
-                run.last = line
-                if _MILESTONE[stage.name].match(line):
+            if _MILESTONE[stage.name].match(line):
+                with lock:
                     run.done_units += 1
                     print(f"[{run.name} {stage.name}] {line}", flush=True)
 
