@@ -18,8 +18,10 @@ rclpy = pytest.importorskip("rclpy")
 from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
 from forgeplus_interfaces.msg import ContactReport, EpisodeEvent  # noqa: E402
 from forgeplus_sim.lockstep import RECORDED_QOS  # noqa: E402
-from forgeplus_sim.names import CONTACT, EPISODE_EVENTS  # noqa: E402
+from forgeplus_sim.names import CLOCK, CONTACT, EPISODE_EVENTS  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -90,3 +92,60 @@ def test_the_evaluator_records_what_came_before_the_match_and_no_older_episode(t
     with Reader(out / lines[0]["bag"]) as bag:
         counts = {c.topic: c.msgcount for c in bag.connections}
     assert counts[CONTACT] == 80 and counts[EPISODE_EVENTS] == 2, counts
+
+
+def test_an_ended_episode_waits_for_every_topics_last_tick(tmp_path: Path):
+    """Each recorded topic has its own reader and backlog: the /clock of the last ticks may come
+    after the sim's last contact report and the end event. The evaluator closes the bag only
+    once every topic it has seen reached the last tick's stamp."""
+    env = confined_env(domain_id_for_run(os.getpid() + 59))
+    out = tmp_path / "run"
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    evaluator = NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)})
+    try:
+        evaluator.start()
+        deadline = time.monotonic() + 60.0
+        while "evaluator up" not in evaluator.log_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        try:
+            writer = rclpy.create_node("graph", context=context)
+            events = writer.create_publisher(EpisodeEvent, EPISODE_EVENTS, RECORDED_QOS)
+            contacts = writer.create_publisher(ContactReport, CONTACT, RECORDED_QOS)
+            clock = writer.create_publisher(Clock, CLOCK, RECORDED_QOS)
+            deadline = time.monotonic() + 30.0
+            while min(p.get_subscription_count() for p in (events, contacts, clock)) < 1 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            stamps = [Time(sec=0, nanosec=tick * 8_333_333) for tick in range(1, 61)]
+            detail = {"object_class": "abs_gear", "f_max_n": 10.0}
+            events.publish(EpisodeEvent(episode=3, seed=3, event="started", tick=0, detail_json=json.dumps(detail)))
+            for tick, stamp in enumerate(stamps, start=1):
+                report = ContactReport(tick=tick, peak_env_normal_n=2.0)
+                report.header.stamp = stamp
+                contacts.publish(report)
+                if tick <= 40:
+                    clock.publish(Clock(clock=stamp))
+            events.publish(EpisodeEvent(episode=3, seed=3, event="ended", tick=60, detail_json="{}"))
+            time.sleep(1.0)  # the end and the last contact are in; the clock's last 20 ticks are not
+            for stamp in stamps[40:]:
+                clock.publish(Clock(clock=stamp))
+            index = out / "episodes.jsonl"
+            deadline = time.monotonic() + 30.0
+            while not index.exists() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            writer.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+        code = evaluator.stop()
+    assert code == 0, evaluator.log_text()
+    (line,) = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert line["note"] == ""
+    with Reader(out / line["bag"]) as bag:
+        counts = {c.topic: c.msgcount for c in bag.connections}
+    assert counts[CONTACT] == counts[CLOCK] == 60, counts

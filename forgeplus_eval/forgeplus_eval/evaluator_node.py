@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
-from forgeplus_sim.cdr import contact_tick_and_peak
+from forgeplus_sim.cdr import contact_tick_and_peak, stamp_ns
 from forgeplus_sim.intra import IntraProcessBus
 from forgeplus_sim.lockstep import RECORDED_QOS
 from forgeplus_sim.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
@@ -56,7 +56,7 @@ RECORDED_TOPICS: dict[str, tuple[str, type]] = {
     COMMAND: ("forgeplus_interfaces/msg/ClampedCommand", ClampedCommand),
     CLOCK: ("rosgraph_msgs/msg/Clock", Clock),
 }
-_END_WAIT_S = 30.0  # how long an ended episode waits for the sim's last contact report (a backlog here)
+_END_WAIT_S = 30.0  # how long an ended episode waits for its last tick on every recorded topic (a backlog here)
 _EARLY_MAX = 6 * 5000  # samples kept while no episode is being recorded: the writers' histories (RECORDED_QOS)
 
 
@@ -128,21 +128,28 @@ class EvaluatorNode(Node):
 
     def _record(self, topic: str, type_name: str, received_ns: int, data: bytes) -> None:
         self.recorder.write_cdr(topic, type_name, received_ns, data)
-        if topic == CONTACT and self._episode is not None:
+        ep = self._episode
+        if ep is None or topic == EPISODE_EVENTS:
+            return
+        stamps: dict[str, int] = ep["last_stamp_ns"]  # type: ignore[assignment]
+        stamps[topic] = max(stamps.get(topic, 0), stamp_ns(data))
+        if topic == CONTACT:
             tick, peak = contact_tick_and_peak(data)
-            self._episode["peak_contact_n"] = max(float(self._episode["peak_contact_n"]), peak)
-            self._episode["last_tick"] = max(int(self._episode["last_tick"]), tick)
+            ep["peak_contact_n"] = max(float(ep["peak_contact_n"]), peak)
+            ep["last_tick"] = max(int(ep["last_tick"]), tick)
 
     def _on_event(self, event: EpisodeEvent) -> None:
         detail = json.loads(event.detail_json or "{}")
         if event.event == "started":
-            if self.recorder.recording:  # the previous one never ended (a crash upstream)
+            if self._ending is not None:  # the previous one ended, but not all its ticks had come
+                self._finish(self._ending[0], "the next episode began before its last ticks were all recorded")
+            elif self.recorder.recording:  # the previous one never ended (a crash upstream)
                 self._finish(None, "superseded by a new episode")
             object_class = str(detail.get("object_class", ""))
             self.recorder.begin(f"ep_{event.episode:04d}_seed{event.seed}")
             self._episode = {"seed": int(event.seed), "object_class": object_class,
                              "f_max_n": float(detail.get("f_max_n", 0.0)), "peak_contact_n": 0.0, "last_tick": 0,
-                             "config": detail}
+                             "last_stamp_ns": {}, "config": detail}
             self.recorder.write_private(time.time_ns(), {"seed": int(event.seed), "object_class": object_class,
                                                          "f_break_n": draw_f_break(object_class, int(event.seed))})
         elif event.event == "ended" and self._episode is not None:
@@ -152,7 +159,7 @@ class EvaluatorNode(Node):
         if self._ending is None or self._episode is None:
             return
         event, deadline = self._ending
-        if int(self._episode["last_tick"]) >= int(event.tick) or time.monotonic() > deadline:
+        if _all_ticks_in(self._episode, int(event.tick)) or time.monotonic() > deadline:
             self._finish(event, "")
 
     def _finish(self, event: EpisodeEvent | None, note: str) -> None:
@@ -178,6 +185,17 @@ class EvaluatorNode(Node):
         self.get_logger().info(f"episode seed {ep['seed']}: {'BROKEN' if verdict.broken else 'intact'}, "
                                f"peak {float(ep['peak_contact_n']):.1f} N")
         self._episode, self._ending = None, None
+
+
+def _all_ticks_in(episode: dict[str, object], end_tick: int) -> bool:
+    """Whether the sim's report of the episode's last tick has come, and every other per-tick
+    topic (each reader has its own backlog) has reached that tick's stamp: all of them are
+    stamped with the sim time of their tick."""
+    stamps: dict[str, int] = episode["last_stamp_ns"]  # type: ignore[assignment]
+    if int(episode["last_tick"]) < end_tick:  # type: ignore[call-overload]
+        return False
+    end_ns = stamps[CONTACT]
+    return all(stamp >= end_ns for stamp in stamps.values())
 
 
 def close_open_episode(node: EvaluatorNode) -> None:

@@ -121,6 +121,13 @@ def contact_report(sec: int, nanosec: int, frame_id: str, tick: int, peak_env_no
     return bytes(buf)
 
 
+def stamp_ns(data: bytes) -> int:
+    """The time [ns] a stamped message's CDR bytes open with: a ``std_msgs/Header``'s stamp,
+    or a ``rosgraph_msgs/Clock``'s time (both right after the encapsulation)."""
+    sec, nanosec = _TIME.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 def contact_tick_and_peak(data: bytes) -> tuple[int, float]:
     """The ``tick`` and ``peak_env_normal_n`` of a ContactReport's CDR bytes."""
     (length,) = _U32.unpack_from(data, 12)  # encapsulation (4) and stamp (8): then frame_id
