@@ -10,8 +10,13 @@ trained on is what it will see (the paper's traps are the requirements here):
 - **Labels** (training only, from the world's geometric truth): a tick is positive once the
   part has stood at its seat (:attr:`~forgeplus_sim.outcome.TaskOutcome.reached_seat`:
   upright, on target, not above the seat tolerance; a gear pressed past it into its seat
-  counts) for ``LABEL_DELAY_TICKS`` (5) ticks in a row. The paper's 20-tick settle taught
-  the head to wait while the seating press went on, and that broke parts.
+  counts) for ``LABEL_DELAY_TICKS`` (5) ticks in a row. ``--label-margin-sigmas K`` (default
+  0, as the registered heads were trained) starts the label only K standard deviations of the
+  head's height estimate below the tolerance line (:func:`label_margin_m`); the ticks at the
+  seat but above it are then neither positive nor fitted. With K = 2 the early releases of
+  the ABS gear at the gates went from 9 to 5 of 256 on the Franka hand and stayed at 2 on
+  the 2F-140 (findings section 14). The paper's 20-tick settle taught the head to
+  wait while the seating press went on, and that broke parts.
 - **No post-open sample**: a tick is recorded only while the gripper is still closed; what
   comes after the gripper opened carries no release decision (label poison).
 - **Rounds**: round 0 opens the gripper by the label (``ORACLE_HOLD_TICKS`` after it turns
@@ -42,6 +47,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 import time
@@ -51,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from forgeplus_sim import GRIPPERS, TASKS, World, classes_for_task
+from forgeplus_sim import GRIPPERS, TASKS, World, WorldConfig, classes_for_task
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.outcome import task_outcome
 
@@ -69,6 +75,15 @@ LABEL_DELAY_TICKS = 5
 ORACLE_HOLD_TICKS = 10  # round 0: the label opens this many ticks after it turned positive
 FALLBACK_TICKS = 40  # later rounds: the label opens if the head has not by then
 HEAD_SEED = 500_000
+
+
+def label_margin_m(config: WorldConfig, window_ticks: int, belief_ticks: int, sigmas: float) -> float:
+    """How far below the seat tolerance a positive label starts [m]: ``sigmas`` standard
+    deviations of the height the head reads, the mean over its window of the part's position
+    (noise ``part_pos_noise_m`` a tick) over the believed target (the mean of ``belief_ticks``
+    observations, noise ``target_pos_noise_m`` each)."""
+    var = config.part_pos_noise_m ** 2 / window_ticks + config.target_pos_noise_m ** 2 / max(belief_ticks, 1)
+    return sigmas * math.sqrt(var)
 
 
 @dataclass
@@ -106,16 +121,22 @@ class _HeadCollector(LearnedSkill):
     training (later rounds), recording every tick before the gripper opens."""
 
     def __init__(self, policy: MlpPolicy, world: World, controller: ImpedanceController, f_max_n: float,
-                 data: HeadData, episode: int, head: ReleaseHead | None) -> None:
+                 data: HeadData, episode: int, head: ReleaseHead | None, label_margin_sigmas: float = 0.0) -> None:
         super().__init__(replace(policy, release_head=None), world, controller, f_max_n)
         self.data, self.episode, self.head = data, episode, head
+        self.label_margin_sigmas = label_margin_sigmas
         self._seated_run = 0  # consecutive ticks the part has stood seated
         self._positive = 0  # ticks since the label turned positive
         self.opened_by = ""  # what asked the release last: "label" or "head"
 
     def wants_release(self, features: np.ndarray, action: np.ndarray) -> bool:
-        seated = task_outcome(self.world).reached_seat  # training only: the geometric truth
-        self._seated_run = self._seated_run + 1 if seated else 0
+        at = task_outcome(self.world)  # training only: the geometric truth
+        seated = at.reached_seat
+        window = self.head.window_ticks if self.head is not None else HEAD_WINDOW_TICKS
+        assert self._belief is not None  # a head extends a checkpoint of the current feature set
+        line = self.world.task.seat_tolerance_m - label_margin_m(self.world.config, window, self._belief.n,
+                                                                 self.label_margin_sigmas)
+        self._seated_run = self._seated_run + 1 if seated and at.height_error_m <= line else 0
         label = self._seated_run >= LABEL_DELAY_TICKS
         self._positive = self._positive + 1 if label else 0
         d = self.data
@@ -136,7 +157,7 @@ class _HeadCollector(LearnedSkill):
 
 def collect_head_data(policy: MlpPolicy, plan: TrainingPlan, round_: int, data: HeadData,
                       head: ReleaseHead | None = None, first_episode: int = 0,
-                      progress: bool = False) -> list[dict[str, Any]]:
+                      progress: bool = False, label_margin_sigmas: float = 0.0) -> list[dict[str, Any]]:
     """Run one round of ``plan`` on ``policy``'s trunk, adding its ticks to ``data``."""
     worlds: dict[tuple[str, str, str], World] = {}
     records = []
@@ -149,7 +170,7 @@ def collect_head_data(policy: MlpPolicy, plan: TrainingPlan, round_: int, data: 
         made: list[_HeadCollector] = []
 
         def skill(w: World, c: ImpedanceController, f: float, i: int = index) -> _HeadCollector:
-            made.append(_HeadCollector(policy, w, c, f, data, i, head))
+            made.append(_HeadCollector(policy, w, c, f, data, i, head, label_margin_sigmas))
             return made[-1]
 
         result = run_episode(world, spec.seed, spec.f_cmd_n, hook, settings, skill=skill)
@@ -269,6 +290,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="the logit's running mean over this many ticks is what crosses the threshold")
     p.add_argument("--inputs", type=int, nargs="+", default=list(HEAD_INPUTS),
                    help=f"the raw features the head reads (indices 0-{HEAD_DIM - 1}; policy.py's table)")
+    p.add_argument("--label-margin-sigmas", type=float, default=0.0,
+                   help="start the label this many standard deviations of the head's height estimate below the "
+                        "seat tolerance (0: at it, as the registered heads)")
     p.add_argument("--out", type=Path, required=True)
     return p
 
@@ -289,12 +313,14 @@ def main(argv: list[str] | None = None) -> int:
     data, head, rounds = HeadData(), None, []
     report: dict[str, Any] = {"trunk": trunk.path, "trunk_sha256": trunk.sha256, "plan": asdict(plan),
                               "inputs": list(args.inputs), "ridge": args.ridge, "window_ticks": args.window_ticks,
-                              "label_delay_ticks": LABEL_DELAY_TICKS, "oracle_hold_ticks": ORACLE_HOLD_TICKS,
+                              "label_delay_ticks": LABEL_DELAY_TICKS,
+                              "label_margin_sigmas": args.label_margin_sigmas, "oracle_hold_ticks": ORACLE_HOLD_TICKS,
                               "fallback_ticks": FALLBACK_TICKS, "rounds": rounds}
     t0 = time.perf_counter()
     for r in range(args.rounds):
         print(f"round {r}: {'the label opens' if head is None else 'the head opens'}", flush=True)
-        records = collect_head_data(trunk, plan, r, data, head, first_episode=r * args.episodes, progress=True)
+        records = collect_head_data(trunk, plan, r, data, head, first_episode=r * args.episodes, progress=True,
+                                    label_margin_sigmas=args.label_margin_sigmas)
         x, y, seated, episode = data.arrays()
         head, fit = train_head(x, y, seated, episode, ridge=args.ridge, inputs=tuple(args.inputs),
                                window_ticks=args.window_ticks)
