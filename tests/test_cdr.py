@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, PhysicsReply, PhysicsRequest  # noqa: E402
-from forgeplus_sim import cdr, lockstep_cdr  # noqa: E402
+from forgeplus_sim.transport import cdr, lockstep_cdr  # noqa: E402
 from forgeplus_sim.sensing import ContactReport as SimContactReport  # noqa: E402
 
 FRAMES = ("", "world", "ft", "a_frame_of_odd_length")

@@ -13,8 +13,8 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from forgeplus_bringup import confined_env, domain_id_for_run  # noqa: E402
-from forgeplus_sim.intra import IntraProcessBus, publish  # noqa: E402
-from forgeplus_sim.lockstep import RECORDED_QOS  # noqa: E402
+from forgeplus_sim.transport.intra import IntraProcessBus, publish  # noqa: E402
+from forgeplus_sim.transport.qos import RECORDED_QOS  # noqa: E402
 
 
 @pytest.fixture()

@@ -9,7 +9,8 @@ import pytest
 
 from forgeplus_control.episode import EpisodeSettings, fixed_decision, run_episode
 from forgeplus_sim import World, default_config
-from forgeplus_sim.physics import PhysicsServer, RemotePhysics
+from forgeplus_sim.physics import RemotePhysics
+from forgeplus_sim.server import PhysicsServer
 
 
 def _serve(conn, config) -> None:

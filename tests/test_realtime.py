@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from forgeplus_sim import default_config
-from forgeplus_sim.physics import PhysicsServer, get_state
+from forgeplus_sim.physics import get_state
+from forgeplus_sim.server import PhysicsServer
 from forgeplus_sim.realtime import Command, RealtimeServer
 
 PERIOD_S = 1.0 / 120.0

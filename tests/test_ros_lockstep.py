@@ -17,7 +17,7 @@ rclpy = pytest.importorskip("rclpy")
 from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
 from forgeplus_control.episode import EpisodeSettings, run_episode  # noqa: E402
 from forgeplus_sim import World, default_config  # noqa: E402
-from forgeplus_sim.lockstep import RosPhysicsLink  # noqa: E402
+from forgeplus_sim.transport.lockstep import RosPhysicsLink  # noqa: E402
 from forgeplus_sim.physics import RemotePhysics  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
@@ -67,8 +67,8 @@ def test_a_sim_waiting_for_its_recorder_answers_once_every_recorded_topic_is_mat
     from sensor_msgs.msg import JointState
 
     from forgeplus_interfaces.msg import ContactReport
-    from forgeplus_sim.lockstep import RECORDED_QOS
-    from forgeplus_sim.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
+    from forgeplus_sim.transport.qos import RECORDED_QOS
+    from forgeplus_sim.transport.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
     from forgeplus_sim.physics import get_state
 
     config = default_config("gear", "franka_hand")

@@ -17,8 +17,8 @@ rclpy = pytest.importorskip("rclpy")
 
 from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
 from forgeplus_interfaces.msg import ContactReport, EpisodeEvent  # noqa: E402
-from forgeplus_sim.lockstep import RECORDED_QOS  # noqa: E402
-from forgeplus_sim.names import CLOCK, CONTACT, EPISODE_EVENTS  # noqa: E402
+from forgeplus_sim.transport.qos import RECORDED_QOS  # noqa: E402
+from forgeplus_sim.transport.names import CLOCK, CONTACT, EPISODE_EVENTS  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402

@@ -1,10 +1,10 @@
 """The fast nodes composed in one process: sim, control and evaluator (the LLM apart).
 
 The three are the same node classes as in the split graph, on one executor. The control
-and sim nodes share one world (:class:`~forgeplus_sim.lockstep.SharedWorldLink`), as
+and sim nodes share one world (:class:`~forgeplus_sim.transport.lockstep.SharedWorldLink`), as
 composed C++ nodes share memory: the control node's ticks integrate it here, no lockstep
 round trip. Their topics travel as intra-process communication would carry them
-(:class:`~forgeplus_sim.intra.IntraProcessBus`): straight to the co-located evaluator,
+(:class:`~forgeplus_sim.transport.intra.IntraProcessBus`): straight to the co-located evaluator,
 and out on DDS whenever a subscriber outside the process is matched. The supervisor stays in its own process and is reached over its services.
 Parameters are the union of the three nodes' (``task``, ``gripper``, ... ``out_dir``).
 
@@ -20,9 +20,9 @@ from forgeplus_control.control_node import ControlNode, close_control
 from forgeplus_eval.errors import EvalError
 from forgeplus_eval.evaluator_node import EvaluatorNode, close_open_episode
 from forgeplus_sim.errors import ForgeplusError
-from forgeplus_sim.intra import IntraProcessBus
-from forgeplus_sim.lockstep import SharedWorldLink
-from forgeplus_sim.node_main import run_node
+from forgeplus_sim.transport.intra import IntraProcessBus
+from forgeplus_sim.transport.lockstep import SharedWorldLink
+from forgeplus_sim.transport.node_main import run_node
 from forgeplus_sim.sim_node import SimNode
 
 __all__ = ["FastNodes", "main"]
@@ -30,7 +30,7 @@ __all__ = ["FastNodes", "main"]
 
 class FastNodes(Node):
     """The composed process's nodes. It is a node itself (``fast``, with nothing of its
-    own) so that the shared life cycle of :func:`~forgeplus_sim.node_main.run_node` runs
+    own) so that the shared life cycle of :func:`~forgeplus_sim.transport.node_main.run_node` runs
     it with its ``members`` on the same executor."""
 
     def __init__(self) -> None:

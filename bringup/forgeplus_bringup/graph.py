@@ -28,7 +28,7 @@ from typing import Any
 import yaml
 
 from forgeplus_sim.identity import parse_identity
-from forgeplus_sim.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
+from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
                                  SET_BUDGET, WRENCH)
 
 from .process import NodeProcess, scheduling_of

@@ -33,12 +33,14 @@ from rclpy.node import Node
 
 from forgeplus_interfaces.msg import ClampedCommand, EpisodeEvent
 from forgeplus_interfaces.srv import EncodeSignature, RunEpisode, SelectRecovery
-from forgeplus_sim import World, cdr, default_config
+from forgeplus_sim import World, default_config
+from forgeplus_sim.transport import cdr
 from forgeplus_sim.errors import ForgeplusError
-from forgeplus_sim.intra import IntraProcessBus, publish
-from forgeplus_sim.lockstep import CLOCKS, RECORDED_QOS, PhysicsLink, RosPhysicsLink, doubles
-from forgeplus_sim.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
-from forgeplus_sim.node_main import pause_gc, resume_gc, run_node
+from forgeplus_sim.transport.intra import IntraProcessBus, publish
+from forgeplus_sim.transport.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink, doubles
+from forgeplus_sim.transport.qos import RECORDED_QOS
+from forgeplus_sim.transport.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
+from forgeplus_sim.transport.node_main import pause_gc, resume_gc, run_node
 
 from .budgets import default_budget_n
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
@@ -171,7 +173,7 @@ class ControlNode(Node):
 
     def _publish_command(self, world: World, cmd: TickCommand) -> None:
         """The tick's command after the ForceClamp, on /forgeplus/command (stamped in sim
-        time; written as CDR directly, :mod:`forgeplus_sim.cdr`), sent once the next
+        time; written as CDR directly, :mod:`forgeplus_sim.transport.cdr`), sent once the next
         tick's request is out (:meth:`PhysicsLink.after_request`)."""
         sec, nsec = cdr.stamp(float(world.data.time))
         data = cdr.clamped_command(

@@ -32,11 +32,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
-from forgeplus_sim.cdr import contact_tick_and_peak, stamp_ns
-from forgeplus_sim.intra import IntraProcessBus
-from forgeplus_sim.lockstep import RECORDED_QOS
-from forgeplus_sim.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
-from forgeplus_sim.node_main import run_node
+from forgeplus_sim.transport.cdr import contact_tick_and_peak, stamp_ns
+from forgeplus_sim.transport.intra import IntraProcessBus
+from forgeplus_sim.transport.qos import RECORDED_QOS
+from forgeplus_sim.transport.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
+from forgeplus_sim.transport.node_main import run_node
 
 from .errors import EvalError
 from .fragility import draw_f_break

@@ -16,8 +16,8 @@ import numpy as np
 from rclpy.node import Node
 
 from forgeplus_interfaces.srv import EncodeSignature
-from forgeplus_sim.names import ENCODE_SIGNATURE
-from forgeplus_sim.node_main import run_node
+from forgeplus_sim.transport.names import ENCODE_SIGNATURE
+from forgeplus_sim.transport.node_main import run_node
 
 from .errors import InvariantViolation
 from .messages import signature_to_msg

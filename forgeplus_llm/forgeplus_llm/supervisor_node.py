@@ -31,8 +31,8 @@ from forgeplus_interfaces.srv import SelectRecovery, SetBudget
 from forgeplus_sim.catalog import ObjectIdentity, object_identity
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.identity import parse_identity
-from forgeplus_sim.names import SELECT_RECOVERY, SET_BUDGET
-from forgeplus_sim.node_main import run_node
+from forgeplus_sim.transport.names import SELECT_RECOVERY, SET_BUDGET
+from forgeplus_sim.transport.node_main import run_node
 
 from .backends import BACKENDS, make_backend
 from .baselines import RECOVERY_BASELINES, make_baseline

@@ -8,20 +8,27 @@ one lockstep round trip, not one per substep.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
+import mujoco
 import numpy as np
 
-if TYPE_CHECKING:
-    from .world import World
+__all__ = ["DRIVE_KP", "DRIVE_KD", "Arm", "joint_drive_torque"]
 
-__all__ = ["DRIVE_KP", "DRIVE_KD", "joint_drive_torque"]
+
+class Arm(Protocol):
+    """What the law reads of a world (:class:`~forgeplus_sim.world.World`): its state and
+    where the arm's joints are in it."""
+
+    data: mujoco.MjData
+    arm_qpos_adr: np.ndarray
+    arm_dof_adr: np.ndarray
 
 DRIVE_KP = np.array([2000.0, 2000.0, 2000.0, 2000.0, 600.0, 500.0, 200.0])  # [N m / rad]
 DRIVE_KD = np.array([120.0, 120.0, 100.0, 100.0, 30.0, 25.0, 12.0])  # [N m s / rad]
 
 
-def joint_drive_torque(world: World, q_ref: np.ndarray) -> np.ndarray:
+def joint_drive_torque(world: Arm, q_ref: np.ndarray) -> np.ndarray:
     """The 7 joint torques [N m] that pull the arm to ``q_ref`` [rad] now."""
     d = world.data
     q = d.qpos[world.arm_qpos_adr]

@@ -26,9 +26,22 @@ from .sensing import ContactAccumulator, ContactReport
 
 if TYPE_CHECKING:
     from .config import WorldConfig
-    from .world import ArmTorqueLaw, World
 
-__all__ = ["STATE_SPEC", "Physics", "LocalPhysics", "RemotePhysics", "PhysicsServer", "get_state", "set_state"]
+__all__ = ["STATE_SPEC", "Answer", "Physics", "PhysicsWorld", "LocalPhysics", "RemotePhysics", "TorqueLaw", "get_state",
+           "held_tick", "set_state"]
+
+TorqueLaw = Callable[[Any], np.ndarray]  # the world's arm torque law (world.ArmTorqueLaw)
+
+
+class PhysicsWorld(Protocol):
+    """What the physics of a tick needs of its world (:class:`~forgeplus_sim.world.World`)."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    contacts: ContactAccumulator
+    config: WorldConfig
+
+    def apply_torque(self, torque_law: TorqueLaw) -> None: ...
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)  # everything mj_step reads
 
@@ -44,12 +57,12 @@ def set_state(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> 
 
 
 class Physics(Protocol):
-    def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport: ...
+    def tick(self, world: PhysicsWorld, torque_law: TorqueLaw, hold: bool) -> ContactReport: ...
 
-    def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport: ...
+    def drive_tick(self, world: PhysicsWorld, q_ref: np.ndarray) -> ContactReport: ...
 
 
-def _held_tick(model: mujoco.MjModel, data: mujoco.MjData, acc: ContactAccumulator, substeps: int,
+def held_tick(model: mujoco.MjModel, data: mujoco.MjData, acc: ContactAccumulator, substeps: int,
                apply: Callable[[], None] | None = None, keep_pre: bool = False) -> np.ndarray | None:
     """One tick with the controls held, the same sequence in this process and in the server:
     ``mj_step1`` (the current state's kinematics), ``apply`` (the law sets the controls),
@@ -72,11 +85,11 @@ def _held_tick(model: mujoco.MjModel, data: mujoco.MjData, acc: ContactAccumulat
 class LocalPhysics:
     """The physics of one control tick in this process."""
 
-    def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport:
+    def tick(self, world: PhysicsWorld, torque_law: TorqueLaw, hold: bool) -> ContactReport:
         m, d, acc = world.model, world.data, world.contacts
         acc.reset()
         if hold:
-            _held_tick(m, d, acc, world.config.substeps, lambda: world.apply_torque(torque_law))
+            held_tick(m, d, acc, world.config.substeps, lambda: world.apply_torque(torque_law))
         else:
             for _ in range(world.config.substeps):
                 world.apply_torque(torque_law)
@@ -84,7 +97,7 @@ class LocalPhysics:
                 acc.add_substep(d)
         return acc.report()
 
-    def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport:
+    def drive_tick(self, world: PhysicsWorld, q_ref: np.ndarray) -> ContactReport:
         return self.tick(world, lambda w: joint_drive_torque(w, q_ref), hold=False)
 
 
@@ -101,7 +114,7 @@ class RemotePhysics:
     def __init__(self, link: Link) -> None:
         self.link = link
 
-    def tick(self, world: World, torque_law: ArmTorqueLaw, hold: bool) -> ContactReport:
+    def tick(self, world: PhysicsWorld, torque_law: TorqueLaw, hold: bool) -> ContactReport:
         m, d = world.model, world.data
         n = world.config.substeps
         report: ContactReport | None = None
@@ -109,19 +122,19 @@ class RemotePhysics:
             mujoco.mj_step1(m, d)  # the law sees the kinematics of the current state
             world.apply_torque(torque_law)
             pre, post, sensors, report = self.link(("hold", get_state(m, d), 0, n, _NO_PARAMS))
-            _adopt(m, d, pre, post, sensors)
+            adopt_step(m, d, pre, post, sensors)
         else:
             for i in range(n):
                 world.apply_torque(torque_law)
                 pre, post, sensors, report = self.link(("substep", get_state(m, d), i, n, _NO_PARAMS))
-                _adopt(m, d, pre, post, sensors)
+                adopt_step(m, d, pre, post, sensors)
         return _reported(report)
 
-    def drive_tick(self, world: World, q_ref: np.ndarray) -> ContactReport:
+    def drive_tick(self, world: PhysicsWorld, q_ref: np.ndarray) -> ContactReport:
         m, d = world.model, world.data
         world.apply_torque(lambda w: joint_drive_torque(w, q_ref))  # the first substep, as the local loop
         pre, post, sensors, report = self.link(("drive", get_state(m, d), 0, world.config.substeps, q_ref))
-        _adopt(m, d, pre, post, sensors)
+        adopt_step(m, d, pre, post, sensors)
         return _reported(report)
 
 
@@ -134,7 +147,7 @@ def _reported(report: ContactReport | None) -> ContactReport:
     return report
 
 
-def _adopt(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np.ndarray,
+def adopt_step(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np.ndarray,
            sensors: np.ndarray) -> None:
     """Leave ``data`` as the server's ``mj_step`` left its own: the post state, with what
     the control side reads of the pre state's forward pass recomputed (kinematics, com
@@ -148,48 +161,3 @@ def _adopt(model: mujoco.MjModel, data: mujoco.MjData, pre: np.ndarray, post: np
     mujoco.mj_rne(model, data, 0, data.qfrc_bias)
     data.sensordata[:] = sensors
     set_state(model, data, post)
-
-
-class PhysicsServer:
-    """The server side: its own world of the same configuration, stepped on request."""
-
-    def __init__(self, config: WorldConfig) -> None:
-        from .world import World
-
-        self.world = World(config)
-        self.ticks = 0  # ticks completed (the sim's tick number)
-
-    def handle(self, request: tuple[Any, ...]) -> Answer:
-        pre, post, report = self._step(request)
-        if report is not None:
-            self.ticks += 1
-        return pre, post, self.world.data.sensordata.copy(), report
-
-    def _step(self, request: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray, ContactReport | None]:
-        kind, state, substep, substeps, params = request
-        world = self.world
-        m, d, acc = world.model, world.data, world.contacts
-        set_state(m, d, state)
-        if kind == "hold":
-            acc.reset()
-            pre = _held_tick(m, d, acc, substeps, keep_pre=True)  # the controls came with the state
-            assert pre is not None
-            return pre, get_state(m, d), acc.report()
-        if kind == "drive":  # the first substep's torques came with the state
-            acc.reset()
-            q_ref = np.asarray(params, dtype=float)
-            pre = state
-            for i in range(substeps):
-                if i > 0:
-                    world.apply_torque(lambda w: joint_drive_torque(w, q_ref))
-                    pre = get_state(m, d) if i == substeps - 1 else pre
-                mujoco.mj_step(m, d)
-                acc.add_substep(d)
-            return np.asarray(pre, dtype=float), get_state(m, d), acc.report()
-        if kind == "substep":
-            if substep == 0:
-                acc.reset()
-            mujoco.mj_step(m, d)
-            acc.add_substep(d)
-            return state, get_state(m, d), acc.report() if substep == substeps - 1 else None
-        raise ValueError(f"unknown physics request {kind!r}; valid: hold, drive, substep")

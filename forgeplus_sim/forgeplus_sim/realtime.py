@@ -50,7 +50,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .physics import PhysicsServer, get_state, set_state
+from .physics import get_state, set_state
+from .server import PhysicsServer
 from .sensing import ContactReport
 
 __all__ = ["CONTROL_SHARE", "HISTORY_TICKS", "LATE_S", "Command", "RealtimeTick", "RealtimeServer"]

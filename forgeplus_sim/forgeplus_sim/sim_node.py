@@ -1,6 +1,6 @@
 """``sim_node``: the MuJoCo world's physics as a ROS 2 node.
 
-A thin node over :class:`~forgeplus_sim.physics.PhysicsServer`. In ``lockstep`` (the
+A thin node over :class:`~forgeplus_sim.server.PhysicsServer`. In ``lockstep`` (the
 default) it steps one control tick whenever a ``PhysicsRequest`` arrives and answers
 with a ``PhysicsReply``; in ``realtime`` it steps every control period of wall time with
 the latest command (:mod:`.realtime`), each reply counting the missed deadlines. After
@@ -36,15 +36,16 @@ from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .config import default_config
 from .errors import ForgeplusError
-from . import cdr
-from .intra import IntraProcessBus, publish
-from .lean_spin import LeanSpin
-from .lockstep import CLOCKS, LOCKSTEP_QOS, RECORDED_QOS, REPLY_TOPIC, REQUEST_TOPIC
-from .lockstep_cdr import Request, physics_reply, read_physics_request
+from .transport import cdr
+from .transport.intra import IntraProcessBus, publish
+from .transport.lean_spin import LeanSpin
+from .transport.lockstep import CLOCKS, REPLY_TOPIC, REQUEST_TOPIC
+from .transport.qos import LOCKSTEP_QOS, RECORDED_QOS
+from .transport.lockstep_cdr import Request, physics_reply, read_physics_request
 from .models.panda import JOINT_NAMES
-from .names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
-from .node_main import pause_gc, resume_gc, run_node
-from .physics import PhysicsServer
+from .transport.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
+from .transport.node_main import pause_gc, resume_gc, run_node
+from .server import PhysicsServer
 from .realtime import Command, RealtimeServer
 from .sensing import ContactReport
 from .world import World

@@ -18,42 +18,25 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .lean_spin import LeanSpin
 from .lockstep_cdr import Reply, physics_request, read_physics_reply
 from .names import SIM_REPLY, SIM_REQUEST
+from .qos import LOCKSTEP_QOS
 
 if TYPE_CHECKING:
-    from .config import WorldConfig
-    from .physics import Answer
-    from .sim_node import SimNode
-    from .world import World
+    from ..config import WorldConfig
+    from ..physics import Answer
+    from ..world import World
 
-__all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LOCKSTEP_QOS", "RECORDED_QOS", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
+__all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LocalSim", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
            "doubles"]
 
 CLOCKS = ("lockstep", "realtime")
 REQUEST_TOPIC, REPLY_TOPIC = SIM_REQUEST, SIM_REPLY
 _RESEND_S = 1.0
-LOCKSTEP_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-# The per-tick topics the evaluator records: a lockstep graph ticks as fast as sim and
-# control can, and the evaluator (another process, the lowest priority in real time) may
-# fall behind for a while on a loaded host; writer and reader keep this many samples each,
-# ~15 s of ticks at lockstep speed, so that nothing is dropped while it catches up.
-# TRANSIENT_LOCAL: a reader gets those samples even if it matched the writer after they
-# were written. With VOLATILE, a fresh graph's first ticks were lost whenever discovery
-# finished after the first publish: a volatile writer sends a newly matched reader only
-# what it writes next, and a volatile reader that hears from a writer it has not yet
-# matched skips what came before (seen: 75-353 ticks of the sim's topics missing from a
-# first episode's bag, the writer already counting the reader as matched). The
-# evaluator tells a replay of an episode from before it came up by its source timestamp.
-RECORDED_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
 def doubles(values: np.ndarray) -> array.array:
     """A float64[] field's value from an array, without a Python list in between."""
     return array.array("d", np.ascontiguousarray(values, dtype=float).tobytes())
@@ -173,8 +156,8 @@ class RosPhysicsLink:
 
     def make_world(self, config: WorldConfig) -> World:
         """A mirror world whose every tick is stepped by the sim node."""
-        from .physics import RemotePhysics
-        from .world import World
+        from ..physics import RemotePhysics
+        from ..world import World
 
         return World(config, physics=RemotePhysics(self))
 
@@ -238,11 +221,20 @@ class RosPhysicsLink:
 
 
 
+class LocalSim(Protocol):
+    """What a link needs of a sim node in its own process (:class:`~forgeplus_sim.sim_node.SimNode`)."""
+
+    @property
+    def ticks(self) -> int: ...
+
+    def adopt(self, world: World) -> World: ...
+
+
 class SharedWorldLink:
     """The link to a sim node in this process: the control node's world is the sim node's
     (integrated here, no round trip), and the sim node publishes its topics after every tick."""
 
-    def __init__(self, node: Node, sim: SimNode) -> None:
+    def __init__(self, node: Node, sim: LocalSim) -> None:
         self.node, self.sim = node, sim
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
@@ -255,7 +247,7 @@ class SharedWorldLink:
         send()  # no round trip to hide it behind
 
     def make_world(self, config: WorldConfig) -> World:
-        from .world import World
+        from ..world import World
 
         return self.sim.adopt(World(config))
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cdr import _D, _ENCAPSULATION, _U32, _pad, _string
-from .sensing import ContactReport
+from ..sensing import ContactReport
 
 __all__ = ["Reply", "Request", "physics_reply", "physics_request", "read_physics_reply", "read_physics_request"]
 

@@ -46,7 +46,7 @@ class IntraProcessBus:
             route = self._routes[id(publisher)] = _Route(publisher.topic_name)
         local = self._subscribers.get(route.topic)
         if local:
-            raw = isinstance(msg, bytes)  # already CDR (forgeplus_sim.cdr): no object to hand on
+            raw = isinstance(msg, bytes)  # already CDR (forgeplus_sim.transport.cdr): no object to hand on
             data = msg if raw else serialize_message(msg)
             for callback in local:
                 callback(data, None if raw else msg)

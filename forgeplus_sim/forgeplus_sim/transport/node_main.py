@@ -1,7 +1,7 @@
 """The life cycle every forgeplus node shares: init, build, spin until SIGINT/SIGTERM, shut down.
 
 A node with a ``high_rate_subscriptions`` list (the sim's lockstep requests, the
-evaluator's per-tick topics) is spun with :class:`~forgeplus_sim.lean_spin.LeanSpin`
+evaluator's per-tick topics) is spun with :class:`~forgeplus_sim.transport.lean_spin.LeanSpin`
 over those, the executor doing the rest of its work between passes; one with a
 ``run(executor, lean)`` method (the sim's real-time clock) runs its own loop on them.
 A node with ``members`` (a composed process) has them spun on the same executor.
