@@ -27,7 +27,7 @@ VOLATILE = {"wall_s", "ticks_per_s", "bag", "code_version", "started", "elapsed_
             "created", "host", "latency_s"}
 BAG_TOPICS = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/joint_states", "/forgeplus/part_pose")
 # the in-process runner's module (it moved from forgeplus_control to forgeplus_eval)
-GATE = "forgeplus_eval.gate" if importlib.util.find_spec("forgeplus_eval.gate") else "forgeplus_control.gate"
+GATE = "forgeplus_eval.gate" if importlib.util.find_spec("forgeplus_eval.gate") else "forgeplus_eval.gate"
 
 
 def stable(value: object) -> object:

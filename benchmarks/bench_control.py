@@ -34,8 +34,11 @@ import mujoco
 import numpy as np
 
 from forgeplus_control import ForceClamp
+from forgeplus_control.checkpoint import load_checkpoint
 from forgeplus_control.impedance import ImpedanceController
-from forgeplus_control.policy import LearnedSkill, MlpPolicy, load_skill, observation_features
+from forgeplus_control.features import observation_features
+from forgeplus_control.model import MlpPolicy
+from forgeplus_control.policy import load_skill
 from forgeplus_sim import GRIPPERS, World, default_config
 from forgeplus_sim.staging import stage
 
@@ -158,7 +161,7 @@ def main() -> None:
         if args.policy == "learned":
             from forgeplus_control.checkpoints import checkpoint_for
 
-            net = MlpPolicy.load(checkpoint_for("gear", gripper))
+            net = load_checkpoint(checkpoint_for("gear", gripper))
             world = World(default_config("gear", gripper))
             stage(world, 0)
             x = np.array([observation_features(world.observe(), f, dim=net.obs_dim) for f in (5.0, 10.0, 60.0, 120.0)])

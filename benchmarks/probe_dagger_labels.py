@@ -14,9 +14,10 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 
-from forgeplus_control import train_bc
+from forgeplus_train import train_bc
+from forgeplus_control.checkpoint import load_checkpoint
 from forgeplus_control.checkpoints import checkpoint_for
-from forgeplus_control.policy import MlpPolicy
+from forgeplus_control.model import MlpPolicy
 from forgeplus_sim import GRIPPERS
 
 
@@ -50,7 +51,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=16)
     args = p.parse_args()
     for gripper in GRIPPERS:
-        learner = MlpPolicy.load(checkpoint_for("gear", gripper))
+        learner = load_checkpoint(checkpoint_for("gear", gripper))
         for driver, policy, beta in (("expert", None, 0.0), ("learner, beta 0.3", learner, 0.3)):
             counts, n, seated = _labels(gripper, args.episodes, policy, beta)
             shares = ", ".join(f"{k} {v / n * 100:.1f}%" for k, v in sorted(counts.items()))

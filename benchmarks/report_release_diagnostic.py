@@ -18,9 +18,9 @@ import json
 
 import numpy as np
 
-from forgeplus_control.policy import LEGACY_OBS_DIM
-from forgeplus_control.release_head import fit_logistic
-from forgeplus_control.train_bc import Dataset, TrainingPlan, collect
+from forgeplus_control.features import LEGACY_OBS_DIM
+from forgeplus_train.release_head import fit_logistic
+from forgeplus_train.train_bc import Dataset, TrainingPlan, collect
 from forgeplus_sim import GRIPPERS, TASKS, classes_for_task
 
 

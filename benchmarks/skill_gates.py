@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/skill_gates.py --out results/skill                  # everything
     .venv/bin/python benchmarks/skill_gates.py --out /tmp/s --only force --episodes-force 4
 
-Runs ``forgeplus_control.gate`` (in this process, cell after cell) on seeds no training run
+Runs ``forgeplus_eval.gate`` (in this process, cell after cell) on seeds no training run
 used (7200 on; training seeds start at 100000) with the policy of ``--policy`` (default:
 the registered ``learned`` checkpoint of each gripper), and writes every gate's JSON report
 under ``--out`` plus ``report.md`` (the tables) and ``report.json`` (their rows), rewritten
@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from forgeplus_control.gate import _parser as gate_parser
-from forgeplus_control.gate import run_gate
+from forgeplus_eval.gate import _parser as gate_parser
+from forgeplus_eval.gate import run_gate
 
 GRIPPERS = ("franka_hand", "robotiq_2f140")
 CLASSES = ("abs_gear", "steel_gear")

@@ -18,6 +18,5 @@ setup(
     maintainer_email="dev@forgeplus.dev",
     description="Plain-Python orchestration of the FORGE-plus node graph (instead of launch files).",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["graph = forgeplus_bringup.graph:main",
-                                      "composed = forgeplus_bringup.composed:main"]},
+    entry_points={"console_scripts": ["graph = forgeplus_bringup.graph:main"]},
 )

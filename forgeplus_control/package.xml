@@ -9,7 +9,6 @@
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>forgeplus_sim</exec_depend>
-  <exec_depend>forgeplus_eval</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>forgeplus_interfaces</exec_depend>
   <test_depend>python3-pytest</test_depend>

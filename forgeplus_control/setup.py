@@ -18,6 +18,5 @@ setup(
     maintainer_email="dev@forgeplus.dev",
     description="Fast layer of FORGE-plus (ROS-free core of the control node).",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["gate = forgeplus_control.gate:main", "control_node = forgeplus_control.control_node:main",
-                                      "train_all = forgeplus_control.train_all:main"]},
+    entry_points={"console_scripts": ["control_node = forgeplus_control.control_node:main"]},
 )

@@ -10,6 +10,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>forgeplus_sim</exec_depend>
+  <exec_depend>forgeplus_control</exec_depend>
+  <exec_depend>forgeplus_llm</exec_depend>
+  <exec_depend>forgeplus_bringup</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>forgeplus_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -18,5 +18,6 @@ setup(
     maintainer_email="dev@forgeplus.dev",
     description="Evaluator of FORGE-plus: hidden F_break draws and breakage judgement.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["evaluator_node = forgeplus_eval.evaluator_node:main", "sweep = forgeplus_eval.sweep:main"]},
+    entry_points={"console_scripts": ["evaluator_node = forgeplus_eval.evaluator_node:main", "sweep = forgeplus_eval.sweep:main",
+                                      "gate = forgeplus_eval.gate:main", "composed = forgeplus_eval.composed:main"]},
 )

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from forgeplus_control.checkpoint import load_checkpoint, save_checkpoint
 from forgeplus_control.checkpoints import checkpoint_for, manifest, register, registered, regression_inputs
 from forgeplus_control.clamp import GLOBAL_CAP_N
-from forgeplus_control.policy import MlpPolicy, PolicyError, load_skill
-from forgeplus_control.train_bc import TrainingPlan, collect, fit, Dataset
+from forgeplus_control.errors import PolicyError
+from forgeplus_control.policy import load_skill
+from forgeplus_train.train_bc import TrainingPlan, collect, fit, Dataset
 from forgeplus_sim import GRIPPERS, classes_for_task
 
 CELLS = registered()
@@ -29,7 +31,7 @@ def test_a_registered_checkpoint_is_what_its_manifest_says(cell):
     lo, hi = meta["plan"]["f_cmd_range_n"]
     assert lo <= 8.8 and hi >= 100.0 and hi <= GLOBAL_CAP_N  # every budget the benchmark asks of it
     assert set(meta["plan"]["object_classes"]) == set(classes_for_task(cell[0]))  # one checkpoint, every class
-    policy = MlpPolicy.load(path)
+    policy = load_checkpoint(path)
     assert policy.meta["gripper"] == cell[1]
     out = np.array([policy(v) for v in regression_inputs(policy)])
     assert np.allclose(out, np.array(meta["regression"]["outputs"]), rtol=1e-6, atol=1e-6)  # the same network
@@ -62,7 +64,7 @@ def test_register_round_trips_a_trained_checkpoint(tmp_path: Path):
     collect(plan, 0, data)
     x, y = data.arrays()
     policy, _ = fit(x, y, hidden=(8, 8), epochs=1, meta={"gripper": "franka_hand"})
-    trained = policy.save(tmp_path / "trained" / "gear_franka_hand.pt")
+    trained = save_checkpoint(policy, tmp_path / "trained" / "gear_franka_hand.pt")
     trained.with_suffix(".json").write_text(json.dumps({"plan": {"task": "gear", "gripper": "franka_hand"},
                                                          "rounds": []}))
     target = register(trained, tmp_path / "registry")
@@ -76,7 +78,7 @@ def test_the_numpy_forward_pass_is_the_torch_network(cell):
     benchmarks/bench_control.py); it must compute what the trained torch network does."""
     import torch
 
-    policy = MlpPolicy.load(CELLS[cell])
+    policy = load_checkpoint(CELLS[cell])
     raw = torch.load(CELLS[cell], map_location="cpu", weights_only=True)
     x = regression_inputs(policy, 16)
     h = (torch.tensor(x, dtype=torch.float32) - raw["obs_mean"]) / raw["obs_std"]

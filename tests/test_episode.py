@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 
 from forgeplus_control.episode import EpisodeSettings, fixed_decision, run_episode
-from forgeplus_control.gate import main as gate_main
+from forgeplus_eval.gate import main as gate_main
 from forgeplus_eval import draw_f_break
 from forgeplus_sim import World, default_config
 

@@ -48,7 +48,7 @@ def test_press_harder_escalates_by_a_quarter_per_attempt_when_allowed():
 def test_gate_takes_backends_and_baselines_and_rejects_the_rest(tmp_path, capsys):
     import json
 
-    from forgeplus_control.gate import main as gate_main
+    from forgeplus_eval.gate import main as gate_main
 
     out = tmp_path / "rules.json"
     args = ["--policy", "expert", "--task", "gear", "--disturbance", "slip_tilt", "--episodes", "1", "--step-cap-s", "5",

@@ -10,11 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from forgeplus_control import gate
+from forgeplus_eval import gate
+from forgeplus_control.checkpoint import load_checkpoint, save_checkpoint
 from forgeplus_control.episode import EpisodeSettings, TickCommand, run_episode
-from forgeplus_control.policy import (ACT_DIM, LEGACY_OBS_DIM, OBS_DIM, LearnedSkill, MlpPolicy, PolicyError,
-                                      TargetBelief, observation_features, policy_note, skill_factory)
-from forgeplus_control.train_bc import Dataset, TrainingPlan, collect, fit
+from forgeplus_control.errors import PolicyError
+from forgeplus_control.features import ACT_DIM, LEGACY_OBS_DIM, OBS_DIM, TargetBelief, observation_features
+from forgeplus_control.model import MlpPolicy
+from forgeplus_control.policy import LearnedSkill, load_policy, policy_note, skill_factory
+from forgeplus_train.train_bc import Dataset, TrainingPlan, collect, fit
 from forgeplus_sim import World, default_config
 from forgeplus_sim.staging import stage
 
@@ -86,7 +89,7 @@ def test_training_records_the_features_the_deployed_skill_computes():
     run_episode(world, 3, F_MAX, None, EpisodeSettings(k_max=0, step_cap_s=0.5),
                 skill=lambda w, c, f: Recording(policy, w, c, f))
     data = Dataset()
-    from forgeplus_control.train_bc import _Labelled
+    from forgeplus_train.train_bc import _Labelled
 
     rng = np.random.default_rng(0)
     run_episode(world, 3, F_MAX, None, EpisodeSettings(k_max=0, step_cap_s=0.5),
@@ -121,20 +124,22 @@ def test_a_checkpoint_round_trips_and_bad_ones_are_refused(tmp_path: Path):
     import torch
 
     policy = _random_policy()
-    path = policy.save(tmp_path / "p.pt")
-    loaded = MlpPolicy.load(path)
+    path = save_checkpoint(policy, tmp_path / "p.pt")
+    loaded = load_checkpoint(path)
     x = np.random.default_rng(1).normal(size=OBS_DIM)
     assert np.allclose(loaded(x), policy(x), atol=1e-5)  # float32 storage
     assert loaded.hidden == [16] and len(loaded.sha256) == 64 and loaded.meta["trained"].startswith("random")
     assert "learned policy" in policy_note(str(path)) and loaded.sha256[:12] in policy_note(str(path))
+    with pytest.raises(PolicyError, match="no policy checkpoint at .*missing.pt"):
+        load_checkpoint(tmp_path / "missing.pt")
     with pytest.raises(PolicyError, match="no policy checkpoint.*valid policies: learned"):
-        MlpPolicy.load(tmp_path / "missing.pt")
+        load_policy(str(tmp_path / "missing.pt"))
     torch.save({"format": "something-else/3"}, tmp_path / "other.pt")
     with pytest.raises(PolicyError, match="not a forgeplus-policy/1 checkpoint.*something-else/3"):
-        MlpPolicy.load(tmp_path / "other.pt")
+        load_checkpoint(tmp_path / "other.pt")
     (tmp_path / "text.pt").write_text("not a checkpoint")
     with pytest.raises(PolicyError, match="not a forgeplus-policy/1 checkpoint"):
-        MlpPolicy.load(tmp_path / "text.pt")
+        load_checkpoint(tmp_path / "text.pt")
     with pytest.raises(PolicyError, match="unknown policy 'bc7'; valid policies: learned .*, expert"):
         skill_factory("bc7")
     with pytest.raises(PolicyError, match="weights and biases are finite"):
@@ -202,7 +207,7 @@ def test_behaviour_cloning_fits_the_expert_and_the_gate_runs_the_checkpoint(tmp_
     assert np.allclose(out[:, 3:6], 0.0, atol=1e-5)  # drot is zero in every expert action
     assert out[y[:, 7] == 1, 7].mean() > 0 > out[y[:, 7] == 0, 7].mean()  # and when it lets go
 
-    ckpt = policy.save(tmp_path / "bc.pt")
+    ckpt = save_checkpoint(policy, tmp_path / "bc.pt")
     report_path = tmp_path / "gate.json"
     code = gate.main(["--policy", str(ckpt), "--episodes", "1", "--step-cap-s", "3", "--json", str(report_path)])
     assert code == 0
@@ -218,7 +223,7 @@ def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
     pytest.importorskip("rclpy")
     from forgeplus_bringup.graph import Graph, GraphConfig
 
-    ckpt = _random_policy(3).save(tmp_path / "random.pt")
+    ckpt = save_checkpoint(_random_policy(3), tmp_path / "random.pt")
     config = GraphConfig(policy=str(ckpt), compose=True, step_cap_s=2.0, out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         result = graph.run_episode(seed=0)
@@ -261,7 +266,7 @@ def test_a_warm_start_computes_the_same_function_under_new_standardization():
 
 
 def test_training_keeps_every_round_and_writes_the_best_validated_one(tmp_path: Path):
-    from forgeplus_control import train_bc
+    from forgeplus_train import train_bc
 
     out = tmp_path / "g.pt"
     code = train_bc.main(["--episodes", "1", "--slip-share", "0", "--flows", "pinned", "--dagger-rounds", "1",

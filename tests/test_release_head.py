@@ -10,12 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from forgeplus_control.checkpoint import load_checkpoint, save_checkpoint
 from forgeplus_control.checkpoints import checkpoint_for, regression_inputs
 from forgeplus_control.episode import EpisodeSettings, run_episode
-from forgeplus_control.policy import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, LearnedSkill, MlpPolicy, ReleaseHead
-from forgeplus_control.release_head import (ORACLE_HOLD_TICKS, HeadData, choose_threshold, collect_head_data,
+from forgeplus_control.model import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, ReleaseHead
+from forgeplus_control.policy import LearnedSkill
+from forgeplus_train.release_head import (ORACLE_HOLD_TICKS, HeadData, choose_threshold, collect_head_data,
                                             fit_logistic, fold, train_head)
-from forgeplus_control.train_bc import TrainingPlan
+from forgeplus_train.train_bc import TrainingPlan
 from forgeplus_sim import World, default_config
 
 
@@ -24,12 +26,12 @@ def _head(bias: float, threshold: float = 0.0, window_ticks: int = HEAD_WINDOW_T
 
 
 def test_the_head_leaves_the_trunk_bit_identical(tmp_path: Path):
-    base = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    base = load_checkpoint(checkpoint_for("gear", "franka_hand"))
     rng = np.random.default_rng(3)
     head = ReleaseHead(rng.normal(size=4), 0.3, 1.7, {"fit": {"note": "a test"}}, inputs=(0, 9, 23, 33),
                        window_ticks=5)
-    path = replace(base, release_head=head).save(tmp_path / "with_head.pt")
-    loaded = MlpPolicy.load(path)
+    path = save_checkpoint(replace(base, release_head=head), tmp_path / "with_head.pt")
+    loaded = load_checkpoint(path)
     assert loaded.sha256 != base.sha256 and loaded.release_head is not None
     for a, b in zip([*loaded.weights, *loaded.biases], [*base.weights, *base.biases]):
         assert np.array_equal(a, b)
@@ -46,7 +48,7 @@ def test_the_head_leaves_the_trunk_bit_identical(tmp_path: Path):
 
 
 def test_the_head_alone_decides_the_release():
-    policy = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    policy = load_checkpoint(checkpoint_for("gear", "franka_hand"))
     world = World(default_config("gear", "franka_hand"))
     x, trunk_says_release = np.zeros(policy.obs_dim), np.r_[np.zeros(7), 5.0]
 
@@ -97,7 +99,7 @@ def test_the_threshold_sits_above_every_window_before_the_seat():
 
 
 def test_head_data_stop_where_the_gripper_opens():
-    policy = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    policy = load_checkpoint(checkpoint_for("gear", "franka_hand"))
     plan = TrainingPlan(task="gear", gripper="franka_hand", episodes=2, slip_share=0.0, seed=500_000)
     data = HeadData()
     records = collect_head_data(policy, plan, 0, data)
@@ -125,7 +127,7 @@ def test_head_data_stop_where_the_gripper_opens():
 
 
 def test_every_episode_scores_its_release():
-    policy = MlpPolicy.load(checkpoint_for("gear", "franka_hand"))
+    policy = load_checkpoint(checkpoint_for("gear", "franka_hand"))
     world = World(default_config("gear", "franka_hand", "abs_gear"))
     settings = EpisodeSettings(k_max=0, step_cap_s=6.0)
     eager = replace(policy, release_head=_head(1.0))  # opens once its window is full, far above the shaft
@@ -142,7 +144,7 @@ def test_every_episode_scores_its_release():
 
 
 def test_gate_totals_count_each_kind_of_bad_release():
-    from forgeplus_control.gate import release_totals
+    from forgeplus_eval.gate import release_totals
 
     records = [
         {"release_tick": 300, "release_contact_n": 2.0, "seated_at_release": True, "seated": True, "bad_release": False},

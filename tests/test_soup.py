@@ -4,8 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from forgeplus_control.policy import ACT_DIM, OBS_DIM, MlpPolicy, PolicyError
-from forgeplus_control.soup import soup
+from forgeplus_control.errors import PolicyError
+from forgeplus_control.features import ACT_DIM, OBS_DIM
+from forgeplus_control.model import MlpPolicy
+from forgeplus_train.soup import soup
 
 
 def _net(seed: int, hidden: int = 12) -> MlpPolicy:

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from forgeplus_control import train_all
+from forgeplus_train import train_all
 from forgeplus_control.checkpoints import registered
 from forgeplus_control.expert import ExpertParams
-from forgeplus_control.train_bc import expert_params
+from forgeplus_train.train_bc import expert_params
 
 
 def test_every_registered_cell_has_a_recipe():

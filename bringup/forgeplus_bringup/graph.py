@@ -11,7 +11,7 @@ Or from YAML: ``.venv/bin/python -m forgeplus_bringup.graph --config graph.yaml`
 graph, reports status and keeps it up until Ctrl-C. Every process runs in the confined
 DDS environment of :mod:`.ros_env` with a per-run domain id, and keeps its log under
 ``log_dir``. The sim, control and evaluator each run in their own process, or, with
-``compose: true``, together in one (:mod:`.composed`); the supervisor always in its own.
+``compose: true``, together in one (:mod:`forgeplus_eval.composed`); the supervisor always in its own.
 """
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ class Graph:
         self.nodes: dict[str, NodeProcess]
         if c.compose:
             self.nodes = {
-                "fast": NodeProcess("fast", "forgeplus_bringup.composed", self.env, self.log_dir,
+                "fast": NodeProcess("fast", "forgeplus_eval.composed", self.env, self.log_dir,
                                     {**control, **evaluator}),
                 "encoder": NodeProcess("encoder", "forgeplus_llm.encoder_node", self.env, self.log_dir),
                 "supervisor": self._supervisor(c.backend, c.backend_options),

@@ -2,7 +2,7 @@
 
 A registered checkpoint lives in this package's ``data/checkpoints/`` as
 ``<task>_<gripper>.pt`` (a :data:`~forgeplus_control.policy.CHECKPOINT_FORMAT` file) with
-its manifest ``<task>_<gripper>.json``: what :mod:`forgeplus_control.train_bc` wrote (the
+its manifest ``<task>_<gripper>.json``: what :mod:`forgeplus_train.train_bc` wrote (the
 training plan with its ``F_cmd`` range, classes, flows and seeds; every round's data and
 losses), the file's sha256, and the network's outputs on four fixed inputs (the
 regression test recomputes them). ``--policy learned``, the default of the gate, the
@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from .policy import MlpPolicy, PolicyError
+from .checkpoint import load_checkpoint
+from .errors import PolicyError
+from .model import MlpPolicy
 
 __all__ = ["checkpoint_dir", "checkpoint_for", "manifest", "register", "registered", "regression_inputs"]
 
@@ -60,7 +62,7 @@ def checkpoint_for(task: str, gripper: str, folder: Path | None = None) -> Path:
     if (task, gripper) not in cells:
         have = ", ".join(f"{t} x {g}" for t, g in sorted(cells)) or "none"
         raise PolicyError(f"no learned checkpoint registered for {task} x {gripper} (cells with one: {have}); "
-                          f"train one (python -m forgeplus_control.train_all) or ask for --policy expert by name")
+                          f"train one (python -m forgeplus_train.train_all) or ask for --policy expert by name")
     return cells[(task, gripper)]
 
 
@@ -74,7 +76,7 @@ def register(path: Path, folder: Path | None = None) -> Path:
     """Copy a trained checkpoint and its manifest into the registry (``folder``, default the
     package's), adding the sha256 and the regression outputs; returns the registered path."""
     path = Path(path)
-    policy = MlpPolicy.load(path)
+    policy = load_checkpoint(path)
     meta = manifest(path)
     task, gripper = str(meta["plan"]["task"]), str(meta["plan"]["gripper"])
     folder = checkpoint_dir() if folder is None else Path(folder)

@@ -45,7 +45,8 @@ from forgeplus_sim.transport.node_main import pause_gc, resume_gc, run_node
 from .budgets import default_budget_n
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
                       run_episode)
-from .policy import PolicyError, load_skill
+from .errors import PolicyError
+from .policy import load_skill
 from .primitives import MENU, SAFE_ACTION
 
 __all__ = ["ControlNode", "close_control", "main"]

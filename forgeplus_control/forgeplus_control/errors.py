@@ -1,8 +1,14 @@
 """Exceptions of forgeplus_control."""
 from __future__ import annotations
 
-__all__ = ["ControlError"]
+from forgeplus_sim.errors import ForgeplusError
+
+__all__ = ["ControlError", "PolicyError"]
 
 
-class ControlError(Exception):
+class ControlError(ForgeplusError):
     """Root of every error raised by forgeplus_control."""
+
+
+class PolicyError(ControlError):
+    """A policy that cannot be loaded or used."""

@@ -13,7 +13,7 @@ cell is reproducible), prints progress and a paper-style table, and writes
 ``--policy`` is ``learned`` (the default: each gripper's registered checkpoint,
 ``forgeplus_control.checkpoints``), ``expert`` (the training-only scripted expert, and
 every result file says so) or the path of a learned-policy checkpoint
-(``forgeplus_control.train_bc``).
+(``forgeplus_train.train_bc``).
 """
 from __future__ import annotations
 
@@ -124,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    from forgeplus_control.policy import PolicyError, policy_note
+    from forgeplus_control.errors import PolicyError
+    from forgeplus_control.policy import policy_note
 
     try:
         note = "; ".join(f"{g}: {policy_note(args.policy, args.task, g)}" for g in args.gripper)

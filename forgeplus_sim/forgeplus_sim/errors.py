@@ -1,14 +1,21 @@
-"""Exceptions of forgeplus_sim: one root, plain messages that name the valid choices."""
+"""The root of every forgeplus error, and forgeplus_sim's own: plain messages that name the
+valid choices. Each package has one subclass of :class:`ForgeplusError` (``SimError`` here,
+``ControlError``, ``LlmError``, ``EvalError``, ``TrainError``), and a caller that wants any of
+them catches the root."""
 from __future__ import annotations
 
-__all__ = ["ForgeplusError", "ConfigError", "UnknownNameError", "StagingError"]
+__all__ = ["ForgeplusError", "SimError", "ConfigError", "UnknownNameError", "StagingError"]
 
 
 class ForgeplusError(Exception):
+    """Root of every error raised by a forgeplus package."""
+
+
+class SimError(ForgeplusError):
     """Root of every error raised by forgeplus_sim."""
 
 
-class ConfigError(ForgeplusError, ValueError):
+class ConfigError(SimError, ValueError):
     """A world configuration that cannot be built or disagrees with the model."""
 
 
@@ -25,5 +32,5 @@ class UnknownNameError(ConfigError, KeyError):
         return str(self.args[0])
 
 
-class StagingError(ForgeplusError, RuntimeError):
+class StagingError(SimError, RuntimeError):
     """A scripted staging step could not reach its goal (the world is left as it is)."""

@@ -35,7 +35,7 @@ from forgeplus_interfaces.msg import ContactReport as ContactReportMsg
 from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .config import default_config
-from .errors import ForgeplusError
+from .errors import ForgeplusError, SimError
 from .transport import cdr
 from .transport.intra import IntraProcessBus, publish
 from .transport.lean_spin import LeanSpin
@@ -67,7 +67,7 @@ class SimNode(Node):
             ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
             ("disturbance", "none"), ("clock", "lockstep"))}
         if p["clock"] not in CLOCKS:
-            raise ForgeplusError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
+            raise SimError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
         config = default_config(p["task"], p["gripper"], p["object_class"] or None, flow=p["flow"],
                                 disturbance=p["disturbance"])
         self.server = PhysicsServer(config)
@@ -75,10 +75,10 @@ class SimNode(Node):
         self._backlog: deque[tuple[Publisher, bytes]] = deque()  # ticks' topics not yet sent (not composed)
         latency = int(self.declare_parameter("realtime_latency_ticks", 1).value)
         if latency < 0:
-            raise ForgeplusError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
+            raise SimError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
         recorders = int(self.declare_parameter("recorders", 0).value)
         if recorders < 0:
-            raise ForgeplusError(f"recorders is a number of subscriptions >= 0, not {recorders}")
+            raise SimError(f"recorders is a number of subscriptions >= 0, not {recorders}")
         self._recorders_to_wait_for = recorders  # 0 once they matched (the first request waits)
         self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p["clock"] == "realtime" else None
         self._last: tuple[int, bytes] | None = None  # the last reply's sequence number and bytes

@@ -1,4 +1,5 @@
-"""The fast nodes composed in one process: sim, control and evaluator (the LLM apart).
+"""The fast nodes composed in one process: sim, control and evaluator (the LLM apart), the
+sweep's bulk runner (here, above the nodes it composes: docs/ARCHITECTURE.md).
 
 The three are the same node classes as in the split graph, on one executor. The control
 and sim nodes share one world (:class:`~forgeplus_sim.transport.lockstep.SharedWorldLink`), as
@@ -8,7 +9,7 @@ round trip. Their topics travel as intra-process communication would carry them
 and out on DDS whenever a subscriber outside the process is matched. The supervisor stays in its own process and is reached over its services.
 Parameters are the union of the three nodes' (``task``, ``gripper``, ... ``out_dir``).
 
-    .venv/bin/python -m forgeplus_bringup.composed --ros-args -p task:=gear -p out_dir:=results/run1
+    .venv/bin/python -m forgeplus_eval.composed --ros-args -p task:=gear -p out_dir:=results/run1
 """
 from __future__ import annotations
 
@@ -17,13 +18,14 @@ import sys
 from rclpy.node import Node
 
 from forgeplus_control.control_node import ControlNode, close_control
-from forgeplus_eval.errors import EvalError
-from forgeplus_eval.evaluator_node import EvaluatorNode, close_open_episode
 from forgeplus_sim.errors import ForgeplusError
+from forgeplus_sim.sim_node import SimNode
 from forgeplus_sim.transport.intra import IntraProcessBus
 from forgeplus_sim.transport.lockstep import SharedWorldLink
 from forgeplus_sim.transport.node_main import run_node
-from forgeplus_sim.sim_node import SimNode
+
+from .errors import EvalError
+from .evaluator_node import EvaluatorNode, close_open_episode
 
 __all__ = ["FastNodes", "main"]
 

@@ -22,9 +22,9 @@ round), relabels every visited state
 with the expert's action, adds it to the data and refits, warm-started from the last
 round's weights (one basin: the lineage a weight soup can later interpolate).
 
-    .venv/bin/python -m forgeplus_control.train_bc --task gear --gripper franka_hand \
+    .venv/bin/python -m forgeplus_train.train_bc --task gear --gripper franka_hand \
         --episodes 48 --dagger-rounds 4 --epochs 40 --out /tmp/gear_franka_hand.pt
-    .venv/bin/python -m forgeplus_control.gate --policy /tmp/gear_franka_hand.pt --episodes 16
+    .venv/bin/python -m forgeplus_eval.gate --policy /tmp/gear_franka_hand.pt --episodes 16
 
 Prints each episode with the round's ETA, and each round's samples, loss and seated
 episodes. After every round it writes that round's checkpoint (``<out stem>.round<r>.pt``),
@@ -55,15 +55,17 @@ from forgeplus_sim import FLOWS, GRIPPERS, TASKS, World, classes_for_task, defau
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.world import Observation
 
-from .budgets import default_budget_n
-from .clamp import GLOBAL_CAP_N
-from .episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, run_episode
-from .expert import ExpertParams, ExpertPhase, ScriptedExpert
-from .impedance import ImpedanceController
-from .primitives import MENU
-from .policy import (ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, LearnedSkill, MlpPolicy, TargetBelief, action_vector,
-                     observation_features)
-from .skill import SkillAction
+from forgeplus_control.checkpoint import save_checkpoint
+from forgeplus_control.budgets import default_budget_n
+from forgeplus_control.clamp import GLOBAL_CAP_N
+from forgeplus_control.episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, run_episode
+from forgeplus_control.expert import ExpertParams, ExpertPhase, ScriptedExpert
+from forgeplus_control.impedance import ImpedanceController
+from forgeplus_control.primitives import MENU
+from forgeplus_control.features import ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, TargetBelief, action_vector, observation_features
+from forgeplus_control.model import MlpPolicy
+from forgeplus_control.policy import LearnedSkill
+from forgeplus_control.skill import SkillAction
 
 __all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "episode_setup", "fit", "main"]
 
@@ -332,7 +334,7 @@ def _warm_start(linears: list[Any], init: MlpPolicy, obs_mean: np.ndarray, obs_s
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m forgeplus_control.train_bc", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m forgeplus_train.train_bc", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     d = TrainingPlan()
     p.add_argument("--task", default="gear", choices=TASKS)
@@ -444,7 +446,7 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
         rounds.append({"round": r, "driver": who, "seated": seated, "episodes": episodes,
                        "samples": len(x), "loss_first": losses[0], "loss_last": losses[-1], "losses": losses,
                        "wall_s": time.perf_counter() - start})
-        round_path = learner.save(args.out.with_name(f"{args.out.stem}.round{r}.pt"))
+        round_path = save_checkpoint(learner, args.out.with_name(f"{args.out.stem}.round{r}.pt"))
         check = validate(learner, plan, args.validate, args.validate_seed) if args.validate > 0 else None
         rounds[-1]["validation"] = check
         best = max(range(len(rounds)), key=lambda k: (_score(rounds[k]["validation"]) if args.validate > 0 else 0, k))

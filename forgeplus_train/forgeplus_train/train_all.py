@@ -1,18 +1,18 @@
-"""``python -m forgeplus_control.train_all``: retrain every learned skill from scratch, in parallel.
+"""``python -m forgeplus_train.train_all``: retrain every learned skill from scratch, in parallel.
 
-    .venv/bin/python -m forgeplus_control.train_all --out checkpoints/new
-    .venv/bin/python -m forgeplus_control.train_all --out /tmp/quick --episodes 8 --dagger-rounds 1 --stages bc soup
+    .venv/bin/python -m forgeplus_train.train_all --out checkpoints/new
+    .venv/bin/python -m forgeplus_train.train_all --out /tmp/quick --episodes 8 --dagger-rounds 1 --stages bc soup
 
 Each cell (task x gripper; each checkpoint serves both classes and both flows of its
 gripper) runs three stages in turn, at most ``--jobs`` cells at a time (default: one per
 core):
 
-1. ``bc``: :mod:`forgeplus_control.train_bc` with the recipe of the registered checkpoint
+1. ``bc``: :mod:`forgeplus_train.train_bc` with the recipe of the registered checkpoint
    (:data:`RECIPES`; options after ``--`` are added to every cell's, and win), into
    ``<out>/bc/``;
-2. ``soup``: :mod:`forgeplus_control.soup` of round ``--soup-round`` (the paper's ``bc3``)
+2. ``soup``: :mod:`forgeplus_train.soup` of round ``--soup-round`` (the paper's ``bc3``)
    with the selected round, its alpha swept on validation seeds, into ``<out>/soup/<cell>/``;
-3. ``head``: :mod:`forgeplus_control.release_head` on the chosen soup, into
+3. ``head``: :mod:`forgeplus_train.release_head` on the chosen soup, into
    ``<out>/<task>_<gripper>.pt`` with its manifest (BC, soup and head): what
    ``python -m forgeplus_control.checkpoints register`` takes.
 
@@ -77,7 +77,7 @@ class _Run:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m forgeplus_control.train_all", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m forgeplus_train.train_all", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True, help="folder of the checkpoints (<task>_<gripper>.pt, .json, .log)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cells trained at once (default: cores)")
@@ -134,18 +134,18 @@ def _stages(task: str, gripper: str, args: argparse.Namespace, extra: list[str])
     trunk = bc
     out: list[_Stage] = []
     if "bc" in args.stages:
-        out.append(_Stage("bc", [py, "-m", "forgeplus_control.train_bc", "--task", task, "--gripper", gripper,
+        out.append(_Stage("bc", [py, "-m", "forgeplus_train.train_bc", "--task", task, "--gripper", gripper,
                                  *options, "--out", str(bc)], rounds + 1))
     soup_dir = args.out / "soup" / cell
     if "soup" in args.stages:
         ingredient = bc.with_suffix(f".round{min(args.soup_round, rounds)}.pt")
-        out.append(_Stage("soup", [py, "-m", "forgeplus_control.soup", str(ingredient), str(bc), "--alphas",
+        out.append(_Stage("soup", [py, "-m", "forgeplus_train.soup", str(ingredient), str(bc), "--alphas",
                                    *args.soup_alphas, "--episodes", str(args.soup_episodes), "--out", str(soup_dir)],
                           len(args.soup_alphas)))
     if "soup" in args.stages or (soup_dir / f"{cell}.pt").is_file():  # a run's soup, made now or before
         trunk = soup_dir / f"{cell}.pt"
     if "head" in args.stages:
-        out.append(_Stage("head", [py, "-m", "forgeplus_control.release_head", "--policy", str(trunk), "--task", task,
+        out.append(_Stage("head", [py, "-m", "forgeplus_train.release_head", "--policy", str(trunk), "--task", task,
                                    "--gripper", gripper, "--rounds", str(args.head_rounds), "--episodes",
                                    str(args.head_episodes), "--out", str(args.out / f"{cell}.pt")], args.head_rounds))
     return out, trunk

@@ -1,7 +1,7 @@
 """Train the input-skip release head of a learned checkpoint (FORGE-plus, sec. 5: one linear
 layer on the raw observation plus ``F_cmd``; the trunk and the arm outputs untouched).
 
-    .venv/bin/python -m forgeplus_control.release_head --policy learned --task gear \\
+    .venv/bin/python -m forgeplus_train.release_head --policy learned --task gear \\
         --gripper franka_hand --out /tmp/heads/gear_franka_hand.pt
 
 The head is fitted on the states the checkpoint's own trunk visits, so that what it is
@@ -61,12 +61,13 @@ from forgeplus_sim import GRIPPERS, TASKS, World, WorldConfig, classes_for_task
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.outcome import task_outcome
 
-from .budgets import default_budget_n
-from .episode import run_episode
-from .errors import ControlError
-from .impedance import ImpedanceController
-from .policy import (HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, POLICY_CHOICES, LearnedSkill, MlpPolicy, PolicyError,
-                     ReleaseHead, load_policy)
+from forgeplus_control.checkpoint import save_checkpoint
+from forgeplus_control.budgets import default_budget_n
+from forgeplus_control.episode import run_episode
+from forgeplus_control.impedance import ImpedanceController
+from forgeplus_control.model import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, MlpPolicy, ReleaseHead
+from forgeplus_control.policy import POLICY_CHOICES, LearnedSkill, load_policy
+from .errors import TrainError
 from .train_bc import EpisodeSpec, TrainingPlan, episode_setup
 
 __all__ = ["HeadData", "HeadPlan", "choose_threshold", "collect_head_data", "fit_logistic", "fold", "main", "train_head"]
@@ -256,7 +257,7 @@ def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.nda
     The fit leaves out the ticks between the seat and the label (at the seat, not yet
     labelled: neither a release to learn nor one to avoid); the threshold sees every tick."""
     if not y.any() or y.all():
-        raise ControlError("the release head needs positive and negative ticks; the data has "
+        raise TrainError("the release head needs positive and negative ticks; the data has "
                            f"{int(y.sum())} positives of {len(y)}")
     fit_on = ~seated | y
     z = x[:, list(inputs)]
@@ -274,7 +275,7 @@ def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.nda
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m forgeplus_control.release_head", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m forgeplus_train.release_head", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", default="learned", help=POLICY_CHOICES.replace("expert (the training-only "
                                                                                "scripted expert) or ", ""))
@@ -301,11 +302,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.policy == "expert":
-            raise ControlError("a release head extends a learned checkpoint, not the scripted expert")
+            raise TrainError("a release head extends a learned checkpoint, not the scripted expert")
         trunk = load_policy(args.policy, args.task, args.gripper)
         if args.rounds < 1 or args.episodes < 1:
-            raise ControlError("--rounds and --episodes must be at least 1")
-    except (ForgeplusError, ControlError, PolicyError) as err:
+            raise TrainError("--rounds and --episodes must be at least 1")
+    except ForgeplusError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     plan = HeadPlan(task=args.task, gripper=args.gripper, object_classes=classes_for_task(args.task),
@@ -345,7 +346,7 @@ def _save(trunk: MlpPolicy, head: ReleaseHead, args: argparse.Namespace, report:
     head.meta.update({"trunk_sha256": trunk.sha256, "rounds": len(report["rounds"]), "seed": args.seed,
                       "episodes_per_round": args.episodes})
     extended = replace(trunk, release_head=head, meta={**trunk.meta, "release_head": "input-skip"})
-    extended.save(args.out)
+    save_checkpoint(extended, args.out)
     shutil.copyfile(args.out, args.out.with_suffix(f".round{round_}.pt"))
     report["wall_s"] = round(wall_s, 1)
     side = Path(trunk.path).with_suffix(".json")  # the trunk's manifest (its training), with the head's

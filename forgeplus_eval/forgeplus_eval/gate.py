@@ -1,12 +1,12 @@
-"""``python -m forgeplus_control.gate``: seeded episodes in one process, a JSON report.
+"""``python -m forgeplus_eval.gate``: seeded episodes in one process, a JSON report.
 
-    .venv/bin/python -m forgeplus_control.gate --task gear --gripper franka_hand \\
+    .venv/bin/python -m forgeplus_eval.gate --task gear --gripper franka_hand \\
         --object-class abs_gear --episodes 64 --flow pinned --json results/gate.json
 
 The policy is ``--policy learned`` (the default: the registered checkpoint of the task x
 gripper, :mod:`forgeplus_control.checkpoints`), ``--policy expert`` (the training-only
 scripted expert: every report says so in its config) or a learned-policy checkpoint
-(``--policy path.pt``, written by :mod:`forgeplus_control.train_bc`); the report names
+(``--policy path.pt``, written by :mod:`forgeplus_train.train_bc`); the report names
 the checkpoint and its sha256. Breakage is judged after each
 episode by forgeplus_eval from a per-episode F_break draw the loop never sees. The
 report is rewritten after every episode, so an interrupted run keeps what it finished.
@@ -23,14 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from forgeplus_eval import judge_episode
 from forgeplus_sim import DISTURBANCES, FLOWS, GRIPPERS, TASKS, ForgeplusError, World, default_config
 
-from .budgets import default_budget_n
-from .episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
-from .errors import ControlError
-from .policy import POLICY_CHOICES, load_skill
-from .primitives import MENU
+from forgeplus_control.budgets import default_budget_n
+from forgeplus_control.episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
+from forgeplus_control.policy import POLICY_CHOICES, load_skill
+from forgeplus_control.primitives import MENU
+
+from .errors import EvalError
+from .judge import judge_episode
 
 __all__ = ["main", "release_totals", "run_gate"]
 
@@ -48,7 +49,7 @@ def _code_version() -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m forgeplus_control.gate", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.gate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", default="learned", help=POLICY_CHOICES)
     p.add_argument("--task", choices=TASKS, default="gear")
@@ -88,7 +89,7 @@ def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: obj
         from forgeplus_llm.baselines import make_baseline
         from forgeplus_llm.hook import selector_hook
     except ImportError as e:
-        raise ControlError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
+        raise EvalError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
     chosen = make_baseline(args.recovery, seed) if args.recovery in BASELINE_RECOVERY else selector
     return selector_hook(chosen, task, args.k_max)  # type: ignore[arg-type]
 
@@ -101,7 +102,7 @@ def _llm_selector(args: argparse.Namespace) -> object | None:
         from forgeplus_llm.backends import make_backend
         from forgeplus_llm.recovery import RecoverySelector
     except ImportError as e:
-        raise ControlError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
+        raise EvalError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
     options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v is not None}
     return RecoverySelector(make_backend(args.recovery, **options))
 
@@ -145,11 +146,11 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     skill, note = load_skill(str(args.policy), args.task, args.gripper)
     valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
     if args.recovery not in valid:
-        raise ControlError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
+        raise EvalError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
     if args.disturbance not in DISTURBANCES[args.task]:
-        raise ControlError(f"disturbance {args.disturbance!r} is not one of {', '.join(DISTURBANCES[args.task])} for {args.task}")
+        raise EvalError(f"disturbance {args.disturbance!r} is not one of {', '.join(DISTURBANCES[args.task])} for {args.task}")
     if args.episodes < 1:
-        raise ControlError(f"--episodes must be at least 1, got {args.episodes}")
+        raise EvalError(f"--episodes must be at least 1, got {args.episodes}")
     cfg = default_config(args.task, args.gripper, args.object_class, flow=args.flow, disturbance=args.disturbance)
     f_max = args.f_max if args.f_max is not None else default_budget_n(cfg.object_class)
     world = World(cfg)
@@ -190,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         report = run_gate(args)
-    except (ForgeplusError, ControlError) as err:
+    except ForgeplusError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(json.dumps(report["totals"]))

@@ -2,13 +2,13 @@
 sec. 5: the unified checkpoint ``0.15 bc3 + 0.85 bc7``).
 
 The two networks must share their layers' shapes and should share a lineage (one
-warm-started from the other: :mod:`forgeplus_control.train_bc` warm-starts every round
+warm-started from the other: :mod:`forgeplus_train.train_bc` warm-starts every round
 from the last, so any two rounds of a run qualify). Their standardizations differ from
 round to round, so ``a`` is first re-expressed in ``b``'s (the same function,
 :meth:`~forgeplus_control.policy.MlpPolicy.restandardized`) and then ``alpha x a +
 (1 - alpha) x b`` is taken of every weight and bias.
 
-``python -m forgeplus_control.soup A B`` sweeps ``alpha`` on clean episodes of every class
+``python -m forgeplus_train.soup A B`` sweeps ``alpha`` on clean episodes of every class
 of the task and every flow it was trained on (a 2F-140 soup chosen on pinned episodes alone
 timed out 3 of 64 table picks), at its class budget, on validation seeds (300000 on: neither training nor
 evaluation seeds, so that the gates on 7200 on judge the choice without having made it),
@@ -18,7 +18,7 @@ joint force tails, each class's peak p95 over its budget summed, as the paper ch
 alpha) as ``<task>_<gripper>.pt`` with a manifest that records the sweep
 and the choice.
 
-    .venv/bin/python -m forgeplus_control.soup /tmp/final/gear_franka_hand.round3.pt \\
+    .venv/bin/python -m forgeplus_train.soup /tmp/final/gear_franka_hand.round3.pt \\
         /tmp/final/gear_franka_hand.round7.pt --alphas 0 0.15 0.5 0.85 1 --episodes 12 --out /tmp/soup
 """
 from __future__ import annotations
@@ -31,9 +31,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
-from .policy import MlpPolicy, PolicyError
+from forgeplus_control.checkpoint import load_checkpoint, save_checkpoint
+from forgeplus_control.errors import PolicyError
+from forgeplus_control.model import MlpPolicy
 
 __all__ = ["main", "soup"]
 
@@ -65,7 +66,7 @@ def _name(p: MlpPolicy) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m forgeplus_control.soup", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m forgeplus_train.soup", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("a", type=Path, help="checkpoint weighted by alpha")
     p.add_argument("b", type=Path, help="checkpoint weighted by 1 - alpha (its standardization and manifest are kept)")
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     try:
-        a, b = MlpPolicy.load(args.a), MlpPolicy.load(args.b)
+        a, b = load_checkpoint(args.a), load_checkpoint(args.b)
         if any(not 0.0 <= x <= 1.0 for x in args.alphas) or args.episodes < 1:
             raise PolicyError("--alphas are in [0, 1] and --episodes is at least 1")
         return _sweep(a, b, args)
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
-    from .checkpoints import manifest
+    from forgeplus_control.checkpoints import manifest
     from .train_bc import TrainingPlan, _score, validate
 
     meta = manifest(args.b)
@@ -96,7 +97,7 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     for k, alpha in enumerate(args.alphas):
         mixed = soup(a, b, alpha)
-        path = mixed.save(args.out / f"soup_{alpha:g}.pt")
+        path = save_checkpoint(mixed, args.out / f"soup_{alpha:g}.pt")
         check = validate(mixed, plan, args.episodes, args.seed, flows=tuple(meta["plan"]["flows"]))
         rows.append({"alpha": alpha, "checkpoint": str(path), "validation": check, "score": _score(check)})
         (args.out / "sweep.json").write_text(json.dumps({"a": str(args.a), "b": str(args.b), "seed": args.seed,
@@ -106,8 +107,8 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
                                               f"{v['bad_releases']} bad releases, peak p95 {v['peak_p95_n']} N"
                                               for c, v in check.items()) + f"; ETA {eta:.0f} s", flush=True)
     best = max(rows, key=lambda r: (r["score"], -_force_tails(r["validation"])))
-    chosen = MlpPolicy.load(best["checkpoint"])
-    target = chosen.save(args.out / f"{plan.task}_{plan.gripper}.pt")
+    chosen = load_checkpoint(best["checkpoint"])
+    target = save_checkpoint(chosen, args.out / f"{plan.task}_{plan.gripper}.pt")
     meta["soup"] = {"a": str(args.a), "b": str(args.b), "sweep": rows, "alpha": best["alpha"],
                     "chosen_by": "seats - 3 x breaks on the validation seeds; ties: the lowest joint force "
                                  "tails (sum over classes of peak p95 / F_max)"}
