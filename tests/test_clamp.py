@@ -56,7 +56,7 @@ def test_f_max_is_immutable() -> None:
     clamp = ForceClamp(10.0)
     with pytest.raises(ControlError, match="immutable"):
         clamp._f_max = 100.0  # noqa: SLF001 - the point of the test
-    with pytest.raises(AttributeError):
+    with pytest.raises(AttributeError, match="f_max_n.*no setter"):
         clamp.f_max_n = 100.0  # type: ignore[misc]
     assert clamp.f_max_n == 10.0
 

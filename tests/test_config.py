@@ -48,8 +48,8 @@ def test_ctrl_period_must_be_whole_substeps() -> None:
 
 def test_config_is_immutable_and_validated_on_copy() -> None:
     cfg = default_config("gear")
-    with pytest.raises(AttributeError):
+    with pytest.raises(AttributeError, match="cannot assign to field 'task'"):
         cfg.task = "bottle"  # type: ignore[misc]
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match=r"grip_force_n must be in \(0, 140\] N, got -1.0"):
         cfg.with_(grip_force_n=-1.0)
     assert cfg.substeps == 8

@@ -105,7 +105,8 @@ def test_ask_exits_0_with_the_safe_default_when_the_backend_is_down():
                                "--retries", "0", "--f-max", "10", "--attempt", "2", "--signature-json", "{}")
     out = json.loads(lines[0])
     assert code == 0 and out["action"] == "retract_and_reapproach" and not out["valid"]
-    assert out["fallback_reason"].startswith("backend:") and "fallback" in err.lower() or "backend" in err
+    assert out["fallback_reason"].startswith("backend:")
+    assert "backend" in err and "127.0.0.1:9" in err  # the warning names what failed
     code, lines, _ = run_ask("budget", "--backend", "openai", "--base-url", "http://127.0.0.1:9/v1",
                              "--retries", "0", "--object-class", "abs_gear")
     assert code == 0 and json.loads(lines[0])["F_max_N"] == 8.0

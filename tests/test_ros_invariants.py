@@ -179,4 +179,8 @@ def test_real_time_ticks_on_while_a_slow_decision_is_pending(tmp_path: Path):
     assert control["peak_command_n"] <= control["f_max_n"] + 1e-9
     assert rt["ticks"] == control["staging_ticks"] + control["ticks"]
     assert len(rt["periods_ms"]) == len(rt["physics_ms"]) == rt["ticks"] - 1
-    assert rt["missed_deadlines"] >= 0 and rt["period_p50_ms"] > 0
+    # the missed deadlines as the control node found them: each counted, at increasing episode ticks
+    missed = rt["missed_at_tick"]
+    assert (rt["missed_deadlines"] == 0) == (missed == []) and len(missed) <= rt["missed_deadlines"]
+    assert missed == sorted(missed) and all(0 <= t < rt["ticks"] for t in missed)
+    assert 0.9 < rt["period_p50_ms"] / (1e3 / 120) < 1.1  # the median tick takes the wall clock's period

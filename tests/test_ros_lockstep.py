@@ -81,7 +81,7 @@ def test_a_sim_waiting_for_its_recorder_answers_once_every_recorded_topic_is_mat
         link.wait_for_sim(timeout_s=60.0)
         world = World(config)
         request = ("hold", get_state(world.model, world.data), 0, config.substeps, np.zeros(0))
-        with pytest.raises(TimeoutError):
+        with pytest.raises(TimeoutError, match="the sim node did not answer step"):
             link(request)  # the part's pose has no reader: the sim waits for one
         node.create_subscription(PoseStamped, PART_POSE, lambda m: got.append(1), RECORDED_QOS)
         link.timeout_s = 30.0

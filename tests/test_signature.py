@@ -102,7 +102,7 @@ def test_f_break_in_a_history_object_is_refused():
 
     h = trace()
     leaky = LeakyHistory(h.ft_force_n, h.height_above_target_m, h.grip_tilt_deg, h.ctrl_dt_s, 31.0)
-    with pytest.raises(InvariantViolation):
+    with pytest.raises(InvariantViolation, match=r"F_break reached the signature encoder \(.*f_break_n\)"):
         ENC.encode(leaky)
 
 
