@@ -24,7 +24,7 @@ rows = []
 orig = sensing.ContactAccumulator.add_substep
 def add(self, data):
     orig(self, data)
-    env = pad = 0.0
+    env = 0.0
     padn = {}
     for i in range(data.ncon):
         c = data.contact[i]

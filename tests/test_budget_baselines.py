@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 from forgeplus_eval import draw_f_break
-from forgeplus_eval.budgets import baseline_budget
+from forgeplus_eval.budget_baselines import baseline_budget
 
 
 def test_oracle_is_the_draw_minus_5_n():

@@ -18,7 +18,7 @@ SOURCES = {
     "forgeplus_train": ROOT / "forgeplus_train" / "forgeplus_train",
 }
 AGENT_STACK = ("forgeplus_control", "forgeplus_llm")
-EVAL_CORE = ("judge", "fragility", "recording", "replay", "tables", "budgets", "errors")
+EVAL_CORE = ("judge", "fragility", "recording", "replay", "tables", "errors")
 
 
 def declared_order() -> list[str]:

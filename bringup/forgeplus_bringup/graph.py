@@ -27,7 +27,9 @@ from typing import Any
 
 import yaml
 
+from forgeplus_sim.config import CLOCKS
 from forgeplus_sim.identity import parse_identity
+from forgeplus_sim.transport.matching import wait_until
 from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
                                  SET_BUDGET, WRENCH)
 
@@ -85,8 +87,8 @@ class Graph:
         self._claimed_domain = c.domain_id < 0
         self.domain_id = c.domain_id if c.domain_id >= 0 else domain_id_for_run()
         self.env = confined_env(self.domain_id)
-        if c.clock not in ("lockstep", "realtime"):
-            raise ValueError(f"unknown clock {c.clock!r}; valid: lockstep, realtime")
+        if c.clock not in CLOCKS:
+            raise ValueError(f"unknown clock {c.clock!r}; valid: {', '.join(CLOCKS)}")
         if c.compose and c.clock == "realtime":
             raise ValueError("the real-time clock runs on the split graph (compose: false): composed, the "
                              "control node steps the shared world itself")
@@ -154,16 +156,15 @@ class Graph:
         return self
 
     def wait_until_up(self, timeout_s: float = 90.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        def up() -> bool:
             dead = [n.name for n in self.nodes.values() if not n.running()]
             if dead:
                 raise RuntimeError(f"node(s) {', '.join(dead)} exited during startup; logs in {self.log_dir}")
             services = {name for name, _ in self._node.get_service_names_and_types()}
-            if all(s in services for s in GRAPH_SERVICES) and self._recorded_topics_discovered():
-                return
-            self._executor.spin_once(timeout_sec=0.1)
-        raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
+            return all(s in services for s in GRAPH_SERVICES) and self._recorded_topics_discovered()
+
+        if not wait_until(up, timeout_s, lambda: self._executor.spin_once(timeout_sec=0.1)):
+            raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
 
     def _recorded_topics_discovered(self) -> bool:
         """Split graph: every recorded topic's publisher and the evaluator's subscription are

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import asdict
 
@@ -37,8 +36,10 @@ from forgeplus_sim import World, default_config
 from forgeplus_sim.transport import cdr
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.transport.intra import IntraProcessBus, publish
-from forgeplus_sim.transport.lockstep import CLOCKS, PhysicsLink, RosPhysicsLink, doubles
+from forgeplus_sim.config import CLOCKS
+from forgeplus_sim.transport.lockstep import PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.transport.qos import RECORDED_QOS
+from forgeplus_sim.transport.matching import wait_until
 from forgeplus_sim.transport.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
 from forgeplus_sim.transport.node_main import pause_gc, resume_gc, run_node
 
@@ -187,10 +188,8 @@ class ControlNode(Node):
         published before that is lost."""
         if self.bus is not None and self.bus.has_subscriber(EPISODE_EVENTS):
             return
-        deadline = time.monotonic() + timeout_s
-        while (self._events.get_subscription_count() == 0 or self._commands.get_subscription_count() == 0) and (
-                time.monotonic() < deadline):
-            self.link.executor.spin_once(timeout_sec=0.05)
+        wait_until(lambda: self._events.get_subscription_count() > 0 and self._commands.get_subscription_count() > 0,
+                   timeout_s, lambda: self.link.executor.spin_once(timeout_sec=0.05))
 
     def _event(self, seed: int, event: str, detail: dict[str, object]) -> None:
         msg = EpisodeEvent(episode=self._episodes, seed=seed, event=event, tick=self.link.last_tick)

@@ -19,6 +19,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from forgeplus_sim.config import CLOCKS
 from forgeplus_sim.outcome import task_outcome
 from forgeplus_sim.staging import stage
 from forgeplus_sim.world import Observation, World
@@ -110,8 +111,8 @@ class EpisodeSettings:
     decision_clock: str = "lockstep"
 
     def __post_init__(self) -> None:
-        if self.decision_clock not in ("lockstep", "realtime"):
-            raise ValueError(f"decision_clock must be lockstep or realtime, got {self.decision_clock!r}")
+        if self.decision_clock not in CLOCKS:
+            raise ValueError(f"unknown decision_clock {self.decision_clock!r}; valid: {', '.join(CLOCKS)}")
 
 
 @dataclass

@@ -29,6 +29,10 @@ from forgeplus_control.budgets import default_budget_n
 from forgeplus_control.episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
 from forgeplus_control.policy import POLICY_CHOICES, load_skill
 from forgeplus_control.primitives import MENU
+from forgeplus_llm.backends import BACKENDS, make_backend
+from forgeplus_llm.baselines import RECOVERY_BASELINES, make_baseline
+from forgeplus_llm.hook import selector_hook
+from forgeplus_llm.recovery import RecoverySelector
 
 from .errors import EvalError
 from .judge import judge_episode
@@ -75,8 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-LLM_RECOVERY = ("reasoned", "openai", "ollama")
-BASELINE_RECOVERY = ("vision_proxy", "rules", "press_harder")
+# the slow layer's backends run in this process, the baselines beside them (forgeplus_llm owns both lists)
+LLM_RECOVERY = BACKENDS
+BASELINE_RECOVERY = tuple(b for b in RECOVERY_BASELINES if b != "none")
 
 
 def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: object | None) -> RecoveryHook | None:
@@ -85,11 +90,6 @@ def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: obj
         return None
     if args.recovery in MENU:
         return fixed_decision(args.recovery)
-    try:  # the slow layer is another package; the gate needs it only for these choices
-        from forgeplus_llm.baselines import make_baseline
-        from forgeplus_llm.hook import selector_hook
-    except ImportError as e:
-        raise EvalError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
     chosen = make_baseline(args.recovery, seed) if args.recovery in BASELINE_RECOVERY else selector
     return selector_hook(chosen, task, args.k_max)  # type: ignore[arg-type]
 
@@ -98,11 +98,6 @@ def _llm_selector(args: argparse.Namespace) -> object | None:
     """One selector (one backend client) for the whole gate, if ``--recovery`` names a backend."""
     if args.recovery not in LLM_RECOVERY:
         return None
-    try:
-        from forgeplus_llm.backends import make_backend
-        from forgeplus_llm.recovery import RecoverySelector
-    except ImportError as e:
-        raise EvalError(f"--recovery {args.recovery} needs the forgeplus_llm package ({e})") from e
     options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v is not None}
     return RecoverySelector(make_backend(args.recovery, **options))
 

@@ -27,13 +27,17 @@ from typing import Any
 
 import numpy as np
 
-from .budgets import BUDGET_BASELINES, baseline_budget
+from forgeplus_llm.backends import BACKENDS
+from forgeplus_llm.baselines import RECOVERY_BASELINES as BASELINE_NAMES
+
+from .budget_baselines import BUDGET_BASELINES, baseline_budget
 from .tables import write_tables
 
 __all__ = ["main", "BUDGETS"]
 
 BUDGETS = ("default", "supervisor", *BUDGET_BASELINES)  # default: the class budget of the paper
-RECOVERY_BASELINES = ("vision_proxy", "rules", "press_harder")  # served by the supervisor node, labelled
+# served by the supervisor node, labelled (forgeplus_llm owns the list; "none" is a recovery of its own here)
+RECOVERY_BASELINES = tuple(b for b in BASELINE_NAMES if b != "none")
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
@@ -51,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="supervisor (its --backend decides), none, a fixed menu action, or a baseline: "
                         f"{', '.join(RECOVERY_BASELINES)}")
     p.add_argument("--budget", nargs="+", default=["default"], help=f"budget setters: {', '.join(BUDGETS)}")
-    p.add_argument("--backend", default="reasoned", help="the supervisor's backend: reasoned, openai, ollama")
+    p.add_argument("--backend", default="reasoned", help=f"the supervisor's backend: {', '.join(BACKENDS)}")
     p.add_argument("--base-url", default=None)
     p.add_argument("--model", default=None)
     p.add_argument("--episodes", type=int, default=4)
@@ -102,7 +106,7 @@ def _check(args: argparse.Namespace) -> str:
     if bad:
         return f"unknown recovery {bad[0]!r}; valid: {', '.join(recoveries)}"
     if "supervisor" in args.budget and args.backend in RECOVERY_BASELINES:
-        return f"--budget supervisor needs an LLM backend (reasoned, openai, ollama), not {args.backend!r}"
+        return f"--budget supervisor needs an LLM backend ({', '.join(BACKENDS)}), not {args.backend!r}"
     for gripper, object_class, disturbance in itertools.product(args.gripper, args.object_class, args.disturbance):
         try:
             default_config(args.task, gripper, object_class, flow=args.flow, disturbance=disturbance)

@@ -12,6 +12,7 @@ __all__ = [
     "TASKS",
     "GRIPPERS",
     "FLOWS",
+    "CLOCKS",
     "DISTURBANCES",
     "SLIP_DISTURBANCES",
     "SLIP_MODES",
@@ -23,6 +24,9 @@ __all__ = [
 TASKS: tuple[str, ...] = ("gear", "bottle")
 GRIPPERS: tuple[str, ...] = ("franka_hand", "robotiq_2f140")
 FLOWS: tuple[str, ...] = ("pinned", "table_pick")
+# how a graph's sim advances: one control period per command (lockstep, the default) or on
+# the wall clock with the latest command (realtime)
+CLOCKS: tuple[str, ...] = ("lockstep", "realtime")
 # The gear's "slip" is the physical one (slip_mode below); "slip_tilt" is the same slip with
 # slip_mode "hand_set_tilt", a labelled option for every tool that names disturbances (the
 # gate, the sweep, the graph): here the displacement alone leaves no tilt in the grip.

@@ -81,7 +81,7 @@ PENETRATION_LIMIT_M = 0.0002  # a skill slip may not push the part deeper than t
 
 def part_fixture_penetration_m(world: World) -> float:
     """The deepest penetration [m] of the part into anything but the gripper (0 if none)."""
-    m, d = world.model, world.data
+    d = world.data
     cat = world._geom_cat  # noqa: SLF001 (the world's geom categories, same package)
     deepest = 0.0
     for c in d.contact[: d.ncon]:

@@ -34,15 +34,16 @@ from sensor_msgs.msg import JointState
 from forgeplus_interfaces.msg import ContactReport as ContactReportMsg
 from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
-from .config import default_config
 from .errors import ForgeplusError, SimError
 from .transport import cdr
 from .transport.intra import IntraProcessBus, publish
 from .transport.lean_spin import LeanSpin
-from .transport.lockstep import CLOCKS, REPLY_TOPIC, REQUEST_TOPIC
+from .config import CLOCKS, default_config
+from .transport.lockstep import REPLY_TOPIC, REQUEST_TOPIC
 from .transport.qos import LOCKSTEP_QOS, RECORDED_QOS
 from .transport.lockstep_cdr import Request, physics_reply, read_physics_request
 from .models.panda import JOINT_NAMES
+from .transport.matching import wait_until
 from .transport.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
 from .transport.node_main import pause_gc, resume_gc, run_node
 from .server import PhysicsServer
@@ -114,14 +115,11 @@ class SimNode(Node):
         """Block until every recorded topic has matched ``recorders`` subscriptions (once)."""
         n = self._recorders_to_wait_for
         topics = (self._clock, self._contact, self._wrench, self._joints, self._pose)
-        deadline = time.monotonic() + timeout_s
-        while not all(t.get_subscription_count() >= n for t in topics):
-            if time.monotonic() > deadline:
-                missing = [t.topic_name for t in topics if t.get_subscription_count() < n]
-                self.get_logger().warning(f"{', '.join(missing)} matched fewer than {n} subscription(s) "
-                                          f"within {timeout_s:g} s: their first ticks may be missing from the bag")
-                break
-            time.sleep(0.005)  # the matches come on DDS's own threads
+        if not wait_until(lambda: all(t.get_subscription_count() >= n for t in topics), timeout_s,
+                          lambda: time.sleep(0.005)):  # the matches come on DDS's own threads
+            missing = [t.topic_name for t in topics if t.get_subscription_count() < n]
+            self.get_logger().warning(f"{', '.join(missing)} matched fewer than {n} subscription(s) "
+                                      f"within {timeout_s:g} s: their first ticks may be missing from the bag")
         self._recorders_to_wait_for = 0
 
     def _on_request(self, data: bytes) -> None:

@@ -23,6 +23,7 @@ from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
 from .lean_spin import LeanSpin
 from .lockstep_cdr import Reply, physics_request, read_physics_reply
+from .matching import wait_until
 from .names import SIM_REPLY, SIM_REQUEST
 from .qos import LOCKSTEP_QOS
 
@@ -31,10 +32,9 @@ if TYPE_CHECKING:
     from ..physics import Answer
     from ..world import World
 
-__all__ = ["CLOCKS", "REQUEST_TOPIC", "REPLY_TOPIC", "LocalSim", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
+__all__ = ["REQUEST_TOPIC", "REPLY_TOPIC", "LocalSim", "PhysicsLink", "RosPhysicsLink", "SharedWorldLink",
            "doubles"]
 
-CLOCKS = ("lockstep", "realtime")
 REQUEST_TOPIC, REPLY_TOPIC = SIM_REQUEST, SIM_REPLY
 _RESEND_S = 1.0
 def doubles(values: np.ndarray) -> array.array:
@@ -147,12 +147,9 @@ class RosPhysicsLink:
 
     def wait_for_sim(self, timeout_s: float = 30.0) -> None:
         """Block until the sim node is subscribed and its answers reach us."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self._pub.get_subscription_count() > 0 and self._sub.get_publisher_count() > 0:
-                return
-            self.executor.spin_once(timeout_sec=0.05)
-        raise TimeoutError(f"no sim node on {REQUEST_TOPIC} within {timeout_s:g} s")
+        if not wait_until(lambda: self._pub.get_subscription_count() > 0 and self._sub.get_publisher_count() > 0,
+                          timeout_s, lambda: self.executor.spin_once(timeout_sec=0.05)):
+            raise TimeoutError(f"no sim node on {REQUEST_TOPIC} within {timeout_s:g} s")
 
     def make_world(self, config: WorldConfig) -> World:
         """A mirror world whose every tick is stepped by the sim node."""

@@ -7,11 +7,13 @@
 - ``no_ceiling``: the 120 N global cap alone.
 
 The system under test sets its budget from the object's identity instead
-(``forgeplus_llm.budget``).
+(``forgeplus_llm.budget``; the class table of the paper's budgets: ``forgeplus_control.budgets``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from forgeplus_control.clamp import GLOBAL_CAP_N
 
 from .errors import EvalError
 from .fragility import draw_f_break
@@ -21,7 +23,7 @@ __all__ = ["BUDGET_BASELINES", "ORACLE_MARGIN_N", "FIXED_BUDGET_N", "NO_CEILING_
 BUDGET_BASELINES: tuple[str, ...] = ("oracle", "fixed", "no_ceiling")
 ORACLE_MARGIN_N = 5.0  # the paper's epsilon
 FIXED_BUDGET_N = 60.0
-NO_CEILING_N = 120.0  # the global cap of the ForceClamp
+NO_CEILING_N = GLOBAL_CAP_N  # the ForceClamp's global cap alone
 _MIN_BUDGET_N = 0.5  # a ceiling must stay positive even for a part that breaks below the margin
 
 
