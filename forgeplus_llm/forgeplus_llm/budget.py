@@ -75,7 +75,8 @@ def _fallback(backend: str, reason: str, raw: str = "") -> BudgetDecision:
 
 
 def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
-    """Parse, validate, range-check and clamp one raw reply of a backend."""
+    """Parse and validate one raw reply of a backend (the schema bounds the force and the
+    confidence); bound its per-axis ceilings by its own."""
     try:
         reply = json.loads(raw)
     except (json.JSONDecodeError, TypeError) as e:
@@ -84,17 +85,9 @@ def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
         validate(reply, BUDGET_SCHEMA)
     except SchemaError as e:
         return _fallback(backend, f"schema: {e}", raw)
-    f_max = reply_f_max = float(reply["F_max_N"])
-    if not f_max > 0.0:
-        return _fallback(backend, f"F_max_N {f_max!r} is not a positive force", raw)
-    notes: list[str] = []
-    if f_max > GLOBAL_CAP_N:
-        notes.append(f"F_max_N {f_max:g} above the {GLOBAL_CAP_N:g} N global cap: clamped")
-        f_max = GLOBAL_CAP_N
+    f_max = reply_f_max = float(reply["F_max_N"])  # in (0, GLOBAL_CAP_N]: the schema says so
     conf = float(reply["confidence"])
-    if not 0.0 <= conf <= 1.0:
-        notes.append(f"confidence {conf:g} outside [0, 1]: clamped")
-        conf = min(max(conf, 0.0), 1.0)
+    notes: list[str] = []
     per_axis = reply.get("F_max_per_axis_N")
     if per_axis is not None:
         axes = [float(v) for v in per_axis]

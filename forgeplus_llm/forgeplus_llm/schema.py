@@ -1,25 +1,30 @@
-"""JSON schemas of the two LLM replies, and the validator we always apply ourselves.
+"""JSON schemas of the two LLM replies, and their validation, which we always apply ourselves.
 
 Servers enforce schemas unevenly (llama.cpp ignores number bounds; some servers ignore
-the schema entirely), so every reply is parsed and checked here whatever the server
-promised. The validator covers the subset these schemas use: objects with required
-and optional properties, no extra keys, numbers, strings, enums, fixed-length arrays.
-Number bounds and string lengths are not checked here: the budget setter and the
-recovery selector range-check and clamp the values themselves.
+the schema entirely), so every reply is parsed and checked here with ``jsonschema``
+whatever the server promised, strictly: types, required fields, no extra keys, enums,
+number ranges and lengths. A reply outside its schema is no reply: the budget setter and
+the recovery selector fall back to their safe defaults and record why. What the schema
+cannot say (a per-axis ceiling above the reply's own ``F_max_N``, a parameter that belongs
+to another action, a recovery's ``keep_F_max_N``) they bound and overwrite themselves.
 """
 from __future__ import annotations
 
 import math
 from typing import Any
 
+import jsonschema
+
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_control.primitives import MENU, PARAM_BOUNDS
+
+from .errors import LlmError
 
 __all__ = ["BUDGET_SCHEMA", "RECOVERY_SCHEMA", "SchemaError", "validate"]
 
 # Bounds the reply's length for servers that build a grammar from the schema (a small
-# model otherwise rambles into the token limit); we truncate longer ones, not reject.
-RATIONALE_MAX_CHARS = 100
+# model otherwise rambles into the token limit); the reasoned backend's longest is 194.
+RATIONALE_MAX_CHARS = 300
 _PARAM_NAMES = sorted({p for bounds in PARAM_BOUNDS.values() for p in bounds})
 
 BUDGET_SCHEMA: dict[str, Any] = {
@@ -51,39 +56,49 @@ RECOVERY_SCHEMA: dict[str, Any] = {
 }
 
 
-class SchemaError(ValueError):
+class SchemaError(LlmError, ValueError):
     """A reply that does not fit its schema; the message says where and why."""
 
 
+_VALIDATORS = {id(schema): jsonschema.Draft202012Validator(schema) for schema in (BUDGET_SCHEMA, RECOVERY_SCHEMA)}
+
+
 def validate(value: object, schema: dict[str, Any], path: str = "reply") -> None:
-    """Raise :class:`SchemaError` unless ``value`` fits ``schema``."""
-    kind = schema.get("type")
-    if kind == "object":
-        if not isinstance(value, dict):
-            raise SchemaError(f"{path} must be an object, got {type(value).__name__}")
-        props: dict[str, Any] = schema.get("properties", {})
-        for name in schema.get("required", []):
-            if name not in value:
-                raise SchemaError(f"{path} lacks the field {name!r}")
-        for name, inner in value.items():
-            if name in props:
-                validate(inner, props[name], f"{path}.{name}")
-            elif schema.get("additionalProperties", True) is False:
-                raise SchemaError(f"{path} has an unexpected field {name!r}; fields: {', '.join(props)}")
-    elif kind == "number":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SchemaError(f"{path} must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise SchemaError(f"{path} must be finite, got {value!r}")
-    elif kind == "string":
-        if not isinstance(value, str):
-            raise SchemaError(f"{path} must be a string, got {value!r}")
-    elif kind == "array":
-        if not isinstance(value, list):
-            raise SchemaError(f"{path} must be an array, got {value!r}")
-        if not schema.get("minItems", 0) <= len(value) <= schema.get("maxItems", len(value)):
-            raise SchemaError(f"{path} must have {schema.get('minItems')} items, got {len(value)}")
-        for i, inner in enumerate(value):
-            validate(inner, schema["items"], f"{path}[{i}]")
-    if "enum" in schema and value not in schema["enum"]:
-        raise SchemaError(f"{path} is {value!r}, not one of: {', '.join(map(str, schema['enum']))}")
+    """Raise :class:`SchemaError` unless ``value`` fits ``schema`` (JSON Schema 2020-12, all of
+    it: types, required and unexpected fields, enums, number ranges, lengths); numbers must
+    also be finite (JSON has no NaN, Python's parser lets it through)."""
+    validator = _VALIDATORS.get(id(schema)) or jsonschema.Draft202012Validator(schema)
+    error = jsonschema.exceptions.best_match(validator.iter_errors(value))
+    if error is not None:
+        where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
+        raise SchemaError(f"{path}{where}: {_explain(error)}")
+    bad = _non_finite(value)
+    if bad is not None:
+        raise SchemaError(f"{path}{bad} must be finite")
+
+
+def _explain(error: jsonschema.ValidationError) -> str:
+    if error.validator == "required":
+        missing = [name for name in error.validator_value if name not in error.instance]
+        return f"lacks the field {missing[0]!r}"
+    if error.validator == "additionalProperties":
+        allowed = error.schema.get("properties", {})
+        extra = [name for name in error.instance if name not in allowed]
+        return f"has an unexpected field {extra[0]!r}; fields: {', '.join(allowed)}"
+    if error.validator == "enum":
+        return f"{error.instance!r} is not one of: {', '.join(map(str, error.validator_value))}"
+    if error.validator == "type" and error.validator_value == "number":
+        return f"must be a number, got {error.instance!r}"
+    return error.message
+
+
+def _non_finite(value: object, where: str = "") -> str | None:
+    """Where the first NaN or infinity in ``value`` is, if any."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return where
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, inner in items:
+        found = _non_finite(inner, f"{where}[{key}]" if isinstance(key, int) else f"{where}.{key}")
+        if found is not None:
+            return found
+    return None
