@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from forgeplus_bringup.errors import BringupError  # noqa: E402
 from forgeplus_bringup.graph import Graph, GraphConfig, load_config  # noqa: E402
 from forgeplus_eval import replay  # noqa: E402
 from forgeplus_bringup.process import REALTIME_PRIORITY, NodeProcess, _in_child, scheduling_of  # noqa: E402
@@ -28,6 +29,23 @@ def test_config_errors_name_the_valid_keys(tmp_path: Path):
     good = tmp_path / "ok.yaml"
     good.write_text("gripper: robotiq_2f140\ndisturbance: slip\n")
     assert load_config(good).gripper == "robotiq_2f140"
+
+
+@pytest.mark.parametrize("yaml_text, message", [
+    ("k_max: many\n", r"k_max: .*valid integer.*got 'many'"),
+    ("gripper: robotiq_2f85\n", r"gripper: Input should be 'franka_hand' or 'robotiq_2f140' \(got 'robotiq_2f85'\)"),
+    ("backend: gpt\n", r"backend: Input should be 'reasoned', 'openai', 'ollama', 'vision_proxy', 'rules' or "
+                       r"'press_harder'"),
+    ("f_max: 500\n", r"f_max: Input should be less than or equal to 120"),
+    ("disturbance: aim_error\n", r"disturbance 'aim_error' is not one of none, slip, slip_tilt for the gear"),
+    ("task: bottle\nobject_class: abs_gear\n", r"object_class 'abs_gear' is not one of glass_bottle, robust_bottle"),
+    ("compose: true\nclock: realtime\n", r"the real-time clock runs on the split graph"),
+])
+def test_config_errors_name_the_field_the_value_and_the_choices(tmp_path: Path, yaml_text: str, message: str):
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml_text)
+    with pytest.raises(BringupError, match=message):
+        load_config(path)
 
 
 @pytest.mark.parametrize("scheduling", ["normal", "realtime", "background"])
