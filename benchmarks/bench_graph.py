@@ -186,13 +186,15 @@ def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any
                 around_control_ms.append(max(rt["control_ms"][lo:hi], default=0.0))
             pending = _pending_s(c["phase_log"])
             print(f"  real time: episode {episodes} (seed {seed}): {len(rt['periods_ms']) + 1} ticks, "
-                  f"{rt['missed_deadlines']} missed, {rt['overruns']} overruns, {rt['placements']} placements, decisions {[d['action'] for d in c['decisions']]} "
+                  f"{rt['missed_deadlines']} missed, {rt['overruns']} overruns, {rt['placements']} placements, "
+                  f"decisions {[d['action'] for d in c['decisions']]} "
                   f"(pending {[round(v, 2) for v in pending]} s of sim time); {len(periods)} ticks so far", flush=True)
             seed += 1
         sampler.stop()
     p, ph, co = np.asarray(periods), np.asarray(physics), np.asarray(control)
     return {
-        "latency_ticks": latency_ticks, "scheduling": scheduling, "episodes": episodes, "ticks": len(periods), "decisions": decisions,
+        "latency_ticks": latency_ticks, "scheduling": scheduling, "episodes": episodes, "ticks": len(periods),
+        "decisions": decisions,
         "period_p50_ms": float(np.percentile(p, 50)), "period_p99_ms": float(np.percentile(p, 99)),
         "period_max_ms": float(p.max()), "missed_deadlines": missed, "missed_while_decision_pending": missed_pending,
         "overruns": overruns, "behind_ms": behind_ms,

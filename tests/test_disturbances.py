@@ -40,7 +40,8 @@ def test_the_default_slip_is_a_displacement_and_sets_no_rotation(gripper: str) -
     assert np.allclose(after.part_in_tcp_rot, before.part_in_tcp_rot, rtol=0.0, atol=1e-12)  # up to rounding
     shift = after.part_in_tcp_pos_m - before.part_in_tcp_pos_m
     assert shift == pytest.approx([0.0, 0.0, 0.005], abs=1e-9)
-    assert event.tilt_rad == pytest.approx(grip_tilt_rad(world)) and event.tilt_before_rad == pytest.approx(event.tilt_rad, abs=1e-6)
+    assert event.tilt_rad == pytest.approx(grip_tilt_rad(world))
+    assert event.tilt_before_rad == pytest.approx(event.tilt_rad, abs=1e-6)
     drive.tick()  # the first tick: the pads' physics alone
     turned = float(np.linalg.norm(rotation_error(before.part_in_tcp_rot, world.truth().part_in_tcp_rot)))
     assert math.degrees(turned) < 0.05

@@ -20,7 +20,8 @@ pytestmark = pytest.mark.xdist_group("ros_graph")
 
 def test_vision_proxy_on_the_graph_draws_as_in_process(tmp_path: Path):
     settings = EpisodeSettings(k_max=3, step_cap_s=20.0)
-    config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", backend="vision_proxy", k_max=3, step_cap_s=20.0,
+    config = GraphConfig(policy="expert", disturbance="slip_tilt", recovery="supervisor", backend="vision_proxy", k_max=3,
+                         step_cap_s=20.0,
                          out_dir=str(tmp_path / "run"))
     with Graph(config) as graph:
         results = [graph.run_episode(seed)["control"] for seed in (0, 1)]

@@ -1,7 +1,8 @@
 """A checkpoint (``forgeplus-policy/1``) is a ``torch.save`` of plain tensors and numbers
 (loaded with ``weights_only=True``): the layers' weights and biases, the standardization
 of the observation and of the 7 continuous action dimensions, a ``meta`` mapping (how it
-was trained) and, if it has one, the ``release_head`` (weight, bias, threshold, meta). :mod:`forgeplus_train.train_bc` writes them.
+was trained) and, if it has one, the ``release_head`` (weight, bias, threshold, meta).
+:mod:`forgeplus_train.train_bc` writes them.
 """
 from __future__ import annotations
 
@@ -27,7 +28,9 @@ def save_checkpoint(policy: MlpPolicy, path: Path | str) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    t = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))  # noqa: E731
+    def t(a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
+
     raw: dict[str, Any] = {"format": CHECKPOINT_FORMAT, "obs_dim": policy.obs_dim, "act_dim": ACT_DIM,
                            "weights": [t(w) for w in policy.weights], "biases": [t(b) for b in policy.biases],
                            "obs_mean": t(policy.obs_mean), "obs_std": t(policy.obs_std),
@@ -56,7 +59,10 @@ def load_checkpoint(path: Path | str) -> MlpPolicy:
         found = raw.get("format") if isinstance(raw, Mapping) else type(raw).__name__
         raise PolicyError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint (format: {found!r})")
     try:
-        n = lambda v: v.detach().cpu().numpy().astype(float)  # noqa: E731
+        def n(v: torch.Tensor) -> np.ndarray:
+            out: np.ndarray = v.detach().cpu().numpy().astype(float)
+            return out
+
         policy = MlpPolicy([n(w) for w in raw["weights"]], [n(b) for b in raw["biases"]], n(raw["obs_mean"]),
                      n(raw["obs_std"]), n(raw["act_mean"]), n(raw["act_std"]), dict(raw.get("meta", {})))
         head = raw.get("release_head")

@@ -69,7 +69,8 @@ def checkpoint_for(task: str, gripper: str, folder: Path | None = None) -> Path:
 def regression_inputs(policy: MlpPolicy, n: int = 4) -> np.ndarray:
     """Fixed observations in the network's own input range: (n, its observation dims)."""
     rng = np.random.default_rng(12345)
-    return rng.normal(size=(n, policy.obs_dim)) * policy.obs_std + policy.obs_mean
+    x: np.ndarray = rng.normal(size=(n, policy.obs_dim)) * policy.obs_std + policy.obs_mean
+    return x
 
 
 def register(path: Path, folder: Path | None = None) -> Path:

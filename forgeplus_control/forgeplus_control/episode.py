@@ -155,8 +155,8 @@ class TickCommand:
     tick: int  # of the episode, from 1
     joint_torque_nm: tuple[float, ...]
     grip_closed: bool
-    force_asked_n: tuple[float, float, float]  # by the impedance law, before the clamp
-    force_applied_n: tuple[float, float, float]  # after it
+    force_asked_n: tuple[float, ...]  # (3,) by the impedance law, before the clamp
+    force_applied_n: tuple[float, ...]  # (3,) after it
     f_max_n: float
     saturated: bool
     phase: str  # the tick's label (staging, expert, await_decision, scripted)
@@ -190,7 +190,9 @@ class _TickLog:
         ctrl = self.ctrl
         law = ctrl is not None and ctrl.law_ticks != self._law_ticks  # else the joint drives ran it
         zero = (0.0, 0.0, 0.0)
-        asked, applied, f_max = zero, zero, self.f_max_n
+        asked: tuple[float, ...] = zero
+        applied: tuple[float, ...] = zero
+        f_max = self.f_max_n
         if ctrl is not None:
             self._law_ticks = ctrl.law_ticks
             f_max = ctrl.clamp.f_max_n
@@ -239,7 +241,8 @@ def run_episode(
             action = expert.act(seen[0] if seen else None)
             f_cmd = action.f_cmd_n
             dpos = action.dpos_m
-            if cfg.kill_switch_fraction is not None and world.last_contact.peak_env_normal_n > cfg.kill_switch_fraction * ctrl.clamp.f_max_n:
+            kill = cfg.kill_switch_fraction
+            if kill is not None and world.last_contact.peak_env_normal_n > kill * ctrl.clamp.f_max_n:
                 dpos = np.array([0.0, 0.0, 0.0005])  # back off, stop pressing
                 f_cmd = np.zeros(3)
                 kill_ticks += 1
@@ -269,7 +272,7 @@ def run_episode(
             request = DecisionRequest(failure.value, attempts, ctrl.clamp.f_max_n, window,
                                       detector.raw(span, world.config.ctrl_dt_s), previous)
             decision = _await(hook(request), cfg, tick)
-            escalation = None
+            escalation: float | str | None = None
             if decision.escalate_f_max_n is not None:
                 if cfg.allow_force_escalation:
                     # a new clamp for the next attempt; the old one stays as it was

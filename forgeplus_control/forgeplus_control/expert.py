@@ -120,7 +120,8 @@ class ScriptedExpert:
 
     def _aim(self) -> np.ndarray:
         truth = self.world.truth()
-        return truth.target_pos_m + self.world.target_offset_m + self.aim_correction_m
+        aim: np.ndarray = truth.target_pos_m + self.world.target_offset_m + self.aim_correction_m
+        return aim
 
     def act(self, obs: Observation | None = None) -> SkillAction:
         """The next action, from privileged state (``obs`` is not read)."""

@@ -180,7 +180,8 @@ class ImpedanceController:
         self._w6[:] = (*force.tolist(), m0, m1, m2)
         self._p6[:3] = f_pay
         self._p6[3:] = t_pay
-        return jac.T @ (self._w6 - self._y6) + posture + d.qfrc_bias[dofs] - self._jft6[:, dofs].T @ self._p6
+        tau: np.ndarray = jac.T @ (self._w6 - self._y6) + posture + d.qfrc_bias[dofs] - self._jft6[:, dofs].T @ self._p6
+        return tau
 
     def tick(self) -> Observation:
         """One control tick of the world on this law (torques held over the substeps)."""

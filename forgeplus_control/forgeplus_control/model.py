@@ -76,7 +76,8 @@ class ReleaseHead:
 
     def logits(self, features: np.ndarray) -> np.ndarray:
         """The logit of each row of ``features`` (n, >= HEAD_DIM)."""
-        return features[:, self._index] @ self.weight + self.bias
+        out: np.ndarray = features[:, self._index] @ self.weight + self.bias
+        return out
 
 
 @dataclass

@@ -6,7 +6,8 @@ and sim nodes share one world (:class:`~forgeplus_sim.transport.lockstep.SharedW
 composed C++ nodes share memory: the control node's ticks integrate it here, no lockstep
 round trip. Their topics travel as intra-process communication would carry them
 (:class:`~forgeplus_sim.transport.intra.IntraProcessBus`): straight to the co-located evaluator,
-and out on DDS whenever a subscriber outside the process is matched. The supervisor stays in its own process and is reached over its services.
+and out on DDS whenever a subscriber outside the process is matched. The supervisor stays in
+its own process and is reached over its services.
 Parameters are the union of the three nodes' (``task``, ``gripper``, ... ``out_dir``).
 
     .venv/bin/python -m forgeplus_eval.composed --ros-args -p task:=gear -p out_dir:=results/run1

@@ -20,6 +20,7 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -102,7 +103,7 @@ def _llm_selector(args: argparse.Namespace) -> object | None:
     return RecoverySelector(make_backend(args.recovery, **options))
 
 
-def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict[str, object]:
+def _totals(records: list[dict[str, Any]], wall_s: float, ticks: int) -> dict[str, object]:
     peaks = np.array([float(r["peak_contact_n"]) for r in records]) if records else np.zeros(1)
     return {
         "episodes": len(records),
@@ -120,7 +121,7 @@ def _totals(records: list[dict[str, object]], wall_s: float, ticks: int) -> dict
     }
 
 
-def release_totals(records: list[dict[str, object]]) -> dict[str, object]:
+def release_totals(records: list[dict[str, Any]]) -> dict[str, object]:
     """How the skill's releases went over episode ``records`` (:class:`EpisodeResult`
     fields): how many fired, how many were bad, and the contact force when they fired [N]."""
     released = [r for r in records if r.get("release_tick") is not None]
@@ -155,7 +156,7 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": _code_version(),
                    "policy_note": note})
-    records: list[dict[str, object]] = []
+    records: list[dict[str, Any]] = []
     report: dict[str, object] = {"config": config, "episodes": records, "totals": {}}
     t0, ticks = time.perf_counter(), 0
     for i in range(args.episodes):

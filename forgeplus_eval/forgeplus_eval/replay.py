@@ -112,7 +112,7 @@ def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
         wanted = [c for c in reader.connections if c.topic in (CONTACT, COMMAND, WRENCH, EVENTS, POSE, PRIVATE_TOPIC)]
         counts = {c.topic: c.msgcount for c in reader.connections}
         for conn, _, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg: Any = reader.deserialize(raw, conn.msgtype)
             if conn.topic == CONTACT:
                 contacts[int(msg.tick)] = msg
             elif conn.topic == COMMAND:

@@ -77,7 +77,8 @@ def validate(value: object, schema: dict[str, Any], path: str = "reply") -> None
         raise SchemaError(f"{path}{bad} must be finite")
 
 
-def _explain(error: jsonschema.ValidationError) -> str:
+def _explain(failed: jsonschema.ValidationError) -> str:
+    error: Any = failed  # its attributes are typed as possibly unset; a raised error has them all
     if error.validator == "required":
         missing = [name for name in error.validator_value if name not in error.instance]
         return f"lacks the field {missing[0]!r}"
@@ -89,7 +90,7 @@ def _explain(error: jsonschema.ValidationError) -> str:
         return f"{error.instance!r} is not one of: {', '.join(map(str, error.validator_value))}"
     if error.validator == "type" and error.validator_value == "number":
         return f"must be a number, got {error.instance!r}"
-    return error.message
+    return str(error.message)
 
 
 def _non_finite(value: object, where: str = "") -> str | None:

@@ -92,7 +92,8 @@ class WorldConfig:
         if self.disturbance == "slip_tilt":
             object.__setattr__(self, "slip_mode", "hand_set_tilt")  # what the name says
         if not self.slip_skill_window_s >= self.ctrl_dt_s:
-            raise ConfigError(f"slip_skill_window_s must be at least one tick ({self.ctrl_dt_s} s), got {self.slip_skill_window_s}")
+            raise ConfigError(f"slip_skill_window_s must be at least one tick ({self.ctrl_dt_s} s), "
+                              f"got {self.slip_skill_window_s}")
         if not (self.physics_dt_s > 0 and self.ctrl_dt_s > 0):
             raise ConfigError(f"timesteps must be positive, got physics {self.physics_dt_s}, ctrl {self.ctrl_dt_s}")
         ratio = self.ctrl_dt_s / self.physics_dt_s

@@ -33,4 +33,5 @@ def joint_drive_torque(world: Arm, q_ref: np.ndarray) -> np.ndarray:
     d = world.data
     q = d.qpos[world.arm_qpos_adr]
     qd = d.qvel[world.arm_dof_adr]
-    return DRIVE_KP * (q_ref - q) - DRIVE_KD * qd + d.qfrc_bias[world.arm_dof_adr]
+    tau: np.ndarray = DRIVE_KP * (q_ref - q) - DRIVE_KD * qd + d.qfrc_bias[world.arm_dof_adr]
+    return tau

@@ -13,7 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import jsonschema
 
@@ -143,7 +143,7 @@ def _explain(err: jsonschema.ValidationError, raw: dict[str, Any]) -> str:
         return f"identity lacks a required field: {err.message}; valid fields: {', '.join(IDENTITY_FIELDS)}"
     if err.validator == "enum":
         return (f"identity field {field!r} is {err.instance!r}; valid choices: "
-                f"{', '.join(map(str, err.validator_value))}")
+                f"{', '.join(map(str, cast(list[Any], err.validator_value)))}")
     if err.validator == "type":
         return f"identity field {field!r} must be of type {err.validator_value}, got {err.instance!r}"
     if err.validator == "maxLength":

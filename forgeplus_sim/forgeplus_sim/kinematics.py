@@ -15,7 +15,8 @@ def tcp_down_rot(yaw_rad: float = 0.0) -> np.ndarray:
     base = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
     c, s = np.cos(yaw_rad), np.sin(yaw_rad)
     yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return yaw @ base
+    rot: np.ndarray = yaw @ base
+    return rot
 
 
 def levelling_rotvec(up: np.ndarray, max_rad: float) -> np.ndarray:

@@ -38,8 +38,10 @@ class PhysicsWorld(Protocol):
 
     model: mujoco.MjModel
     data: mujoco.MjData
-    contacts: ContactAccumulator
     config: WorldConfig
+
+    @property
+    def contacts(self) -> ContactAccumulator: ...
 
     def apply_torque(self, torque_law: TorqueLaw) -> None: ...
 

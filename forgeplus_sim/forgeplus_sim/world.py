@@ -266,10 +266,12 @@ class World:
 
     # ---- sensing -------------------------------------------------------------------
     def arm_q(self) -> np.ndarray:
-        return self.data.qpos[self.arm_qpos_adr].copy()
+        q: np.ndarray = self.data.qpos[self.arm_qpos_adr].copy()
+        return q
 
     def arm_qd(self) -> np.ndarray:
-        return self.data.qvel[self.arm_dof_adr].copy()
+        qd: np.ndarray = self.data.qvel[self.arm_dof_adr].copy()
+        return qd
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """TCP position [m] and rotation matrix (3, 3), world, noise-free."""

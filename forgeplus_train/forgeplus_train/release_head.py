@@ -311,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     plan = HeadPlan(task=args.task, gripper=args.gripper, object_classes=classes_for_task(args.task),
                     episodes=args.episodes, seed=args.seed, budget_share=args.budget_share)
-    data, head, rounds = HeadData(), None, []
+    data, head, rounds = HeadData(), None, list[dict[str, Any]]()
     report: dict[str, Any] = {"trunk": trunk.path, "trunk_sha256": trunk.sha256, "plan": asdict(plan),
                               "inputs": list(args.inputs), "ridge": args.ridge, "window_ticks": args.window_ticks,
                               "label_delay_ticks": LABEL_DELAY_TICKS,

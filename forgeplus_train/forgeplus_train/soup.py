@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 
 from forgeplus_control.checkpoint import load_checkpoint, save_checkpoint
 from forgeplus_control.errors import PolicyError
@@ -47,7 +48,10 @@ def soup(a: MlpPolicy, b: MlpPolicy, alpha: float) -> MlpPolicy:
     if shapes_a != shapes_b:
         raise PolicyError(f"a soup needs two networks of the same layers: {shapes_a} vs {shapes_b}")
     fa = a.restandardized(b.obs_mean, b.obs_std, b.act_mean, b.act_std)
-    mix = lambda x, y: alpha * x + (1.0 - alpha) * y  # noqa: E731
+    def mix(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        out: np.ndarray = alpha * x + (1.0 - alpha) * y
+        return out
+
     meta = dict(b.meta) | {"trained": f"weight soup {alpha:g} x {_name(a)} + {1.0 - alpha:g} x {_name(b)}",
                            "soup": {"alpha": alpha, "a": _name(a), "b": _name(b)}}
     return MlpPolicy([mix(x, y) for x, y in zip(fa.weights, b.weights)],

@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         runs.append(_Run(f"{task}_{gripper}", stages, args.out))
     lock = threading.Lock()
     t0 = time.perf_counter()
-    pending, active = list(runs), []
+    pending, active = list(runs), list[_Run]()
     last_status = t0
     print(f"training {len(runs)} cells ({', '.join(args.stages)}), {args.jobs} at a time, into {args.out}", flush=True)
     while pending or active:

@@ -62,7 +62,8 @@ from forgeplus_control.episode import DecisionRequest, EpisodeSettings, Recovery
 from forgeplus_control.expert import ExpertParams, ExpertPhase, ScriptedExpert
 from forgeplus_control.impedance import ImpedanceController
 from forgeplus_control.primitives import MENU
-from forgeplus_control.features import ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, TargetBelief, action_vector, observation_features
+from forgeplus_control.features import (ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, TargetBelief, action_vector,
+                                        observation_features)
 from forgeplus_control.model import MlpPolicy
 from forgeplus_control.policy import LearnedSkill
 from forgeplus_control.skill import SkillAction
@@ -382,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         plan = TrainingPlan(task=args.task, gripper=args.gripper,
                             object_classes=tuple(args.object_classes or classes_for_task(args.task)),
-                            flows=tuple(args.flows), f_cmd_range_n=tuple(args.f_cmd_range),  # type: ignore[arg-type]
+                            flows=tuple(args.flows), f_cmd_range_n=tuple(args.f_cmd_range),
                             slip_share=args.slip_share, episodes=args.episodes, seed=args.seed,
                             expert=expert_params(args.expert_param))
         return _train(plan, args)

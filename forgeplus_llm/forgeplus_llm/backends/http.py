@@ -66,7 +66,8 @@ class HttpSettings:
                 if env is None or name == "api":
                     continue
                 value = env
-            values[name] = type(f.default)(value) if not isinstance(f.default, str) else str(value)
+            kind: Any = type(f.default)  # every field has a default: int, float or str
+            values[name] = kind(value) if not isinstance(f.default, str) else str(value)
         return cls(**values)
 
 
@@ -127,7 +128,8 @@ class HttpBackend:
             if r.status_code != 200:
                 raise BackendError(f"HTTP {r.status_code}: {r.text[:200]}")
             try:
-                return r.json()
+                answer: dict[str, Any] = r.json()
+                return answer
             except json.JSONDecodeError as e:
                 raise BackendError(f"the server's response is not JSON: {e}") from e
         log.warning("%s backend at %s: %s after %d attempt(s)", self.name, self.settings.base_url, last,

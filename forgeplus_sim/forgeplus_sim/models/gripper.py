@@ -15,7 +15,8 @@ COLLISION_DEFAULTS_XML = """
 <default class="world_static"><geom contype="1" conaffinity="14" condim="3" friction="0.8 0.005 0.0001"/></default>
 <default class="arm"><geom contype="2" conaffinity="9" condim="3" group="1" rgba="0.92 0.92 0.95 1"/></default>
 <default class="gripper"><geom contype="4" conaffinity="9" condim="3" group="1" rgba="0.25 0.25 0.28 1"/></default>
-<default class="pad"><geom contype="4" conaffinity="9" condim="4" friction="1.2 0.01 0.0001" solref="0.004 1" solimp="0.95 0.99 0.001" group="1" rgba="0.1 0.1 0.1 1"/></default>
+<default class="pad"><geom contype="4" conaffinity="9" condim="4" friction="1.2 0.01 0.0001" solref="0.004 1"
+  solimp="0.95 0.99 0.001" group="1" rgba="0.1 0.1 0.1 1"/></default>
 <default class="support"><geom contype="16" conaffinity="14" condim="3" friction="0.8 0.005 0.0001"/></default>
 <default class="part"><geom contype="8" conaffinity="15" condim="4" friction="0.9 0.005 0.0001" group="2"/></default>
 """
