@@ -12,7 +12,6 @@
   <exec_depend>forgeplus_sim</exec_depend>
   <exec_depend>forgeplus_control</exec_depend>
   <exec_depend>forgeplus_llm</exec_depend>
-  <exec_depend>forgeplus_eval</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
 

@@ -130,3 +130,18 @@ def test_the_checks_catch_what_they_are_for():
     """The circle finder and the import reader on a made-up graph and a made-up module."""
     assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert circles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_package_manifests_depend_up_the_declared_order_only():
+    """colcon orders the build by package.xml: its dependencies must say what the imports say."""
+    rank = {p: i for i, p in enumerate(declared_order())}
+    wrong = []
+    for package, source in SOURCES.items():
+        manifest = (source.parent / "package.xml").read_text()
+        for dep in re.findall(r"<(?:exec_|build_)?depend>(forgeplus_\w+)</", manifest):
+            if rank[dep] >= rank[package]:
+                wrong.append(f"{package} depends on {dep}")
+        used = {t.split(".")[0] for m, ts in import_graph().items() if m.startswith(package + ".") for t in ts}
+        missing = sorted(used - {package} - set(re.findall(r"<(?:exec_)?depend>(forgeplus_\w+)</", manifest)))
+        wrong += [f"{package} imports {m} without depending on it" for m in missing]
+    assert wrong == []
