@@ -36,10 +36,33 @@ import httpx
 
 from .errors import LlmError
 
-__all__ = ["find_llama_server", "find_model", "LocalServer", "free_port", "main"]
+__all__ = ["ensure_installed", "find_llama_server", "find_model", "LocalServer", "free_port", "main"]
 
 HOST = "127.0.0.1"  # never another address
-_SETUP_HINT = "run scripts/local-llm-setup first"
+_SETUP_HINT = "run ./dev llm (or scripts/local-llm-setup) first"
+# the repository's installer, when this package runs from a checkout (an editable install)
+_SETUP_SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "local-llm-setup"
+
+
+def ensure_installed() -> None:
+    """Install llama-server and the model the first time they are needed: from a checkout,
+    with the repository's ``scripts/local-llm-setup`` (it builds llama-server once per
+    machine and caches the wheel); saying so, and how long it took."""
+    try:
+        find_llama_server()
+        find_model()
+        return
+    except LlmError:
+        if not _SETUP_SCRIPT.is_file():
+            raise
+    print("local_server: llama-server or its model is not installed; building it now with "
+          f"{_SETUP_SCRIPT} (once per machine: about 17 min on 2 cores, then cached in ~/.cache/forgeplus)",
+          file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    done = subprocess.run([str(_SETUP_SCRIPT), sys.prefix], check=False)
+    if done.returncode != 0:
+        raise LlmError(f"{_SETUP_SCRIPT} failed with exit code {done.returncode}")
+    print(f"local_server: installed in {(time.monotonic() - t0) / 60:.1f} min", file=sys.stderr, flush=True)
 
 
 def find_llama_server() -> Path:
@@ -97,6 +120,7 @@ class LocalServer:
                  ctx_size: int = 4096,
                  log_path: Path | None = None, startup_timeout_s: float = 120.0) -> None:
         self.port = free_port() if port is None else port
+        ensure_installed()
         self.binary = find_llama_server()
         self.model = find_model()
         self.threads = threads
