@@ -25,6 +25,7 @@ from forgeplus_eval.recording import PRIVATE_TOPIC  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+from test_ros_recording import wait_for_file  # noqa: E402
 from test_ros_supervisor import _bound_non_loopback, _socket_inodes  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
@@ -67,10 +68,7 @@ def test_split_graph_episode_matches_the_in_process_gate(tmp_path: Path):
         answer = future.result()
         topics = dict(caller.get_topic_names_and_types())
         bound = {n.name: _bound_non_loopback(_socket_inodes(n.pid)) for n in nodes}
-        index = out / "episodes.jsonl"
-        deadline = time.monotonic() + 30.0
-        while not index.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_for_file(out / "episodes.jsonl")
         caller.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

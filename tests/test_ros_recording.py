@@ -40,6 +40,40 @@ def _writers(name: str) -> Iterator[tuple[Any, Any]]:
         rclpy.try_shutdown(context=context)
 
 
+def wait_for_file(path: Path, timeout_s: float = 30.0) -> bool:
+    """Poll until ``path`` exists (the evaluator writes its index when an episode is judged)."""
+    deadline = time.monotonic() + timeout_s
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return path.exists()
+
+
+@contextmanager
+def _evaluator(tmp_path: Path, domain_offset: int) -> Iterator[tuple[NodeProcess, Path, dict[str, int]]]:
+    """An evaluator process (not yet started) recording to ``<tmp_path>/run``, this process's
+    environment the same confined DDS one while it lasts; its exit code in the dict after."""
+    env = confined_env(domain_id_for_run(os.getpid() + domain_offset))
+    out = tmp_path / "run"
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    evaluator = NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)})
+    exit_code: dict[str, int] = {}
+    try:
+        yield evaluator, out, exit_code
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+        exit_code["evaluator"] = evaluator.stop()
+
+
+def _wait_until_up(evaluator: NodeProcess) -> None:
+    deadline = time.monotonic() + 60.0
+    while "evaluator up" not in evaluator.log_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert "evaluator up" in evaluator.log_text(), evaluator.log_text()
+
+
 def _write_episode(events: Any, contacts: Any, seed: int, ticks: int, peak_n: float) -> None:
     detail = {"object_class": "abs_gear", "f_max_n": 10.0}
     events.publish(EpisodeEvent(episode=seed, seed=seed, event="started", tick=0, detail_json=json.dumps(detail)))
@@ -49,20 +83,11 @@ def _write_episode(events: Any, contacts: Any, seed: int, ticks: int, peak_n: fl
 
 
 def test_the_evaluator_records_what_came_before_the_match_and_no_older_episode(tmp_path: Path):
-    env = confined_env(domain_id_for_run(os.getpid() + 53))
-    out = tmp_path / "run"
-    saved = dict(os.environ)
-    os.environ.clear()
-    os.environ.update(env)
-    evaluator = NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)})
-    try:
+    with _evaluator(tmp_path, 53) as (evaluator, out, code):
         with _writers("older_graph") as (old_events, old_contacts):
             _write_episode(old_events, old_contacts, seed=1, ticks=50, peak_n=30.0)  # before the evaluator
             evaluator.start()
-            deadline = time.monotonic() + 60.0
-            while "evaluator up" not in evaluator.log_text() and time.monotonic() < deadline:
-                time.sleep(0.1)
-            assert "evaluator up" in evaluator.log_text(), evaluator.log_text()
+            _wait_until_up(evaluator)
             # a new participant writes while the evaluator is stopped (SIGSTOP): it cannot take part in
             # discovery, so no reader of it matches these writers before they have written
             os.kill(evaluator.pid, signal.SIGSTOP)
@@ -73,18 +98,11 @@ def test_the_evaluator_records_what_came_before_the_match_and_no_older_episode(t
                     time.sleep(0.5)  # long enough for discovery, had the evaluator been running
                     matched_stopped = contacts.get_subscription_count()
                     os.kill(evaluator.pid, signal.SIGCONT)
-                    index = out / "episodes.jsonl"
-                    deadline = time.monotonic() + 30.0
-                    while not index.exists() and time.monotonic() < deadline:
-                        time.sleep(0.1)
+                    wait_for_file(out / "episodes.jsonl")
                     time.sleep(1.0)  # time for anything else to arrive
             finally:
                 os.kill(evaluator.pid, signal.SIGCONT)
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
-        code = evaluator.stop()
-    assert code == 0, evaluator.log_text()
+    assert code["evaluator"] == 0, evaluator.log_text()
     assert matched_before == matched_stopped == 0
     lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert [line["seed"] for line in lines] == [2], lines  # the older episode was not recorded
@@ -98,17 +116,9 @@ def test_an_ended_episode_waits_for_every_topics_last_tick(tmp_path: Path):
     """Each recorded topic has its own reader and backlog: the /clock of the last ticks may come
     after the sim's last contact report and the end event. The evaluator closes the bag only
     once every topic it has seen reached the last tick's stamp."""
-    env = confined_env(domain_id_for_run(os.getpid() + 59))
-    out = tmp_path / "run"
-    saved = dict(os.environ)
-    os.environ.clear()
-    os.environ.update(env)
-    evaluator = NodeProcess("evaluator", "forgeplus_eval.evaluator_node", env, tmp_path, {"out_dir": str(out)})
-    try:
+    with _evaluator(tmp_path, 59) as (evaluator, out, code):
         evaluator.start()
-        deadline = time.monotonic() + 60.0
-        while "evaluator up" not in evaluator.log_text() and time.monotonic() < deadline:
-            time.sleep(0.1)
+        _wait_until_up(evaluator)
         context = rclpy.Context()
         rclpy.init(context=context)
         try:
@@ -132,18 +142,11 @@ def test_an_ended_episode_waits_for_every_topics_last_tick(tmp_path: Path):
             time.sleep(1.0)  # the end and the last contact are in; the clock's last 20 ticks are not
             for stamp in stamps[40:]:
                 clock.publish(Clock(clock=stamp))
-            index = out / "episodes.jsonl"
-            deadline = time.monotonic() + 30.0
-            while not index.exists() and time.monotonic() < deadline:
-                time.sleep(0.1)
+            wait_for_file(out / "episodes.jsonl")
             writer.destroy_node()
         finally:
             rclpy.try_shutdown(context=context)
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
-        code = evaluator.stop()
-    assert code == 0, evaluator.log_text()
+    assert code["evaluator"] == 0, evaluator.log_text()
     (line,) = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert line["note"] == ""
     with Reader(out / line["bag"]) as bag:
