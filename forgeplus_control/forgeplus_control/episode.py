@@ -214,119 +214,154 @@ def run_episode(
     log = _TickLog(f_max_n, on_tick)
     world.tick_observers.append(log)
     try:
-        staging = stage(world, seed)
-        clamp = ForceClamp(f_max_n)
-        clamps = [clamp]
-        ctrl = ImpedanceController(world, clamp)
-        log.ctrl = ctrl
-        expert: Skill = (skill or ScriptedExpert)(world, ctrl, clamp.f_max_n)
-        detector = FailureDetector()
-        start = log.ticks
-        cap = start + round(cfg.step_cap_s / world.config.ctrl_dt_s)
-        attempts, aborted, kill_ticks = 0, False, 0
-        decisions: list[dict[str, object]] = []
-        detections: list[dict[str, object]] = []
-
-        seen: list[Observation] = []  # the observation of the last tick
-        release: tuple[int, float, bool, float] | None = None  # the skill's release: tick, force [N], seated, height [m]
-
-        def tick() -> bool:
-            seen[:] = [ctrl.tick()]
-            ctrl.clamp.record_contact(world.last_contact.peak_env_normal_n)
-            return log.ticks < cap
-
-        label = "expert" if isinstance(expert, ScriptedExpert) else "learned"
-        while log.ticks < cap and not expert.done:
-            log.label, log.attempt = label, attempts
-            action = expert.act(seen[0] if seen else None)
-            f_cmd = action.f_cmd_n
-            dpos = action.dpos_m
-            kill = cfg.kill_switch_fraction
-            if kill is not None and world.last_contact.peak_env_normal_n > kill * ctrl.clamp.f_max_n:
-                dpos = np.array([0.0, 0.0, 0.0005])  # back off, stop pressing
-                f_cmd = np.zeros(3)
-                kill_ticks += 1
-            ctrl.command(dpos, action.drot_rad, f_cmd)
-            if action.release and release is None:
-                at = task_outcome(world)
-                release = (log.ticks - start + 1, float(world.last_contact.peak_env_normal_n), at.reached_seat,
-                           at.height_error_m)
-            world.set_grip(closed=not action.release)
-            tick()
-            if not expert.detects(action.phase):
-                continue
-            obs = seen[0]
-            failure = detector.update(obs.ft_force_n, float(obs.part_pos_m[2] - obs.target_pos_m[2]), _grip_tilt_deg(obs))
+        run = _Run(world, seed, f_max_n, cfg, log, skill)
+        while log.ticks < run.cap and not run.skill.done:
+            run.skill_tick()
+            failure = run.detect()
             if failure is None:
                 continue
-            detections.append({"tick": log.ticks - start, "failure": failure.value,
-                               "peak_contact_so_far_n": log.peak_contact_n})
-            if hook is None or attempts >= cfg.k_max:
-                detector.reset()  # no recovery left: the skill carries on until the cap
+            if hook is None or run.attempts >= cfg.k_max:
+                run.detector.reset()  # no recovery left: the skill carries on until the cap
                 continue
-            attempts += 1
-            log.label, log.attempt = "await_decision", attempts
-            span = detector.p.hover_window_ticks if failure is Failure.HOVER else None
-            window = detector.window(span)
-            previous = tuple((str(d["failure"]), str(d["action"])) for d in decisions)
-            request = DecisionRequest(failure.value, attempts, ctrl.clamp.f_max_n, window,
-                                      detector.raw(span, world.config.ctrl_dt_s), previous)
-            decision = _await(hook(request), cfg, tick)
-            escalation: float | str | None = None
-            if decision.escalate_f_max_n is not None:
-                if cfg.allow_force_escalation:
-                    # a new clamp for the next attempt; the old one stays as it was
-                    clamp = ForceClamp(min(float(decision.escalate_f_max_n), GLOBAL_CAP_N))
-                    clamps.append(clamp)
-                    ctrl.clamp = clamp
-                    expert.f_max_n = clamp.f_max_n
-                    escalation = clamp.f_max_n
-                else:
-                    escalation = "refused: this episode does not allow force escalation"
-            tick()  # the arm holds under the clamp while the decision is taken
-            log.label = "scripted"
-            ctx = PrimitiveContext(world, ctrl, tick, expert.aim_correction_m, window.lateral_force_n, staging.aim_error_m)
-            result = run_primitive(ctx, decision.action, decision.params)
-            decisions.append({
-                "attempt": attempts, "failure": failure.value, "action": decision.action,
-                "params": result.params, "source": decision.source, "ticks": result.ticks,
-                "completed": result.completed, "peak_axial_n": window.peak_axial_n,
-                "net_descent_mm": window.net_descent_m * 1000, "f_max_n": ctrl.clamp.f_max_n,
-                "escalation": escalation, "slow_layer": decision.record,
-            })
-            detector.reset()
-            expert.reset()
-            if result.ends_episode:
-                aborted = True
+            if run.recover(failure, hook):
+                run.aborted = True
                 break
         log.label = "done"
-        outcome = task_outcome(world)
+        return run.result()
+    finally:
+        world.tick_observers.remove(log)
+
+
+class _Run:
+    """One episode's state between its phases: staged, the skill's ticks, a failure's
+    recovery (decision and primitive), the result."""
+
+    def __init__(self, world: World, seed: int, f_max_n: float, cfg: EpisodeSettings, log: _TickLog,
+                 skill: SkillFactory | None) -> None:
+        self.world, self.seed, self.f_max_n, self.cfg, self.log = world, seed, f_max_n, cfg, log
+        self.staging = stage(world, seed)
+        self.clamps = [ForceClamp(f_max_n)]
+        self.ctrl = ImpedanceController(world, self.clamps[0])
+        log.ctrl = self.ctrl
+        self.skill: Skill = (skill or ScriptedExpert)(world, self.ctrl, self.clamps[0].f_max_n)
+        self.detector = FailureDetector()
+        self.start = log.ticks
+        self.cap = self.start + round(cfg.step_cap_s / world.config.ctrl_dt_s)
+        self.attempts, self.aborted, self.kill_ticks = 0, False, 0
+        self.decisions: list[dict[str, object]] = []
+        self.detections: list[dict[str, object]] = []
+        self.seen: list[Observation] = []  # the observation of the last tick
+        self.release: tuple[int, float, bool, float] | None = None  # the skill's release: tick, force [N], seated, height [m]
+        self.label = "expert" if isinstance(self.skill, ScriptedExpert) else "learned"
+        self.phase = ""  # the skill's phase of the last tick
+
+    def tick(self) -> bool:
+        ctrl = self.ctrl
+        self.seen[:] = [ctrl.tick()]
+        ctrl.clamp.record_contact(self.world.last_contact.peak_env_normal_n)
+        return self.log.ticks < self.cap
+
+    def skill_tick(self) -> None:
+        """One tick of the skill: its action under the clamp (and the kill switch, if on)."""
+        world, ctrl, log = self.world, self.ctrl, self.log
+        log.label, log.attempt = self.label, self.attempts
+        action = self.skill.act(self.seen[0] if self.seen else None)
+        f_cmd = action.f_cmd_n
+        dpos = action.dpos_m
+        kill = self.cfg.kill_switch_fraction
+        if kill is not None and world.last_contact.peak_env_normal_n > kill * ctrl.clamp.f_max_n:
+            dpos = np.array([0.0, 0.0, 0.0005])  # back off, stop pressing
+            f_cmd = np.zeros(3)
+            self.kill_ticks += 1
+        ctrl.command(dpos, action.drot_rad, f_cmd)
+        if action.release and self.release is None:
+            at = task_outcome(world)
+            self.release = (log.ticks - self.start + 1, float(world.last_contact.peak_env_normal_n), at.reached_seat,
+                            at.height_error_m)
+        world.set_grip(closed=not action.release)
+        self.tick()
+        self.phase = action.phase
+
+    def detect(self) -> Failure | None:
+        """The failure detector on this tick's observation, if the skill's phase is watched."""
+        if not self.skill.detects(self.phase):
+            return None
+        obs = self.seen[0]
+        failure = self.detector.update(obs.ft_force_n, float(obs.part_pos_m[2] - obs.target_pos_m[2]), _grip_tilt_deg(obs))
+        if failure is not None:
+            self.detections.append({"tick": self.log.ticks - self.start, "failure": failure.value,
+                                    "peak_contact_so_far_n": self.log.peak_contact_n})
+        return failure
+
+    def recover(self, failure: Failure, hook: RecoveryHook) -> bool:
+        """Ask ``hook`` (the arm holding under the clamp meanwhile), run the chosen primitive,
+        record the decision; whether the primitive ends the episode."""
+        world, ctrl, log, cfg, detector = self.world, self.ctrl, self.log, self.cfg, self.detector
+        self.attempts += 1
+        log.label, log.attempt = "await_decision", self.attempts
+        span = detector.p.hover_window_ticks if failure is Failure.HOVER else None
+        window = detector.window(span)
+        previous = tuple((str(d["failure"]), str(d["action"])) for d in self.decisions)
+        request = DecisionRequest(failure.value, self.attempts, ctrl.clamp.f_max_n, window,
+                                  detector.raw(span, world.config.ctrl_dt_s), previous)
+        decision = _await(hook(request), cfg, self.tick)
+        escalation = self._escalate(decision)
+        self.tick()  # the arm holds under the clamp while the decision is taken
+        log.label = "scripted"
+        ctx = PrimitiveContext(world, ctrl, self.tick, self.skill.aim_correction_m, window.lateral_force_n,
+                               self.staging.aim_error_m)
+        result = run_primitive(ctx, decision.action, decision.params)
+        self.decisions.append({
+            "attempt": self.attempts, "failure": failure.value, "action": decision.action,
+            "params": result.params, "source": decision.source, "ticks": result.ticks,
+            "completed": result.completed, "peak_axial_n": window.peak_axial_n,
+            "net_descent_mm": window.net_descent_m * 1000, "f_max_n": ctrl.clamp.f_max_n,
+            "escalation": escalation, "slow_layer": decision.record,
+        })
+        detector.reset()
+        self.skill.reset()
+        return result.ends_episode
+
+    def _escalate(self, decision: RecoveryDecision) -> float | str | None:
+        """A new clamp for the next attempt, if the decision asks and the episode allows it
+        (the press_harder baseline); the old one stays as it was."""
+        if decision.escalate_f_max_n is None:
+            return None
+        if not self.cfg.allow_force_escalation:
+            return "refused: this episode does not allow force escalation"
+        clamp = ForceClamp(min(float(decision.escalate_f_max_n), GLOBAL_CAP_N))
+        self.clamps.append(clamp)
+        self.ctrl.clamp = clamp
+        self.skill.f_max_n = clamp.f_max_n
+        return clamp.f_max_n
+
+    def result(self) -> EpisodeResult:
+        outcome = task_outcome(self.world)
+        log, release = self.log, self.release
         return EpisodeResult(
-            seed=seed,
+            seed=self.seed,
             seated=outcome.seated,
             success=outcome.success,
-            timed_out=(not outcome.success and not aborted and log.ticks >= cap),
-            aborted=aborted,
-            attempts=attempts,
+            timed_out=(not outcome.success and not self.aborted and log.ticks >= self.cap),
+            aborted=self.aborted,
+            attempts=self.attempts,
             peak_contact_n=log.peak_contact_n,
-            peak_command_n=max(c.stats.peak_command_n for c in clamps),
-            overshoot_n=max(0.0, log.peak_contact_n - f_max_n),
+            peak_command_n=max(c.stats.peak_command_n for c in self.clamps),
+            overshoot_n=max(0.0, log.peak_contact_n - self.f_max_n),
             final_tilt_deg=outcome.tilt_deg if math.isfinite(outcome.tilt_deg) else 0.0,
-            decisions=decisions,
-            detections=detections,
-            ticks=log.ticks - start,
-            staging_ticks=start,
+            decisions=self.decisions,
+            detections=self.detections,
+            ticks=log.ticks - self.start,
+            staging_ticks=self.start,
             phase_log=log.log,
-            saturations=sum(c.stats.saturations for c in clamps),
-            kill_switch_ticks=kill_ticks,
+            saturations=sum(c.stats.saturations for c in self.clamps),
+            kill_switch_ticks=self.kill_ticks,
             release_tick=None if release is None else release[0],
             release_contact_n=None if release is None else release[1],
             seated_at_release=None if release is None else release[2],
             release_height_m=None if release is None else release[3],
             bad_release=release is not None and not (release[2] and outcome.seated),
         )
-    finally:
-        world.tick_observers.remove(log)
 
 
 def _grip_tilt_deg(obs: Observation) -> float:
