@@ -96,40 +96,66 @@ def _norm(v: Any) -> float:
     return math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
 
 
-def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
-    """Replay one bag; with ``series``, write its per-tick CSV there."""
+@dataclass
+class _BagData:
+    """What one bag holds, by tick (contacts, commands) or stamp [ns] (wrenches, poses)."""
+
+    counts: dict[str, int] = field(default_factory=dict)  # messages per topic
+    contacts: dict[int, Any] = field(default_factory=dict)
+    commands: dict[int, Any] = field(default_factory=dict)
+    wrenches: dict[int, Any] = field(default_factory=dict)
+    poses: dict[int, float] = field(default_factory=dict)
+    private: list[dict[str, Any]] = field(default_factory=list)
+    events: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+
+
+def _read_bag(bag: Path) -> _BagData:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    r = EpisodeReplay(bag=str(bag))
-    contacts: dict[int, Any] = {}
-    commands: dict[int, Any] = {}
-    wrenches: dict[int, Any] = {}
-    poses: dict[int, float] = {}
-    private: list[dict[str, Any]] = []
-    events: list[tuple[str, dict[str, Any]]] = []
+    d = _BagData()
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         wanted = [c for c in reader.connections if c.topic in (CONTACT, COMMAND, WRENCH, EVENTS, POSE, PRIVATE_TOPIC)]
-        counts = {c.topic: c.msgcount for c in reader.connections}
+        d.counts = {c.topic: c.msgcount for c in reader.connections}
         for conn, _, raw in reader.messages(connections=wanted):
             msg: Any = reader.deserialize(raw, conn.msgtype)
             if conn.topic == CONTACT:
-                contacts[int(msg.tick)] = msg
+                d.contacts[int(msg.tick)] = msg
             elif conn.topic == COMMAND:
-                commands[int(msg.tick)] = msg
+                d.commands[int(msg.tick)] = msg
             elif conn.topic == WRENCH:
-                wrenches[_stamp_ns(msg.header)] = msg.wrench.force
+                d.wrenches[_stamp_ns(msg.header)] = msg.wrench.force
             elif conn.topic == POSE:
-                poses[_stamp_ns(msg.header)] = float(msg.pose.position.z)
+                d.poses[_stamp_ns(msg.header)] = float(msg.pose.position.z)
             elif conn.topic == EVENTS:
-                events.append((str(msg.event), json.loads(msg.detail_json or "{}")))
+                d.events.append((str(msg.event), json.loads(msg.detail_json or "{}")))
             else:
-                private.append(json.loads(msg.data))
-    started = next((d for e, d in events if e == "started"), {})
-    ended = next((d for e, d in events if e == "ended"), None)
+                d.private.append(json.loads(msg.data))
+    return d
+
+
+def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
+    """Replay one bag; with ``series``, write its per-tick CSV there."""
+    d = _read_bag(bag)
+    r = EpisodeReplay(bag=str(bag))
+    started = next((e for name, e in d.events if name == "started"), {})
+    ended = next((e for name, e in d.events if name == "ended"), None)
     result = (ended or {}).get("result", {})
-    draw = next((p for p in private if "f_break_n" in p and "verdict" not in p), {})
-    verdict = next((p["verdict"] for p in private if "verdict" in p), None)
+    verdict = next((p["verdict"] for p in d.private if "verdict" in p), None)
+    _fill_record(r, d, started, result, verdict)
+    ticks = sorted(d.contacts)
+    _replay_ticks(r, d, ticks, started)
+    _check(r, d, ticks, ended, result, verdict)
+    if series is not None:
+        _write_series(series / f"{_label(Path(bag)).replace('/', '__')}_ticks.csv", ticks, d.contacts, d.commands,
+                      d.wrenches, d.poses)
+    return r
+
+
+def _fill_record(r: EpisodeReplay, d: _BagData, started: dict[str, Any], result: dict[str, Any],
+                 verdict: dict[str, Any] | None) -> None:
+    """The episode as the bag's events and the evaluator's private records tell it."""
+    draw = next((p for p in d.private if "f_break_n" in p and "verdict" not in p), {})
     r.seed = int(draw.get("seed", (verdict or {}).get("seed", -1)))
     r.object_class = str(started.get("object_class", draw.get("object_class", "")))
     for key in ("task", "gripper", "disturbance", "recovery"):
@@ -138,27 +164,32 @@ def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
     r.f_break_n = float(draw.get("f_break_n", math.nan))
     r.seated = result.get("seated")
     r.attempts = int(result.get("attempts", 0))
-    r.decisions = [str(d.get("action")) for d in result.get("decisions", [])]
+    r.decisions = [str(x.get("action")) for x in result.get("decisions", [])]
 
-    ticks = sorted(contacts)
+
+def _replay_ticks(r: EpisodeReplay, d: _BagData, ticks: list[int], started: dict[str, Any]) -> None:
+    """Peaks, ticks over the ceiling, saturations and phases, from the per-tick messages alone."""
     r.ticks = len(ticks)
     if ticks:
-        r.duration_s = (_stamp_ns(contacts[ticks[-1]].header) - _stamp_ns(contacts[ticks[0]].header)) / 1e9
-    f_max_by_tick = {t: float(c.f_max_n) for t, c in commands.items()}
+        r.duration_s = (_stamp_ns(d.contacts[ticks[-1]].header) - _stamp_ns(d.contacts[ticks[0]].header)) / 1e9
+    f_max_by_tick = {t: float(c.f_max_n) for t, c in d.commands.items()}
     r.f_max_n = max(f_max_by_tick.values(), default=float(started.get("f_max_n", 0.0)))
     default_f_max = float(started.get("f_max_n", r.f_max_n))
     for t in ticks:
-        peak = float(contacts[t].peak_env_normal_n)
+        peak = float(d.contacts[t].peak_env_normal_n)
         r.peak_contact_n = max(r.peak_contact_n, peak)
         if peak > f_max_by_tick.get(t, default_f_max):
             r.ticks_over_f_max += 1
-    for t, c in commands.items():
+    for c in d.commands.values():
         r.peak_command_n = max(r.peak_command_n, _norm(c.force_applied_n))
         r.saturated_ticks += bool(c.saturated)
         r.phase_ticks[str(c.phase)] = r.phase_ticks.get(str(c.phase), 0) + 1
-    r.peak_wrist_n = max((_norm(f) for f in wrenches.values()), default=0.0)
+    r.peak_wrist_n = max((_norm(f) for f in d.wrenches.values()), default=0.0)
 
-    # the checks
+
+def _check(r: EpisodeReplay, d: _BagData, ticks: list[int], ended: dict[str, Any] | None, result: dict[str, Any],
+           verdict: dict[str, Any] | None) -> None:
+    """The bag's own consistency: complete, the verdict re-judged, every command under its ceiling."""
     if ended is None:
         r.problems.append("no 'ended' event: the episode did not finish in this bag")
     if verdict is None:
@@ -166,20 +197,16 @@ def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
     if ticks:  # every tick of the episode, staging included, as the control node counted them
         expected = int(result.get("ticks", 0)) + int(result.get("staging_ticks", 0)) if result else len(ticks)
         r.checks["contact_reports_complete"] = ticks == list(range(ticks[0], ticks[-1] + 1)) and (
-            counts.get(CONTACT, 0) == len(ticks) == expected)
-        r.checks["commands_complete"] = sorted(commands) == ticks and counts.get(COMMAND, 0) == len(ticks)
+            d.counts.get(CONTACT, 0) == len(ticks) == expected)
+        r.checks["commands_complete"] = sorted(d.commands) == ticks and d.counts.get(COMMAND, 0) == len(ticks)
     if verdict is not None:
         r.broken = bool(verdict["broken"])
         r.checks["verdict_peak_is_the_replayed_peak"] = math.isclose(float(verdict["peak_contact_n"]),
                                                                     r.peak_contact_n, rel_tol=1e-12, abs_tol=1e-12)
         r.checks["breakage_rejudged_agrees"] = (r.peak_contact_n > r.f_break_n) == r.broken
-    if commands:
+    if d.commands:
         r.checks["command_within_f_max"] = all(_norm(c.force_applied_n) <= float(c.f_max_n) + 1e-9
-                                               for c in commands.values())
-    if series is not None:
-        _write_series(series / f"{_label(Path(bag)).replace('/', '__')}_ticks.csv", ticks, contacts, commands,
-                      wrenches, poses)
-    return r
+                                               for c in d.commands.values())
 
 
 def _write_series(path: Path, ticks: list[int], contacts: dict[int, Any], commands: dict[int, Any],
