@@ -22,6 +22,7 @@ import itertools
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -97,11 +98,11 @@ def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episod
 
 def _check(args: argparse.Namespace) -> str:
     """What is wrong with the requested cells ("" if nothing), naming the valid choices."""
-    from forgeplus_control.primitives import MENU
+    from forgeplus_bringup.graph import GRAPH_RECOVERIES
     from forgeplus_sim import default_config
     from forgeplus_sim.errors import ForgeplusError
 
-    recoveries = ("supervisor", "none", *MENU, *RECOVERY_BASELINES)
+    recoveries = (*GRAPH_RECOVERIES, *RECOVERY_BASELINES)
     bad = [r for r in args.recovery if r not in recoveries]
     if bad:
         return f"unknown recovery {bad[0]!r}; valid: {', '.join(recoveries)}"
@@ -136,51 +137,72 @@ def main(argv: list[str] | None = None) -> int:
     except PolicyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from forgeplus_bringup.graph import Graph, GraphConfig  # the graph, started per cell
-
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config["policy_note"] = note
     rows: list[dict[str, Any]] = []
     episodes: list[dict[str, Any]] = []
     cells = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class, args.disturbance))
     t_sweep = time.perf_counter()
-    for n_cell, (budget, recovery, gripper, object_class, disturbance) in enumerate(cells, 1):
-        name = f"{budget}-{recovery}-{gripper}-{object_class}-{disturbance}"
-        options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v}
-        baseline = recovery in RECOVERY_BASELINES
-        gc = GraphConfig(task=args.task, gripper=gripper, object_class=object_class, flow=args.flow,
-                         disturbance=disturbance, recovery="supervisor" if baseline else recovery,
-                         backend=recovery if baseline else args.backend, backend_options={} if baseline else options,
-                         allow_force_escalation=recovery == "press_harder", step_cap_s=args.step_cap_s,
-                         policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
-                         out_dir=str(args.out / name))
-        records: list[dict[str, Any]] = []
+    for n_cell, cell in enumerate(cells, 1):
+        name = "-".join(cell)
         t_cell = time.perf_counter()
-        with Graph(gc) as graph:
-            shared = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
-            for i in range(args.episodes):
-                seed = args.seed + i
-                f_max = shared if budget == "supervisor" else (
-                    0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
-                result = graph.run_episode(seed, f_max)
-                control, verdict = result["control"], result["verdict"]
-                record = {"cell": name, "seed": seed, "f_max_n": control["f_max_n"], "control": control,
-                          "verdict": verdict}
-                records.append(record)
-                episodes.append({k: v for k, v in record.items() if k != "control"} | {
-                    "success": control["success"], "attempts": control["attempts"],
-                    "decisions": [d["action"] for d in control["decisions"]]})
-                print(f"[cell {n_cell}/{len(cells)} {name}] episode {i + 1}/{args.episodes} seed {seed}: "
-                      f"{'SEATED' if control['success'] else 'fail'}{' BROKEN' if verdict['broken'] else ''} "
-                      f"peak {verdict['peak_contact_n']:.1f} N, decisions {[d['action'] for d in control['decisions']]}",
-                      file=sys.stderr, flush=True)
-                _write(args.out, config, [*rows, _row(name, records, time.perf_counter() - t_cell)], episodes)
+
+        def progress(records: list[dict[str, Any]]) -> None:
+            _write(args.out, config, [*rows, _row(name, records, time.perf_counter() - t_cell)], episodes)
+
+        records = _run_cell(args, cell, f"[cell {n_cell}/{len(cells)} {name}]", episodes, progress)
         rows.append(_row(name, records, time.perf_counter() - t_cell))
         _write(args.out, config, rows, episodes)
     print((args.out / "sweep.md").read_text())
     print(f"sweep: {len(cells)} cell(s), {len(episodes)} episode(s) in {time.perf_counter() - t_sweep:.0f} s; "
           f"results in {args.out}/sweep.{{json,csv,md}}, bags under {args.out}/<cell>/", file=sys.stderr)
     return 0
+
+
+def _graph_config(args: argparse.Namespace, cell: tuple[str, str, str, str, str]) -> Any:
+    """The graph of one cell (budget, recovery, gripper, object class, disturbance): a
+    recovery baseline is served by the supervisor node, labelled."""
+    from forgeplus_bringup.graph import GraphConfig
+
+    _budget, recovery, gripper, object_class, disturbance = cell
+    options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v}
+    baseline = recovery in RECOVERY_BASELINES
+    return GraphConfig(task=args.task, gripper=gripper, object_class=object_class, flow=args.flow,
+                       disturbance=disturbance, recovery="supervisor" if baseline else recovery,
+                       backend=recovery if baseline else args.backend, backend_options={} if baseline else options,
+                       allow_force_escalation=recovery == "press_harder", step_cap_s=args.step_cap_s,
+                       policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
+                       out_dir=str(args.out / "-".join(cell)))
+
+
+def _run_cell(args: argparse.Namespace, cell: tuple[str, str, str, str, str], label: str,
+              episodes: list[dict[str, Any]], progress: Callable[[list[dict[str, Any]]], None]) -> list[dict[str, Any]]:
+    """One cell's episodes on a graph of its own (episode i: seed ``--seed + i``); each is added
+    to ``episodes`` and ``progress`` told after it. The cell's records."""
+    from forgeplus_bringup.graph import Graph
+
+    budget, _recovery, _gripper, object_class, _disturbance = cell
+    name = "-".join(cell)
+    records: list[dict[str, Any]] = []
+    with Graph(_graph_config(args, cell)) as graph:
+        shared = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
+        for i in range(args.episodes):
+            seed = args.seed + i
+            f_max = shared if budget == "supervisor" else (
+                0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
+            result = graph.run_episode(seed, f_max)
+            control, verdict = result["control"], result["verdict"]
+            record = {"cell": name, "seed": seed, "f_max_n": control["f_max_n"], "control": control, "verdict": verdict}
+            records.append(record)
+            episodes.append({k: v for k, v in record.items() if k != "control"} | {
+                "success": control["success"], "attempts": control["attempts"],
+                "decisions": [d["action"] for d in control["decisions"]]})
+            print(f"{label} episode {i + 1}/{args.episodes} seed {seed}: "
+                  f"{'SEATED' if control['success'] else 'fail'}{' BROKEN' if verdict['broken'] else ''} "
+                  f"peak {verdict['peak_contact_n']:.1f} N, decisions {[d['action'] for d in control['decisions']]}",
+                  file=sys.stderr, flush=True)
+            progress(records)
+    return records
 
 
 if __name__ == "__main__":
