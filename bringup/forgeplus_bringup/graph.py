@@ -42,7 +42,7 @@ from .process import NodeProcess, scheduling_of
 from .ros_env import confined_env, domain_id_for_run, release_domain
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
-GRAPH_RECOVERIES = ("none", *MENU, "supervisor")  # the control node's: a fixed action, or the supervisor's choice
+GRAPH_RECOVERIES = ("supervisor", "none", *MENU)  # the control node's: the supervisor's choice, none, or a fixed action
 # the supervisor's: a slow-layer backend, or a recovery baseline it serves (labelled)
 SUPERVISOR_BACKENDS = (*BACKENDS, *(b for b in RECOVERY_BASELINES if b != "none"))
 
