@@ -44,7 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from forgeplus_bringup.graph import Graph, GraphConfig
+from forgeplus_bringup.config import GraphConfig
+from forgeplus_bringup.graph import Graph
 from forgeplus_control.budgets import default_budget_n
 from forgeplus_control.episode import run_episode
 from forgeplus_sim import World, default_config

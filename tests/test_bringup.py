@@ -14,7 +14,8 @@ import pytest
 pytest.importorskip("rclpy")
 
 from forgeplus_bringup.errors import BringupError  # noqa: E402
-from forgeplus_bringup.graph import Graph, GraphConfig, load_config  # noqa: E402
+from forgeplus_bringup.config import GraphConfig, load_config  # noqa: E402
+from forgeplus_bringup.graph import Graph  # noqa: E402
 from forgeplus_eval import replay  # noqa: E402
 from forgeplus_bringup.process import REALTIME_PRIORITY, NodeProcess, _in_child, scheduling_of  # noqa: E402
 

@@ -221,7 +221,8 @@ def test_behaviour_cloning_fits_the_expert_and_the_gate_runs_the_checkpoint(tmp_
 
 def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
     pytest.importorskip("rclpy")
-    from forgeplus_bringup.graph import Graph, GraphConfig
+    from forgeplus_bringup.config import GraphConfig
+    from forgeplus_bringup.graph import Graph
 
     ckpt = save_checkpoint(_random_policy(3), tmp_path / "random.pt")
     config = GraphConfig(policy=str(ckpt), compose=True, step_cap_s=2.0, out_dir=str(tmp_path / "run"))

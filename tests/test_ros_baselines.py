@@ -9,7 +9,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from forgeplus_bringup.graph import Graph, GraphConfig  # noqa: E402
+from forgeplus_bringup.config import GraphConfig  # noqa: E402
+from forgeplus_bringup.graph import Graph  # noqa: E402
 from forgeplus_control.episode import EpisodeSettings, run_episode  # noqa: E402
 from forgeplus_llm.baselines import PRESS_HARDER_FACTOR, make_baseline  # noqa: E402
 from forgeplus_llm.hook import selector_hook  # noqa: E402

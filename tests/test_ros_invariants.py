@@ -24,7 +24,8 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 
 from chat_server import ChatServer, Scripted  # noqa: E402
-from forgeplus_bringup.graph import Graph, GraphConfig  # noqa: E402
+from forgeplus_bringup.config import GraphConfig  # noqa: E402
+from forgeplus_bringup.graph import Graph  # noqa: E402
 from forgeplus_control.episode import run_episode  # noqa: E402
 from forgeplus_control.policy import load_skill  # noqa: E402
 from forgeplus_interfaces.msg import ContactReport  # noqa: E402

@@ -98,7 +98,7 @@ def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episod
 
 def _check(args: argparse.Namespace) -> str:
     """What is wrong with the requested cells ("" if nothing), naming the valid choices."""
-    from forgeplus_bringup.graph import GRAPH_RECOVERIES
+    from forgeplus_bringup.config import GRAPH_RECOVERIES
     from forgeplus_sim import default_config
     from forgeplus_sim.errors import ForgeplusError
 
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
 def _graph_config(args: argparse.Namespace, cell: tuple[str, str, str, str, str]) -> Any:
     """The graph of one cell (budget, recovery, gripper, object class, disturbance): a
     recovery baseline is served by the supervisor node, labelled."""
-    from forgeplus_bringup.graph import GraphConfig
+    from forgeplus_bringup.config import GraphConfig
 
     _budget, recovery, gripper, object_class, disturbance = cell
     options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v}

@@ -1,0 +1,92 @@
+"""A graph's configuration: a pydantic model whose every field is checked when it is made
+(unknown keys, types, ranges, the valid choices, the task's disturbances and classes), and
+its YAML form; errors name the field, the value and what it may be."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from forgeplus_control.clamp import GLOBAL_CAP_N
+from forgeplus_control.primitives import MENU
+from forgeplus_llm.backends import BACKENDS
+from forgeplus_llm.baselines import RECOVERY_BASELINES
+from forgeplus_sim.catalog import classes_for_task
+from forgeplus_sim.config import CLOCKS, DISTURBANCES, FLOWS, GRIPPERS, TASKS
+
+from .errors import BringupError
+
+__all__ = ["GRAPH_RECOVERIES", "SUPERVISOR_BACKENDS", "GraphConfig", "config_errors", "load_config"]
+
+GRAPH_RECOVERIES = ("supervisor", "none", *MENU)  # the control node's: the supervisor's choice, none, or a fixed action
+# the supervisor's: a slow-layer backend, or a recovery baseline it serves (labelled)
+SUPERVISOR_BACKENDS = (*BACKENDS, *(b for b in RECOVERY_BASELINES if b != "none"))
+
+
+
+class GraphConfig(BaseModel):
+    """A graph's configuration: the cell, the policy, the slow layer, the run. Every field
+    is checked when it is made (unknown fields, types, ranges, the valid choices), and an
+    error names the field, the value and what it may be."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
+    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
+    object_class: str = ""  # empty: the task's fragile class
+    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
+    disturbance: str = "none"  # of the task's DISTURBANCES
+    policy: str = "learned"  # the registered checkpoint of the cell; expert; or a checkpoint path
+    recovery: Literal[GRAPH_RECOVERIES] = "supervisor"  # type: ignore[valid-type]
+    backend: Literal[SUPERVISOR_BACKENDS] = "reasoned"  # type: ignore[valid-type]
+    backend_options: dict[str, Any] = Field(default_factory=dict)  # base_url, model, timeout_s, retries
+    f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget
+    k_max: int = Field(default=5, ge=0)
+    step_cap_s: float = Field(default=30.0, gt=0.0)
+    decision_timeout_s: float = Field(default=10.0, gt=0.0)
+    out_dir: str = "results/graph"  # bags and episodes.jsonl
+    log_dir: str = ""  # per-node logs; empty: <out_dir>/logs
+    domain_id: int = Field(default=-1, ge=-1, le=232)  # -1: one of its own
+    compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
+    allow_force_escalation: bool = False  # the press_harder baseline's cell alone
+    clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]  # realtime: the sim ticks on the wall clock
+    realtime_latency_ticks: int = Field(default=1, ge=0)  # real time: how old a command may be (forgeplus_sim.realtime)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> GraphConfig:
+        if self.disturbance not in DISTURBANCES[self.task]:
+            raise ValueError(f"disturbance {self.disturbance!r} is not one of {', '.join(DISTURBANCES[self.task])} "
+                             f"for the {self.task}")
+        classes = classes_for_task(self.task)
+        if self.object_class and self.object_class not in classes:
+            raise ValueError(f"object_class {self.object_class!r} is not one of {', '.join(classes)} for the {self.task}")
+        if self.compose and self.clock == "realtime":
+            raise ValueError("the real-time clock runs on the split graph (compose: false): composed, the "
+                             "control node steps the shared world itself")
+        return self
+
+
+def load_config(path: Path) -> GraphConfig:
+    raw = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(raw, dict):
+        raise BringupError(f"{path}: a graph configuration is a mapping")
+    try:
+        return GraphConfig(**raw)
+    except ValidationError as err:
+        raise BringupError(f"{path}: {config_errors(err)}") from err
+
+
+def config_errors(err: ValidationError) -> str:
+    """A pydantic error as one line per problem: the field, its value, what it may be."""
+    out = []
+    for e in err.errors():
+        field = ".".join(map(str, e["loc"]))
+        if e["type"] == "extra_forbidden":
+            out.append(f"unknown key {field!r}; valid keys: {', '.join(GraphConfig.model_fields)}")
+        elif not field:  # the configuration as a whole (_consistent)
+            out.append(str(e["msg"]).removeprefix("Value error, "))
+        else:
+            out.append(f"{field}: {e['msg']} (got {e.get('input')!r})")
+    return "; ".join(out)
