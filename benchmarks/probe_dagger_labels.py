@@ -15,6 +15,7 @@ import argparse
 from collections import Counter
 
 from forgeplus_train import train_bc
+from forgeplus_train.plan import TrainingPlan
 from forgeplus_control.checkpoint import load_checkpoint
 from forgeplus_control.checkpoints import checkpoint_for
 from forgeplus_control.model import MlpPolicy
@@ -38,7 +39,7 @@ def _labels(gripper: str, episodes: int, learner: MlpPolicy | None, beta: float)
 
     train_bc._Labelled.act = act  # type: ignore[method-assign]
     try:
-        plan = train_bc.TrainingPlan(gripper=gripper, slip_share=0.0, episodes=episodes, seed=200_000)
+        plan = TrainingPlan(gripper=gripper, slip_share=0.0, episodes=episodes, seed=200_000)
         data = train_bc.Dataset()
         records = train_bc.collect(plan, 0, data, learner, beta)
     finally:

@@ -20,7 +20,8 @@ import numpy as np
 
 from forgeplus_control.features import LEGACY_OBS_DIM
 from forgeplus_train.release_head import fit_logistic
-from forgeplus_train.train_bc import Dataset, TrainingPlan, collect
+from forgeplus_train.plan import TrainingPlan
+from forgeplus_train.train_bc import Dataset, collect
 from forgeplus_sim import GRIPPERS, TASKS, classes_for_task
 
 

@@ -13,7 +13,8 @@ from forgeplus_control.checkpoints import checkpoint_for, manifest, register, re
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_control.errors import PolicyError
 from forgeplus_control.policy import load_skill
-from forgeplus_train.train_bc import TrainingPlan, collect, fit, Dataset
+from forgeplus_train.plan import TrainingPlan
+from forgeplus_train.train_bc import Dataset, collect, fit
 from forgeplus_sim import GRIPPERS, classes_for_task
 
 CELLS = registered()

@@ -17,7 +17,8 @@ from forgeplus_control.errors import PolicyError
 from forgeplus_control.features import ACT_DIM, LEGACY_OBS_DIM, OBS_DIM, TargetBelief, observation_features
 from forgeplus_control.model import MlpPolicy
 from forgeplus_control.policy import LearnedSkill, load_policy, policy_note, skill_factory
-from forgeplus_train.train_bc import Dataset, TrainingPlan, collect, fit
+from forgeplus_train.plan import TrainingPlan
+from forgeplus_train.train_bc import Dataset, collect, fit
 from forgeplus_sim import World, default_config
 from forgeplus_sim.staging import stage
 

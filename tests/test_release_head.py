@@ -17,7 +17,7 @@ from forgeplus_control.model import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, Re
 from forgeplus_control.policy import LearnedSkill
 from forgeplus_train.release_head import (ORACLE_HOLD_TICKS, HeadData, choose_threshold, collect_head_data,
                                             fit_logistic, fold, train_head)
-from forgeplus_train.train_bc import TrainingPlan
+from forgeplus_train.plan import TrainingPlan
 from forgeplus_sim import World, default_config
 
 

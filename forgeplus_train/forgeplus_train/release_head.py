@@ -68,7 +68,7 @@ from forgeplus_control.impedance import ImpedanceController
 from forgeplus_control.model import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, MlpPolicy, ReleaseHead
 from forgeplus_control.policy import POLICY_CHOICES, LearnedSkill, load_policy
 from .errors import TrainError
-from .train_bc import EpisodeSpec, TrainingPlan, episode_setup
+from .plan import EpisodeSpec, TrainingPlan, episode_setup
 
 __all__ = ["HeadData", "HeadPlan", "choose_threshold", "collect_head_data", "fit_logistic", "fold", "main", "train_head"]
 

@@ -91,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
     from forgeplus_control.checkpoints import manifest
-    from .train_bc import TrainingPlan, _score, validate
+    from .plan import TrainingPlan
+    from .validation import score, validate
 
     meta = manifest(args.b)
     plan = TrainingPlan(task=meta["plan"]["task"], gripper=meta["plan"]["gripper"],
@@ -103,7 +104,7 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
         mixed = soup(a, b, alpha)
         path = save_checkpoint(mixed, args.out / f"soup_{alpha:g}.pt")
         check = validate(mixed, plan, args.episodes, args.seed, flows=tuple(meta["plan"]["flows"]))
-        rows.append({"alpha": alpha, "checkpoint": str(path), "validation": check, "score": _score(check)})
+        rows.append({"alpha": alpha, "checkpoint": str(path), "validation": check, "score": score(check)})
         (args.out / "sweep.json").write_text(json.dumps({"a": str(args.a), "b": str(args.b), "seed": args.seed,
                                                           "episodes": args.episodes, "rows": rows}, indent=1))
         eta = (time.perf_counter() - t0) / (k + 1) * (len(args.alphas) - k - 1)

@@ -51,29 +51,26 @@ from typing import Any
 
 import numpy as np
 
-from forgeplus_sim import FLOWS, GRIPPERS, TASKS, World, classes_for_task, default_config
+from forgeplus_sim import FLOWS, GRIPPERS, TASKS, World, classes_for_task
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.world import Observation
 
 from forgeplus_control.checkpoint import save_checkpoint
-from forgeplus_control.budgets import default_budget_n
-from forgeplus_control.clamp import GLOBAL_CAP_N
-from forgeplus_control.episode import DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, run_episode
+from forgeplus_control.episode import run_episode
 from forgeplus_control.expert import ExpertParams, ExpertPhase, ScriptedExpert
 from forgeplus_control.impedance import ImpedanceController
-from forgeplus_control.primitives import MENU
 from forgeplus_control.features import (ACT_DIM, CONTINUOUS, LEGACY_OBS_DIM, OBS_DIM, TargetBelief, action_vector,
                                         observation_features)
 from forgeplus_control.model import MlpPolicy
 from forgeplus_control.policy import LearnedSkill
 from forgeplus_control.skill import SkillAction
 
-__all__ = ["Dataset", "EpisodeSpec", "TrainingPlan", "collect", "episode_setup", "fit", "main"]
+from .plan import TrainingPlan, episode_setup
+from .validation import describe, score, validate
+
+__all__ = ["Dataset", "collect", "fit", "main"]
 
 RELEASE_LABEL_TICKS = 5
-# the disturbed share of each task's episodes: the tilted in-grip slip of the gear, the rim
-# wedge (the base aimed beside the cell) of the bottle; detection and recovery on
-TRAINING_DISTURBANCE = {"gear": "slip_tilt", "bottle": "aim_error"}
 _RECORDED = (ExpertPhase.ALIGN.value, ExpertPhase.INSERT.value, ExpertPhase.SEAT.value)
 
 
@@ -149,92 +146,6 @@ class _Labelled:
         # an earlier feature set is a prefix of this one (the legacy set, on the raw target, computes its own)
         n = self.learned.policy.obs_dim
         return self.learned.act(obs, x[:n] if x is not None and n > LEGACY_OBS_DIM else None)
-
-
-@dataclass(frozen=True)
-class EpisodeSpec:
-    """One training episode: what the world is and the ceiling that conditions the skill."""
-
-    seed: int
-    object_class: str
-    flow: str
-    disturbance: str
-    f_cmd_n: float
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrainingPlan:
-    """What a training run visits; recorded with the checkpoint."""
-
-    task: str = "gear"
-    gripper: str = "franka_hand"
-    object_classes: tuple[str, ...] = ("abs_gear", "steel_gear")
-    flows: tuple[str, ...] = ("pinned", "table_pick")
-    f_cmd_range_n: tuple[float, float] = (5.0, 120.0)  # covers every budget asked of it
-    # F_cmd per episode: log-uniform over the range with this probability, else uniform. Log-uniform
-    # alone left 85-115 N to about 10% of the episodes, and the first checkpoints hovered there.
-    f_cmd_log_share: float = 0.5
-    # of the episodes: the task's disturbance (TRAINING_DISTURBANCE: on the gear the in-grip slip
-    # with the hand-set tilt, slip_tilt, since the physical slip leaves no tilt here,
-    # docs/findings-skill.md; on the bottle the rim wedge), with detection and recovery
-    slip_share: float = 0.25
-    episodes: int = 48  # per round
-    seed: int = 100_000  # first training seed; round r, episode i: seed + r * episodes + i
-    step_cap_s: float = 15.0  # clean episodes
-    slip_step_cap_s: float = 30.0  # slip episodes (recoveries take time)
-    k_max: int = 3
-    expert: ExpertParams = field(default_factory=ExpertParams)  # the teacher (--expert-param)
-
-    def __post_init__(self) -> None:
-        lo, hi = self.f_cmd_range_n
-        if not 0.0 < lo <= hi <= GLOBAL_CAP_N:
-            raise ValueError(f"f_cmd_range_n must be within (0, {GLOBAL_CAP_N:g}] N and ordered, got {self.f_cmd_range_n}")
-        if not 0.0 <= self.slip_share <= 1.0 or not 0.0 <= self.f_cmd_log_share <= 1.0 or self.episodes < 1:
-            raise ValueError("slip_share and f_cmd_log_share are within [0, 1], episodes at least 1")
-
-    def specs(self, round_: int) -> list[EpisodeSpec]:
-        """The episodes of one round (a pure function of the plan and the round)."""
-        rng = np.random.default_rng([self.seed, round_])
-        lo_n, hi_n = self.f_cmd_range_n
-        lo, hi = np.log(lo_n), np.log(hi_n)
-        n_slip = round(self.slip_share * self.episodes)
-        out = []
-        for i in range(self.episodes):
-            slip = i >= self.episodes - n_slip  # the round's last n_slip episodes
-            out.append(EpisodeSpec(seed=self.seed + round_ * self.episodes + i,
-                                   object_class=self.object_classes[i % len(self.object_classes)],
-                                   flow=self.flows[(i // len(self.object_classes)) % len(self.flows)],
-                                   disturbance=TRAINING_DISTURBANCE[self.task] if slip else "none",
-                                   f_cmd_n=round(float(np.exp(rng.uniform(lo, hi)) if rng.random() < self.f_cmd_log_share
-                                                       else rng.uniform(lo_n, hi_n)), 3)))
-        return out
-
-
-def _training_recovery(seed: int) -> RecoveryHook:
-    """A seeded menu action (abort excluded) for each detected failure: the states every
-    primitive hands back get visited."""
-    rng = np.random.default_rng([seed, 7])
-    menu = [a for a in MENU if a != "abort"]
-
-    def hook(request: DecisionRequest) -> RecoveryDecision:
-        del request
-        return RecoveryDecision(str(menu[int(rng.integers(len(menu)))]), {}, source="training:seeded-menu")
-
-    return hook
-
-
-def episode_setup(plan: TrainingPlan, spec: EpisodeSpec, worlds: dict[tuple[str, str, str], World]
-                  ) -> tuple[World, EpisodeSettings, RecoveryHook | None]:
-    """The world (one per class, flow and disturbance, kept in ``worlds``), the settings and
-    the recovery hook of a training episode: a disturbed one detects and recovers."""
-    key = (spec.object_class, spec.flow, spec.disturbance)
-    if key not in worlds:
-        worlds[key] = World(default_config(plan.task, plan.gripper, spec.object_class, flow=spec.flow,
-                                           disturbance=spec.disturbance))
-    slip = spec.disturbance != "none"
-    settings = EpisodeSettings(k_max=plan.k_max if slip else 0,
-                               step_cap_s=plan.slip_step_cap_s if slip else plan.step_cap_s)
-    return worlds[key], settings, _training_recovery(spec.seed) if slip else None
 
 
 def collect(plan: TrainingPlan, round_: int, data: Dataset, learner: MlpPolicy | None = None,
@@ -450,7 +361,7 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
         round_path = save_checkpoint(learner, args.out.with_name(f"{args.out.stem}.round{r}.pt"))
         check = validate(learner, plan, args.validate, args.validate_seed) if args.validate > 0 else None
         rounds[-1]["validation"] = check
-        best = max(range(len(rounds)), key=lambda k: (_score(rounds[k]["validation"]) if args.validate > 0 else 0, k))
+        best = max(range(len(rounds)), key=lambda k: (score(rounds[k]["validation"]) if args.validate > 0 else 0, k))
         shutil.copyfile(args.out.with_name(f"{args.out.stem}.round{best}.pt"), args.out)
         sha = hashlib.sha256(args.out.read_bytes()).hexdigest()
         args.out.with_suffix(".json").write_text(json.dumps(
@@ -461,52 +372,12 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
         eta = elapsed / (r + 1) * (args.dagger_rounds - r)
         print(f"round {r}: {seated}/{len(episodes)} seated by the {who}; {len(x)} samples, "
               f"loss {losses[0]:.4f} -> {losses[-1]:.4f}; wrote {round_path}"
-              + (f"; validation {_describe(check)}" if check else "")
+              + (f"; validation {describe(check)}" if check else "")
               + f"; {args.out} is round {best}; {elapsed:.0f} s so far, ETA {eta:.0f} s", flush=True)
     print(f"trained {args.out} (round {best}) in {time.perf_counter() - start:.0f} s", flush=True)
     return 0
 
 
-def validate(policy: MlpPolicy, plan: TrainingPlan, episodes: int, seed: int,
-             flows: tuple[str, ...] = ("pinned",)) -> dict[str, dict[str, float]]:
-    """Clean episodes of each class (and each of ``flows``: a key ``class/flow`` for any but
-    the pinned one) at its class budget, on validation seeds (neither training nor
-    evaluation seeds): seated, broken (the evaluator's per-episode draw), bad releases, peak."""
-    from forgeplus_eval import judge_episode
-
-    out: dict[str, dict[str, float]] = {}
-    for cls, flow in ((c, f) for c in plan.object_classes for f in flows):
-        world = World(default_config(plan.task, plan.gripper, cls, flow=flow))
-        f_max = default_budget_n(cls)
-        seated = broken = bad = 0
-        peaks = []
-        for i in range(episodes):
-            r = run_episode(world, seed + i, f_max, None, EpisodeSettings(k_max=0, step_cap_s=plan.step_cap_s),
-                            skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
-            seated += int(r.seated)
-            broken += int(judge_episode(cls, seed + i, r.peak_contact_n, f_max).broken)
-            bad += int(r.bad_release)
-            peaks.append(r.peak_contact_n)
-        out[cls if flow == "pinned" else f"{cls}/{flow}"] = {
-                    "episodes": episodes, "seated": seated, "broken": broken, "bad_releases": bad,
-                    "f_max_n": f_max, "peak_max_n": round(max(peaks), 1),
-                    "peak_p95_n": round(float(np.percentile(peaks, 95)), 1)}
-    return out
-
-
-def _score(check: dict[str, dict[str, float]] | None) -> float:
-    """Seats minus three per break, over the classes (higher is better). The trunk's own
-    release is not scored: the release head fitted after it decides the release of the
-    registered checkpoint (scored, it picked a Franka round-2 trunk over round 7 for the
-    bad releases of a logit the head replaces)."""
-    if not check:
-        return -math.inf
-    return sum(v["seated"] - 3 * v["broken"] for v in check.values())
-
-
-def _describe(check: dict[str, dict[str, float]]) -> str:
-    return ", ".join(f"{c} {v['seated']}/{v['episodes']} seated {v['broken']} broken "
-                     f"{v.get('bad_releases', 0)} bad releases" for c, v in check.items())
 
 if __name__ == "__main__":
     sys.exit(main())
