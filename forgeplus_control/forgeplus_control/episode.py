@@ -6,6 +6,10 @@ the attempt number. The decision hook is a plain callable (the slow layer fills 
 whatever it returns, F_max stays the clamp's, fixed for the episode, unless the episode
 allows force escalation (the labelled press_harder baseline alone), which builds a new
 clamp at the escalated ceiling for the next attempt.
+
+Its length (about 400 lines) is the episode and the records it exchanges with the slow
+layer and the nodes (the decision request and answer, the per-tick command, the result);
+the run itself is in phases (:class:`_Run`).
 """
 from __future__ import annotations
 

@@ -6,6 +6,10 @@ traverses). The paper's safety rules are kept: drives engage only in confirmed f
 space (< 0.5 N contact on the tool), every engage compensates droop (the reference is
 corrected by the residual joint error until the pose holds), and a place descent gates
 on the realised part height, not on the arm pose.
+
+Its length (about 400 lines) is the two flows with the moves they share: splitting the
+flows apart would leave their shared moves (engage, carry, place) in a third module that
+only they read.
 """
 from __future__ import annotations
 

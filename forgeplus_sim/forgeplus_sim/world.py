@@ -4,6 +4,10 @@ The world knows physics and sensing only. Controllers hand it an arm torque law 
 grip command; the world evaluates the law at every physics substep (joint drives of
 staging, 960 Hz) or once per tick with its torques held (the 120 Hz impedance
 controller). It never reads breaking forces.
+
+Its length (about 350 lines) is the one class every other part shares: the model, the
+indices into it, stepping, sensing and observing. Its parts are elsewhere (the physics
+of a tick, :mod:`.physics`; contacts, :mod:`.sensing`; staging, :mod:`.staging`).
 """
 from __future__ import annotations
 

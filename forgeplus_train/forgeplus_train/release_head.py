@@ -41,7 +41,10 @@ far from training (100000), validation (300000) and evaluation (below 100000). T
 the checkpoint with the head (and each round's, ``<stem>.round<r>.pt``); ``<out>.json`` is the
 trunk's manifest with ``release_head``: the rounds, their episodes, fits and thresholds;
 ``<stem>.data.npz`` keeps the recorded ticks to look into. What failed first, and why:
-``docs/findings-skill.md``, section 12.
+``docs/findings-skill.md``, sections 12 and 14.
+
+Its length (about 350 lines) is one training procedure end to end: the data collection,
+the fit, the threshold and the command that runs them in rounds.
 """
 from __future__ import annotations
 

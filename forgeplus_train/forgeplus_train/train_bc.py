@@ -35,6 +35,9 @@ improve monotonically here (a last round broke 6 of 32 ABS gears where an earlie
 none). ``<out>.json`` has the plan, the seeds, every round's data, losses and validation,
 the selected round and the checkpoint's sha256; a stopped run keeps what it finished.
 Training seeds start at ``--seed`` (default 100000), far from every evaluation seed.
+
+Its length (under 400 lines) is the teacher's labels, DAgger's collection, the fit and the
+command; the plan is in :mod:`.plan`, the validation in :mod:`.validation`.
 """
 from __future__ import annotations
 
