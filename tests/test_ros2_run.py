@@ -51,4 +51,19 @@ def test_the_sweep_and_a_node_start_from_there(monkeypatch: pytest.MonkeyPatch):
     env = confined_env(domain_id_for_run(os.getpid() + 67), base=_ament_env())  # DDS on this machine only
     out = subprocess.run([str(node), "--ros-args", "-p", "clock:=sundial"], capture_output=True, text=True,
                          timeout=120, env=env)
-    assert out.returncode == 2 and "unknown clock 'sundial'; valid: lockstep, realtime" in out.stdout + out.stderr
+    assert out.returncode == 2 and "parameter clock: Input should be 'lockstep' or 'realtime' (got 'sundial')" in (
+        out.stdout + out.stderr)
+
+
+def test_every_node_refuses_a_bad_parameter_by_name(monkeypatch: pytest.MonkeyPatch):
+    """Each node's parameters are a typed model: a refused one is named with its value, exit 2."""
+    monkeypatch.setenv("AMENT_PREFIX_PATH", _ament_env()["AMENT_PREFIX_PATH"])
+    env = confined_env(domain_id_for_run(os.getpid() + 71), base=_ament_env())
+    cases = [("forgeplus_control", "control_node", "k_max:=-2", "parameter k_max: Input should be greater than or equal to 0"),
+             ("forgeplus_llm", "supervisor_node", "backend:=oracle", "parameter backend: Input should be 'reasoned'"),
+             ("forgeplus_eval", "evaluator_node", "out_dir:=''", "parameter out_dir: String should have at least 1 character")]
+    for package, executable, parameter, message in cases:
+        node = Path(get_package_prefix(package)) / "lib" / package / executable
+        out = subprocess.run([str(node), "--ros-args", "-p", parameter], capture_output=True, text=True, timeout=120,
+                             env=env)
+        assert out.returncode == 2 and message in out.stdout + out.stderr, (executable, out.stdout + out.stderr)

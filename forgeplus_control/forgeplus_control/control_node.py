@@ -23,9 +23,11 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Callable
+from typing import Literal
 from dataclasses import asdict
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -36,17 +38,18 @@ from forgeplus_sim import World, default_config
 from forgeplus_sim.transport import cdr
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.transport.intra import IntraProcessBus, publish
-from forgeplus_sim.config import CLOCKS
+from forgeplus_sim.config import CLOCKS, FLOWS, GRIPPERS, TASKS
 from forgeplus_sim.transport.lockstep import PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.transport.qos import RECORDED_QOS
 from forgeplus_sim.transport.matching import wait_until
 from forgeplus_sim.transport.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
 from forgeplus_sim.transport.node_main import pause_gc, resume_gc, run_node
+from forgeplus_sim.transport.params import declare_parameters
 
 from .budgets import default_budget_n
+from .clamp import GLOBAL_CAP_N
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
                       run_episode)
-from .errors import PolicyError
 from .policy import load_skill
 from .primitives import MENU, SAFE_ACTION
 
@@ -110,6 +113,26 @@ def _encode_request(task: str, request: DecisionRequest) -> EncodeSignature.Requ
     return out
 
 
+class ControlParameters(BaseModel):
+    """The control node's parameters (their names, defaults and valid values)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
+    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
+    object_class: str = ""  # empty: the task's fragile class
+    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
+    disturbance: str = "none"  # of the task's (checked by the world's configuration)
+    policy: str = "learned"  # learned, expert or a checkpoint path (checked when loaded)
+    recovery: Literal[("none", "supervisor", *MENU)] = "none"  # type: ignore[valid-type]
+    f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget
+    k_max: int = Field(default=5, ge=0)
+    step_cap_s: float = Field(default=30.0, gt=0.0)
+    decision_timeout_s: float = Field(default=10.0, gt=0.0)
+    clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]
+    allow_force_escalation: bool = False  # the press_harder baseline alone
+
+
 class ControlNode(Node):
     """``link``: how the physics is reached from the control node's I/O node (default: the
     lockstep topics to a sim node in another process); ``bus``: a composed process's
@@ -118,28 +141,14 @@ class ControlNode(Node):
     def __init__(self, link: Callable[[Node], PhysicsLink] | None = None, bus: IntraProcessBus | None = None) -> None:
         super().__init__("control")
         self.bus = bus
-        p = {name: self.declare_parameter(name, default).value for name, default in (
-            ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
-            ("disturbance", "none"), ("policy", "learned"), ("recovery", "none"), ("f_max", 0.0), ("k_max", 5),
-            ("step_cap_s", 30.0), ("decision_timeout_s", 10.0), ("clock", "lockstep"),
-            ("allow_force_escalation", False))}
-        try:
-            self.policy = str(p["policy"])
-            self.skill, self.policy_note = load_skill(self.policy, str(p["task"]), str(p["gripper"]))
-        except PolicyError as err:
-            raise ForgeplusError(str(err)) from err
-        if p["clock"] not in CLOCKS:
-            raise ForgeplusError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
-        if p["recovery"] not in ("none", "supervisor", *MENU):
-            raise ForgeplusError(f"unknown recovery {p['recovery']!r}; valid: none, supervisor, {', '.join(MENU)}")
-        self.config = default_config(str(p["task"]), str(p["gripper"]), str(p["object_class"]) or None,
-                                     flow=str(p["flow"]), disturbance=str(p["disturbance"]))
-        self.f_max_n = float(p["f_max"]) or default_budget_n(self.config.object_class)
-        self.recovery = str(p["recovery"])
-        self.settings = EpisodeSettings(k_max=int(p["k_max"]), step_cap_s=float(p["step_cap_s"]),
-                                        decision_timeout_s=float(p["decision_timeout_s"]),
-                                        decision_clock=str(p["clock"]),
-                                        allow_force_escalation=bool(p["allow_force_escalation"]))
+        p = declare_parameters(self, ControlParameters)
+        self.policy = p.policy
+        self.skill, self.policy_note = load_skill(self.policy, p.task, p.gripper)  # a PolicyError names the choices
+        self.config = default_config(p.task, p.gripper, p.object_class or None, flow=p.flow, disturbance=p.disturbance)
+        self.f_max_n = p.f_max or default_budget_n(self.config.object_class)
+        self.recovery = p.recovery
+        self.settings = EpisodeSettings(k_max=p.k_max, step_cap_s=p.step_cap_s, decision_timeout_s=p.decision_timeout_s,
+                                        decision_clock=p.clock, allow_force_escalation=p.allow_force_escalation)
         # The lockstep link and the supervisor client live on a second node with its own
         # executor, spun from inside the run_episode callback.
         self.io = rclpy.create_node("control_io", context=self.context)

@@ -25,7 +25,6 @@ from forgeplus_sim.transport.intra import IntraProcessBus
 from forgeplus_sim.transport.lockstep import SharedWorldLink
 from forgeplus_sim.transport.node_main import run_node
 
-from .errors import EvalError
 from .evaluator_node import EvaluatorNode, close_open_episode
 
 __all__ = ["FastNodes", "main"]
@@ -50,7 +49,7 @@ class FastNodes(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(FastNodes, argv, refused=(ForgeplusError, EvalError), on_exit=FastNodes.close)  # type: ignore[arg-type]
+    return run_node(FastNodes, argv, refused=(ForgeplusError,), on_exit=FastNodes.close)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

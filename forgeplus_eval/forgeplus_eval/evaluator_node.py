@@ -26,6 +26,7 @@ from collections import deque
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from pydantic import BaseModel, ConfigDict, Field
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -37,8 +38,9 @@ from forgeplus_sim.transport.intra import IntraProcessBus
 from forgeplus_sim.transport.qos import RECORDED_QOS
 from forgeplus_sim.transport.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
 from forgeplus_sim.transport.node_main import run_node
+from forgeplus_sim.transport.params import declare_parameters
 
-from .errors import EvalError
+from forgeplus_sim.errors import ForgeplusError
 from .fragility import draw_f_break
 from .judge import judge_episode
 from .recording import EpisodeRecorder
@@ -60,15 +62,21 @@ _END_WAIT_S = 30.0  # how long an ended episode waits for its last tick on every
 _EARLY_MAX = 6 * 5000  # samples kept while no episode is being recorded: the writers' histories (RECORDED_QOS)
 
 
+class EvaluatorParameters(BaseModel):
+    """The evaluator's parameters."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    out_dir: str = Field(default="", min_length=1)  # where the bags and episodes.jsonl go (required)
+
+
 class EvaluatorNode(Node):
     """``bus``: a composed process's intra-process bus; the recorded topics then come from
     it (all their publishers are co-located) instead of DDS subscriptions."""
 
     def __init__(self, bus: IntraProcessBus | None = None) -> None:
         super().__init__("evaluator")
-        out_dir = str(self.declare_parameter("out_dir", "").value)
-        if not out_dir:
-            raise EvalError("the evaluator needs an out_dir parameter (where the bags go)")
+        out_dir = declare_parameters(self, EvaluatorParameters).out_dir
         self.recorder = EpisodeRecorder(Path(out_dir))
         self._episode: dict[str, object] | None = None
         self._ending: tuple[EpisodeEvent, float] | None = None
@@ -204,7 +212,7 @@ def close_open_episode(node: EvaluatorNode) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(EvaluatorNode, argv, refused=(EvalError,), on_exit=close_open_episode)  # type: ignore[arg-type]
+    return run_node(EvaluatorNode, argv, refused=(ForgeplusError,), on_exit=close_open_episode)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -21,9 +21,11 @@ from __future__ import annotations
 import json
 import sys
 import time
+from typing import Literal
 
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
+from pydantic import BaseModel, ConfigDict, Field
 from rclpy.node import Node
 
 from forgeplus_control.budgets import MOST_FRAGILE_BUDGET_N
@@ -33,6 +35,7 @@ from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.identity import parse_identity
 from forgeplus_sim.transport.names import SELECT_RECOVERY, SET_BUDGET
 from forgeplus_sim.transport.node_main import run_node
+from forgeplus_sim.transport.params import declare_parameters
 
 from .backends import BACKENDS, make_backend
 from .baselines import RECOVERY_BASELINES, make_baseline
@@ -45,22 +48,35 @@ __all__ = ["SupervisorNode", "main"]
 
 
 
+_BASELINES = tuple(b for b in RECOVERY_BASELINES if b != "none")  # none is no supervisor at all
+
+
+class SupervisorParameters(BaseModel):
+    """The supervisor's parameters: its backend (a slow-layer backend, or a recovery baseline
+    it serves, labelled) and the HTTP backends' options (empty, 0 or -1: their own defaults)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    backend: Literal[(*BACKENDS, *_BASELINES)] = "reasoned"  # type: ignore[valid-type]
+    base_url: str = ""
+    model: str = ""
+    timeout_s: float = Field(default=0.0, ge=0.0)
+    retries: int = Field(default=-1, ge=-1)
+    delay_s: float = Field(default=0.0, ge=0.0)  # a test's slow model: each answer waits this long
+
+
 class SupervisorNode(Node):
     def __init__(self) -> None:
         super().__init__("supervisor")
-        backend = str(self.declare_parameter("backend", "reasoned").value)
-        options: dict[str, object] = {}
-        for name, default in (("base_url", ""), ("model", ""), ("timeout_s", 0.0), ("retries", -1)):
-            value = self.declare_parameter(name, default).value
-            if value not in ("", 0.0, -1):
-                options[name] = value
-        self._delay_s = float(self.declare_parameter("delay_s", 0.0).value)
+        p = declare_parameters(self, SupervisorParameters)
+        backend = p.backend
+        options: dict[str, object] = {name: value for name, value in (
+            ("base_url", p.base_url), ("model", p.model), ("timeout_s", p.timeout_s), ("retries", p.retries))
+            if value not in ("", 0.0, -1)}
+        self._delay_s = p.delay_s
         self.backend_name = backend
         self._baselines: dict[int, object] = {}  # a baseline selector per episode seed
-        baselines = tuple(b for b in RECOVERY_BASELINES if b != "none")  # none is no supervisor at all
-        if backend not in (*BACKENDS, *baselines):
-            raise ForgeplusError(f"unknown backend {backend!r}; valid: {', '.join((*BACKENDS, *baselines))}")
-        if backend in baselines:
+        if backend in _BASELINES:
             self._budget, self._recovery = None, None
         else:
             core = make_backend(backend) if backend == "reasoned" else make_backend(backend, **options)

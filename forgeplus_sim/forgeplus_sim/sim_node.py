@@ -22,8 +22,10 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from typing import Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -34,17 +36,18 @@ from sensor_msgs.msg import JointState
 from forgeplus_interfaces.msg import ContactReport as ContactReportMsg
 from forgeplus_interfaces.msg import PhysicsReply, PhysicsRequest
 
-from .errors import ForgeplusError, SimError
+from .errors import ForgeplusError
 from .transport import cdr
 from .transport.intra import IntraProcessBus, publish
 from .transport.lean_spin import LeanSpin
-from .config import CLOCKS, default_config
+from .config import CLOCKS, FLOWS, GRIPPERS, TASKS, default_config
 from .transport.lockstep import REPLY_TOPIC, REQUEST_TOPIC
 from .transport.qos import LOCKSTEP_QOS, RECORDED_QOS
 from .transport.lockstep_cdr import Request, physics_reply, read_physics_request
 from .models.panda import JOINT_NAMES
 from .transport.matching import wait_until
 from .transport.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
+from .transport.params import declare_parameters
 from .transport.node_main import pause_gc, resume_gc, run_node
 from .server import PhysicsServer
 from .realtime import Command, RealtimeServer
@@ -58,30 +61,35 @@ _RECORDERS_WAIT_S = 30.0  # at most, for the recorders' subscriptions to match
 _BACKLOG_MAX = 50  # lockstep: queued topics (ten ticks' worth) beyond which one is sent before a request
 
 
+class SimParameters(BaseModel):
+    """The sim node's parameters (their names, defaults and valid values)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
+    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
+    object_class: str = ""  # empty: the task's fragile class
+    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
+    disturbance: str = "none"  # of the task's (checked by the world's configuration)
+    clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]
+    realtime_latency_ticks: int = Field(default=1, ge=0)  # real time: how many ticks old a command may be
+    recorders: int = Field(default=0, ge=0)  # recorders to wait for before the first tick
+
+
 class SimNode(Node):
     """``bus``: the intra-process bus of a composed process (topics to co-located nodes)."""
 
     def __init__(self, bus: IntraProcessBus | None = None) -> None:
         super().__init__("sim")
         self.bus = bus
-        p = {name: str(self.declare_parameter(name, default).value) for name, default in (
-            ("task", "gear"), ("gripper", "franka_hand"), ("object_class", ""), ("flow", "pinned"),
-            ("disturbance", "none"), ("clock", "lockstep"))}
-        if p["clock"] not in CLOCKS:
-            raise SimError(f"unknown clock {p['clock']!r}; valid: {', '.join(CLOCKS)}")
-        config = default_config(p["task"], p["gripper"], p["object_class"] or None, flow=p["flow"],
-                                disturbance=p["disturbance"])
+        p = declare_parameters(self, SimParameters)
+        config = default_config(p.task, p.gripper, p.object_class or None, flow=p.flow, disturbance=p.disturbance)
         self.server = PhysicsServer(config)
         self.world = self.server.world  # the world whose topics it publishes
         self._backlog: deque[tuple[Publisher, bytes]] = deque()  # ticks' topics not yet sent (not composed)
-        latency = int(self.declare_parameter("realtime_latency_ticks", 1).value)
-        if latency < 0:
-            raise SimError(f"realtime_latency_ticks is a number of ticks >= 0, not {latency}")
-        recorders = int(self.declare_parameter("recorders", 0).value)
-        if recorders < 0:
-            raise SimError(f"recorders is a number of subscriptions >= 0, not {recorders}")
-        self._recorders_to_wait_for = recorders  # 0 once they matched (the first request waits)
-        self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p["clock"] == "realtime" else None
+        self._recorders_to_wait_for = p.recorders  # 0 once they matched (the first request waits)
+        latency = p.realtime_latency_ticks
+        self.realtime = RealtimeServer(self.server, latency_ticks=latency) if p.clock == "realtime" else None
         self._last: tuple[int, bytes] | None = None  # the last reply's sequence number and bytes
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
@@ -92,7 +100,7 @@ class SimNode(Node):
         self._pose = self.create_publisher(PoseStamped, PART_POSE, RECORDED_QOS)
         self._clock = self.create_publisher(Clock, CLOCK, RECORDED_QOS)
         self.get_logger().info(f"sim up: {config.task} x {config.gripper} ({config.object_class}, {config.flow}), "
-                               f"clock {p['clock']}" + (f", commands up to {latency} tick(s) old"
+                               f"clock {p.clock}" + (f", commands up to {latency} tick(s) old"
                                                         if self.realtime is not None and latency else ""))
 
     @property

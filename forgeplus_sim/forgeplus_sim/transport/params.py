@@ -1,0 +1,38 @@
+"""A node's parameters as a typed model: every field of a pydantic model declared as a ROS
+parameter (its default the field's), and what the node was started with checked against
+the model; an error names the parameter, its value and what it may be."""
+from __future__ import annotations
+
+from typing import TypeVar
+
+from pydantic import BaseModel, ValidationError
+from rclpy.node import Node
+
+from ..errors import SimError
+
+__all__ = ["ParameterError", "declare_parameters", "parameter_errors"]
+
+Model = TypeVar("Model", bound=BaseModel)
+
+
+class ParameterError(SimError, ValueError):
+    """A node started with a parameter its model refuses."""
+
+
+def declare_parameters(node: Node, model: type[Model]) -> Model:
+    """``model``'s fields as ``node``'s parameters, validated."""
+    values = {name: node.declare_parameter(name, field.default).value for name, field in model.model_fields.items()}
+    try:
+        return model(**values)
+    except ValidationError as err:
+        raise ParameterError(f"{node.get_name()}: {parameter_errors(err)}") from err
+
+
+def parameter_errors(err: ValidationError) -> str:
+    """One line per refused parameter: its name, what is wrong, the value it was given."""
+    out = []
+    for e in err.errors():
+        name = ".".join(map(str, e["loc"]))
+        message = str(e["msg"]).removeprefix("Value error, ")
+        out.append(f"parameter {name}: {message} (got {e.get('input')!r})" if name else message)
+    return "; ".join(out)
