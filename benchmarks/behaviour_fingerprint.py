@@ -7,7 +7,8 @@ not change it (issue 14's restructure: "same seeds give the same episodes, bit f
     diff -r /tmp/before /tmp/after   # nothing: the same episodes
 
 It runs, per gripper, in-process gate episodes (the learned gear on ABS, a slip episode with
-the reasoned supervisor's recovery, the learned bottle on glass) and one split-graph sweep
+the reasoned supervisor's recovery, the learned bottle on glass; the scripted expert on the
+gear, a slip and a rim wedge) and one split-graph sweep
 episode (five node processes, a slip with the supervisor), and writes each episode's record
 without what depends on the wall clock or the file system (times, paths, code version), and
 a sha256 of each bag's contact, command, joint and pose messages, per topic.
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import importlib.util
 import json
 import subprocess
 import sys
@@ -27,7 +27,7 @@ VOLATILE = {"wall_s", "ticks_per_s", "bag", "code_version", "started", "elapsed_
             "created", "host", "latency_s"}
 BAG_TOPICS = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/joint_states", "/forgeplus/part_pose")
 # the in-process runner's module (it moved from forgeplus_control to forgeplus_eval)
-GATE = "forgeplus_eval.gate" if importlib.util.find_spec("forgeplus_eval.gate") else "forgeplus_eval.gate"
+GATE_MODULE = ["forgeplus_eval.gate"]  # --gate: before the restructure it was forgeplus_control.gate
 
 
 def stable(value: object) -> object:
@@ -41,7 +41,7 @@ def stable(value: object) -> object:
 
 def gate(out: Path, name: str, *args: str) -> None:
     raw = out / f"{name}.raw.json"
-    subprocess.run([sys.executable, "-m", GATE, *args, "--json", str(raw)], check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", GATE_MODULE[0], *args, "--json", str(raw)], check=True, capture_output=True)
     report = json.loads(raw.read_text())
     raw.unlink()
     (out / f"{name}.json").write_text(json.dumps(stable(report["episodes"]), indent=1, sort_keys=True))
@@ -50,7 +50,10 @@ def gate(out: Path, name: str, *args: str) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--gate", default=GATE_MODULE[0], help="the in-process runner's module (forgeplus_control.gate "
+                                                           "before the restructure)")
     args = p.parse_args()
+    GATE_MODULE[0] = args.gate
     args.out.mkdir(parents=True, exist_ok=True)
     for g in GRIPPERS:
         gate(args.out, f"gate-gear-abs-{g}", "--task", "gear", "--gripper", g, "--episodes", "2", "--seed", "7200")
@@ -58,6 +61,13 @@ def main() -> None:
              "--disturbance", "slip_tilt", "--recovery", "reasoned", "--step-cap-s", "30")
         gate(args.out, f"gate-bottle-glass-{g}", "--task", "bottle", "--gripper", g, "--episodes", "1",
              "--seed", "7200")
+        # the training-only scripted expert (by name), clean and with the slow layer's recovery
+        gate(args.out, f"gate-expert-gear-{g}", "--policy", "expert", "--task", "gear", "--gripper", g, "--episodes", "2",
+             "--seed", "7200")
+        gate(args.out, f"gate-expert-slip-{g}", "--policy", "expert", "--task", "gear", "--gripper", g, "--episodes", "1",
+             "--seed", "0", "--disturbance", "slip_tilt", "--recovery", "reasoned", "--step-cap-s", "30")
+        gate(args.out, f"gate-expert-wedge-{g}", "--policy", "expert", "--task", "bottle", "--gripper", g, "--episodes",
+             "1", "--seed", "7200", "--disturbance", "aim_error", "--recovery", "reasoned")
         print(f"gates of {g} written", flush=True)
     sweep = args.out / "sweep-run"
     subprocess.run([sys.executable, "-m", "forgeplus_eval.sweep", "--gripper", *GRIPPERS, "--disturbance",

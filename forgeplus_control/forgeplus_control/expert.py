@@ -144,40 +144,9 @@ class ScriptedExpert:
         # lateral error that removes a steady offset (a grip or tare bias).
         goal_xy = tcp[:2] + lateral
         if self.phase is ExpertPhase.ALIGN:
-            dpos[:2] = p.align_gain * (goal_xy - target[:2]) + p.align_integral * lateral
-            # Down to the approach height; below it (a learner's early descent, what a primitive
-            # hands back) the part is held where it is, lifted only if it is nearly on the
-            # entrance. (It used to be lifted back to the approach height, and from the very state
-            # where an INSERT descends: "up" and "down" for one observation, whose average, a
-            # target above the TCP against a press, held a learner hovering over the entrance.)
-            approach_z = entrance_z + p.approach_gap_m
-            goal_part_z = approach_z if part[2] >= approach_z else max(part[2], entrance_z + 0.5 * p.approach_gap_m)
-            want_z = tcp[2] + (goal_part_z - part[2])
-            # bounded approach speed, slower near the approach height (no overshoot onto a rim)
-            gap = part[2] - approach_z
-            vmax = p.descend_m_per_tick if abs(gap) > p.slow_zone_m else p.slow_descend_m_per_tick
-            dpos[2] = np.clip(p.align_gain * (want_z - target[2]), -vmax, vmax)
-            aligned = np.linalg.norm(lateral) < p.align_tol_fraction * task.lateral_tolerance_m
-            if aligned and part[2] - approach_z < 0.0005 and not tilted:
-                self._set(ExpertPhase.INSERT)
+            self._align(dpos, part, tcp, target, goal_xy, lateral, entrance_z, tilted)
         elif self.phase is ExpertPhase.INSERT:
-            engaged = part[2] <= entrance_z - p.engaged_depth_m
-            wedged = engaged and self._stall >= p.stall_ticks and float(np.linalg.norm(lateral)) > p.wedge_lateral_m
-            if tilted or wedged:  # refuse a bore that cannot thread, or back out of a wedge and realign
-                self._set(ExpertPhase.ALIGN)
-                self._best_z, self._stall, self._spiral_t = math.inf, 0, 0
-            else:
-                if part[2] > entrance_z - p.engaged_depth_m:
-                    dpos[:2] = p.align_gain * (goal_xy - target[:2]) + p.align_integral * lateral + self._spiral()
-                # once the bore has engaged, the fixture guides it: no lateral push (a
-                # lateral servo on an engaged part wedges it)
-                if tcp[2] - target[2] < p.max_lead_m:  # bound the spring's pre-load
-                    near = part[2] - seat_z < p.slow_zone_m or abs(part[2] - entrance_z) < p.slow_zone_m * 0.5
-                    dpos[2] = -(p.slow_descend_m_per_tick if near else p.descend_m_per_tick)
-                f_cmd[2] = -self._press_n(engaged=part[2] <= entrance_z - p.guided_depth_m)
-                self._track_stall(part[2], w.last_contact.final_env_normal_n > 0.5)
-                if part[2] - seat_z < task.seat_tolerance_m * 0.8:
-                    self._set(ExpertPhase.SEAT)
+            self._insert(dpos, f_cmd, part, tcp, target, goal_xy, lateral, seat_z, entrance_z, tilted)
         elif self.phase is ExpertPhase.SEAT:
             f_cmd[2] = -self._press_n(engaged=True)
             if self._ticks_in_phase >= p.seat_ticks:
@@ -194,6 +163,50 @@ class ScriptedExpert:
         else:
             release = True
         return SkillAction(dpos_m=dpos, drot_rad=np.zeros(3), f_cmd_n=f_cmd, release=release, phase=self.phase.value)
+
+    def _align(self, dpos: np.ndarray, part: np.ndarray, tcp: np.ndarray, target: np.ndarray, goal_xy: np.ndarray,
+               lateral: np.ndarray, entrance_z: float, tilted: bool) -> None:
+        """Over the aim point, down to the approach height; then INSERT (``dpos`` set in place)."""
+        p, task = self.p, self.world.task
+        dpos[:2] = p.align_gain * (goal_xy - target[:2]) + p.align_integral * lateral
+        # Down to the approach height; below it (a learner's early descent, what a primitive
+        # hands back) the part is held where it is, lifted only if it is nearly on the
+        # entrance. (It used to be lifted back to the approach height, and from the very state
+        # where an INSERT descends: "up" and "down" for one observation, whose average, a
+        # target above the TCP against a press, held a learner hovering over the entrance.)
+        approach_z = entrance_z + p.approach_gap_m
+        goal_part_z = approach_z if part[2] >= approach_z else max(part[2], entrance_z + 0.5 * p.approach_gap_m)
+        want_z = tcp[2] + (goal_part_z - part[2])
+        # bounded approach speed, slower near the approach height (no overshoot onto a rim)
+        gap = part[2] - approach_z
+        vmax = p.descend_m_per_tick if abs(gap) > p.slow_zone_m else p.slow_descend_m_per_tick
+        dpos[2] = np.clip(p.align_gain * (want_z - target[2]), -vmax, vmax)
+        aligned = np.linalg.norm(lateral) < p.align_tol_fraction * task.lateral_tolerance_m
+        if aligned and part[2] - approach_z < 0.0005 and not tilted:
+            self._set(ExpertPhase.INSERT)
+
+    def _insert(self, dpos: np.ndarray, f_cmd: np.ndarray, part: np.ndarray, tcp: np.ndarray, target: np.ndarray,
+                goal_xy: np.ndarray, lateral: np.ndarray, seat_z: float, entrance_z: float, tilted: bool) -> None:
+        """Down the bore under the press; back to ALIGN from a tilt or a wedge, on to SEAT at
+        the seat (``dpos`` and ``f_cmd`` set in place)."""
+        p, task, w = self.p, self.world.task, self.world
+        engaged = part[2] <= entrance_z - p.engaged_depth_m
+        wedged = engaged and self._stall >= p.stall_ticks and float(np.linalg.norm(lateral)) > p.wedge_lateral_m
+        if tilted or wedged:  # refuse a bore that cannot thread, or back out of a wedge and realign
+            self._set(ExpertPhase.ALIGN)
+            self._best_z, self._stall, self._spiral_t = math.inf, 0, 0
+        else:
+            if part[2] > entrance_z - p.engaged_depth_m:
+                dpos[:2] = p.align_gain * (goal_xy - target[:2]) + p.align_integral * lateral + self._spiral()
+            # once the bore has engaged, the fixture guides it: no lateral push (a
+            # lateral servo on an engaged part wedges it)
+            if tcp[2] - target[2] < p.max_lead_m:  # bound the spring's pre-load
+                near = part[2] - seat_z < p.slow_zone_m or abs(part[2] - entrance_z) < p.slow_zone_m * 0.5
+                dpos[2] = -(p.slow_descend_m_per_tick if near else p.descend_m_per_tick)
+            f_cmd[2] = -self._press_n(engaged=part[2] <= entrance_z - p.guided_depth_m)
+            self._track_stall(part[2], w.last_contact.final_env_normal_n > 0.5)
+            if part[2] - seat_z < task.seat_tolerance_m * 0.8:
+                self._set(ExpertPhase.SEAT)
 
     def press_target_n(self, engaged: bool) -> float:
         """The press the law asks for [N], before its rate limit."""
