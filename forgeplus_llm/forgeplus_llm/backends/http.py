@@ -7,6 +7,12 @@ Ollama's native ``/api/chat`` with the schema in ``format``. Timeouts and a boun
 number of retries (on connection errors, timeouts and 5xx); a reply cut off by the
 token limit or a refusal is an error, not a reply. The API key is read from the
 environment variable named by ``api_key_env`` and is never logged or recorded.
+
+The retry loop is written here because httpx's own (``HTTPTransport(retries=N)``) retries
+a failed connection only, not a read timeout or a 5xx of a loaded model server; the loop
+is that whole policy (backing off 0.25 s, doubling, at most 1 s). The ``FORGEPLUS_LLM_*``
+fallbacks of :meth:`HttpSettings.from_options` are five names read once: the library for
+it (pydantic-settings) is not worth a dependency.
 """
 from __future__ import annotations
 
