@@ -40,6 +40,33 @@ def rotation_error(r_goal: np.ndarray, r_now: np.ndarray, out: np.ndarray | None
     return v
 
 
+_Q_LO = np.array([a for a, _ in JOINT_LIMITS_RAD]) + 1e-3  # the IK's joint range [rad], a little inside
+_Q_HI = np.array([b for _, b in JOINT_LIMITS_RAD]) - 1e-3
+
+
+def _dls_step(jac: np.ndarray, e: np.ndarray, to_posture: np.ndarray, a_damped: np.ndarray, a_exact: np.ndarray,
+              y: np.ndarray) -> np.ndarray:
+    """One damped least-squares step [rad] toward the pose error ``e``, plus a pull toward
+    the posture (``to_posture``: posture minus q) in the task's exact null space; at most
+    0.2 rad on any joint. ``a_damped``, ``a_exact``, ``y``: scratch of the 6x6 systems."""
+    np.matmul(jac, jac.T, out=a_exact)
+    a_damped[:] = a_exact
+    a_damped.flat[::7] += 1e-4  # damping of the task step
+    mujoco.mju_cholFactor(a_damped, 0.0)
+    mujoco.mju_cholSolve(y, a_damped, e)
+    dq: np.ndarray = jac.T @ y
+    # The posture pull projected onto the exact null space (I - J^T (J J^T)^-1 J):
+    # no leak into the task. mindiag keeps the factor finite at a singularity.
+    v = 0.1 * to_posture
+    mujoco.mju_cholFactor(a_exact, 1e-12)
+    mujoco.mju_cholSolve(y, a_exact, jac @ v)
+    dq += v - jac.T @ y
+    step = max(map(abs, dq.tolist()))
+    if step > 0.2:
+        dq *= 0.2 / step
+    return dq
+
+
 def solve_tcp_ik(
     model: mujoco.MjModel,
     qpos_template: np.ndarray,
@@ -73,8 +100,6 @@ def solve_tcp_ik(
     data.qpos[:] = qpos_template
     qpos, dofs = compact_index(arm_qpos_adr), compact_index(arm_dof_adr)  # views where contiguous
     q = np.array(q_init, dtype=float)
-    lo = np.array([a for a, _ in JOINT_LIMITS_RAD]) + 1e-3
-    hi = np.array([b for _, b in JOINT_LIMITS_RAD]) - 1e-3
     q_post = np.array(HOME_QPOS if posture is None else posture)
     pos_goal = np.ascontiguousarray(pos_m, dtype=float)
     rot_goal = np.ascontiguousarray(rot, dtype=float)
@@ -99,22 +124,7 @@ def solve_tcp_ik(
             return q
         mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
         jac[:3], jac[3:] = jacp[:, dofs], jacr[:, dofs]
-        np.matmul(jac, jac.T, out=a_exact)
-        a_damped[:] = a_exact
-        a_damped.flat[::7] += 1e-4  # damping of the task step
-        mujoco.mju_cholFactor(a_damped, 0.0)
-        mujoco.mju_cholSolve(y, a_damped, e)
-        dq = jac.T @ y
-        # The posture pull projected onto the exact null space (I - J^T (J J^T)^-1 J):
-        # no leak into the task. mindiag keeps the factor finite at a singularity.
-        v = 0.1 * (q_post - q)
-        mujoco.mju_cholFactor(a_exact, 1e-12)
-        mujoco.mju_cholSolve(y, a_exact, jac @ v)
-        dq += v - jac.T @ y
-        step = max(map(abs, dq.tolist()))
-        if step > 0.2:
-            dq *= 0.2 / step
-        q = np.clip(q + dq, lo, hi)
+        q = np.clip(q + _dls_step(jac, e, q_post - q, a_damped, a_exact, y), _Q_LO, _Q_HI)
     raise StagingError(
         f"IK did not reach the TCP pose {np.round(pos_m, 4).tolist()} "
         f"(residual {err_p * 1000:.2f} mm, {np.degrees(err_r):.2f} deg)"
