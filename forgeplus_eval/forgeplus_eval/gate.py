@@ -64,8 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="first episode seed; episode i uses seed + i")
     p.add_argument("--f-max", type=float, default=None, help="budget [N]; default: the class's budget")
     p.add_argument("--disturbance", default="none",
-                   help="none, slip (gear: the physical 5 mm displacement), slip_tilt (gear: the slip with a "
-                        "hand-set 7.5-9.5 deg tilt, a labelled option) or aim_error (bottle)")
+                   help="; ".join(f"{task}: {', '.join(names)}" for task, names in DISTURBANCES.items())
+                        + " (slip: the physical 5 mm displacement; slip_tilt: the slip with a hand-set 7.5-9.5 deg "
+                          "tilt, a labelled option)")
     p.add_argument("--recovery", default="none",
                    help=f"none; a fixed menu action ({', '.join(MENU)}); a slow-layer backend "
                         f"({', '.join(LLM_RECOVERY)}); or a baseline ({', '.join(BASELINE_RECOVERY)})")

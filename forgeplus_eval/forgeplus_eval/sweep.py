@@ -28,8 +28,10 @@ from typing import Any
 
 import numpy as np
 
+from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS
 from forgeplus_llm.baselines import RECOVERY_BASELINES as BASELINE_NAMES
+from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGET_BASELINES, baseline_budget
 from .tables import write_tables
@@ -48,13 +50,14 @@ COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean",
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m forgeplus_eval.sweep", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="gear")
-    p.add_argument("--gripper", nargs="+", default=["franka_hand"])
+    p.add_argument("--task", default="gear", choices=TASKS)
+    p.add_argument("--gripper", nargs="+", default=["franka_hand"], help=", ".join(GRIPPERS))
     p.add_argument("--object-class", nargs="+", default=["abs_gear"])
-    p.add_argument("--disturbance", nargs="+", default=["slip"])
+    p.add_argument("--disturbance", nargs="+", default=["slip"],
+                   help="; ".join(f"{task}: {', '.join(names)}" for task, names in DISTURBANCES.items()))
     p.add_argument("--recovery", nargs="+", default=["supervisor"],
-                   help="supervisor (its --backend decides), none, a fixed menu action, or a baseline: "
-                        f"{', '.join(RECOVERY_BASELINES)}")
+                   help=f"supervisor (its --backend decides), none, a fixed menu action ({', '.join(MENU)}), or a "
+                        f"baseline: {', '.join(RECOVERY_BASELINES)}")
     p.add_argument("--budget", nargs="+", default=["default"], help=f"budget setters: {', '.join(BUDGETS)}")
     p.add_argument("--backend", default="reasoned", help=f"the supervisor's backend: {', '.join(BACKENDS)}")
     p.add_argument("--base-url", default=None)
