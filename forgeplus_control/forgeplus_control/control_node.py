@@ -27,7 +27,7 @@ from typing import Literal
 from dataclasses import asdict
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -38,13 +38,13 @@ from forgeplus_sim import World, default_config
 from forgeplus_sim.transport import cdr
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.transport.intra import IntraProcessBus, publish
-from forgeplus_sim.config import CLOCKS, FLOWS, GRIPPERS, TASKS
+from forgeplus_sim.config import CLOCKS
 from forgeplus_sim.transport.lockstep import PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.transport.qos import RECORDED_QOS
 from forgeplus_sim.transport.matching import wait_until
 from forgeplus_sim.transport.names import COMMAND, ENCODE_SIGNATURE, EPISODE_EVENTS, RUN_EPISODE, SELECT_RECOVERY
 from forgeplus_sim.transport.node_main import pause_gc, resume_gc, run_node
-from forgeplus_sim.transport.params import declare_parameters
+from forgeplus_sim.transport.params import CellParameters, declare_parameters
 
 from .budgets import default_budget_n
 from .clamp import GLOBAL_CAP_N
@@ -113,16 +113,9 @@ def _encode_request(task: str, request: DecisionRequest) -> EncodeSignature.Requ
     return out
 
 
-class ControlParameters(BaseModel):
+class ControlParameters(CellParameters):
     """The control node's parameters (their names, defaults and valid values)."""
 
-    model_config = ConfigDict(extra="forbid")
-
-    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
-    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
-    object_class: str = ""  # empty: the task's fragile class
-    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
-    disturbance: str = "none"  # of the task's (checked by the world's configuration)
     policy: str = "learned"  # learned, expert or a checkpoint path (checked when loaded)
     recovery: Literal[("none", "supervisor", *MENU)] = "none"  # type: ignore[valid-type]
     f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget

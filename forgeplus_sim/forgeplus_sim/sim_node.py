@@ -25,7 +25,7 @@ from collections import deque
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -40,14 +40,14 @@ from .errors import ForgeplusError
 from .transport import cdr
 from .transport.intra import IntraProcessBus, publish
 from .transport.lean_spin import LeanSpin
-from .config import CLOCKS, FLOWS, GRIPPERS, TASKS, default_config
+from .config import CLOCKS, default_config
 from .transport.lockstep import REPLY_TOPIC, REQUEST_TOPIC
 from .transport.qos import LOCKSTEP_QOS, RECORDED_QOS
 from .transport.lockstep_cdr import Request, physics_reply, read_physics_request
 from .models.panda import JOINT_NAMES
 from .transport.matching import wait_until
 from .transport.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
-from .transport.params import declare_parameters
+from .transport.params import CellParameters, declare_parameters
 from .transport.node_main import pause_gc, resume_gc, run_node
 from .server import PhysicsServer
 from .realtime import Command, RealtimeServer
@@ -61,16 +61,9 @@ _RECORDERS_WAIT_S = 30.0  # at most, for the recorders' subscriptions to match
 _BACKLOG_MAX = 50  # lockstep: queued topics (ten ticks' worth) beyond which one is sent before a request
 
 
-class SimParameters(BaseModel):
+class SimParameters(CellParameters):
     """The sim node's parameters (their names, defaults and valid values)."""
 
-    model_config = ConfigDict(extra="forbid")
-
-    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
-    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
-    object_class: str = ""  # empty: the task's fragile class
-    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
-    disturbance: str = "none"  # of the task's (checked by the world's configuration)
     clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]
     realtime_latency_ticks: int = Field(default=1, ge=0)  # real time: how many ticks old a command may be
     recorders: int = Field(default=0, ge=0)  # recorders to wait for before the first tick

@@ -3,14 +3,27 @@ parameter (its default the field's), and what the node was started with checked 
 the model; an error names the parameter, its value and what it may be."""
 from __future__ import annotations
 
-from typing import TypeVar
+from typing import Literal, TypeVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 from rclpy.node import Node
 
+from ..config import FLOWS, GRIPPERS, TASKS
 from ..errors import SimError
 
-__all__ = ["ParameterError", "declare_parameters", "parameter_errors"]
+__all__ = ["CellParameters", "ParameterError", "declare_parameters", "parameter_errors"]
+
+
+class CellParameters(BaseModel):
+    """The cell a node serves, as the sim and control nodes both take it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
+    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
+    object_class: str = ""  # empty: the task's fragile class
+    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
+    disturbance: str = "none"  # of the task's (checked by the world's configuration)
 
 Model = TypeVar("Model", bound=BaseModel)
 
