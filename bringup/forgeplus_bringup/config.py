@@ -10,19 +10,16 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from forgeplus_control.clamp import GLOBAL_CAP_N
-from forgeplus_control.primitives import MENU
-from forgeplus_llm.backends import BACKENDS
-from forgeplus_llm.baselines import RECOVERY_BASELINES
+from forgeplus_control.primitives import RECOVERIES
+from forgeplus_llm.baselines import SUPERVISOR_BACKENDS
 from forgeplus_sim.catalog import classes_for_task
 from forgeplus_sim.config import CLOCKS, DISTURBANCES, FLOWS, GRIPPERS, TASKS
 
 from .errors import BringupError
 
-__all__ = ["GRAPH_RECOVERIES", "SUPERVISOR_BACKENDS", "GraphConfig", "config_errors", "load_config"]
+__all__ = ["GRAPH_RECOVERIES", "GraphConfig", "config_errors", "load_config"]
 
-GRAPH_RECOVERIES = ("supervisor", "none", *MENU)  # the control node's: the supervisor's choice, none, or a fixed action
-# the supervisor's: a slow-layer backend, or a recovery baseline it serves (labelled)
-SUPERVISOR_BACKENDS = (*BACKENDS, *(b for b in RECOVERY_BASELINES if b != "none"))
+GRAPH_RECOVERIES = RECOVERIES  # the control node's (forgeplus_control.primitives)
 
 
 

@@ -51,7 +51,7 @@ from .clamp import GLOBAL_CAP_N
 from .episode import (DecisionRequest, EpisodeSettings, RecoveryDecision, RecoveryHook, TickCommand, fixed_decision,
                       run_episode)
 from .policy import load_skill
-from .primitives import MENU, SAFE_ACTION
+from .primitives import MENU, RECOVERIES, SAFE_ACTION
 
 __all__ = ["ControlNode", "close_control", "main"]
 
@@ -117,7 +117,7 @@ class ControlParameters(CellParameters):
     """The control node's parameters (their names, defaults and valid values)."""
 
     policy: str = "learned"  # learned, expert or a checkpoint path (checked when loaded)
-    recovery: Literal[("none", "supervisor", *MENU)] = "none"  # type: ignore[valid-type]
+    recovery: Literal[RECOVERIES] = "none"  # type: ignore[valid-type]
     f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget
     k_max: int = Field(default=5, ge=0)
     step_cap_s: float = Field(default=30.0, gt=0.0)

@@ -21,9 +21,13 @@ from forgeplus_sim.world import World
 from .errors import ControlError
 from .impedance import ImpedanceController
 
-__all__ = ["MENU", "SAFE_ACTION", "PARAM_BOUNDS", "PrimitiveContext", "PrimitiveResult", "bounded_params", "run_primitive"]
+__all__ = ["MENU", "RECOVERIES", "SAFE_ACTION", "PARAM_BOUNDS", "PrimitiveContext", "PrimitiveResult", "bounded_params",
+           "run_primitive"]
 
 MENU: tuple[str, ...] = ("retract_and_reapproach", "wiggle_search", "rotate_align", "regrasp", "abort")
+# what a control node may be told to recover with: the supervisor's decision, none, or one menu action
+RECOVERIES: tuple[str, ...] = ("supervisor", "none", *MENU)
+
 # What a decision that is missing, late or unusable becomes: a lift and re-approach under
 # the same F_max, which never adds force.
 SAFE_ACTION = "retract_and_reapproach"

@@ -31,7 +31,7 @@ from forgeplus_control.episode import EpisodeSettings, RecoveryHook, fixed_decis
 from forgeplus_control.policy import POLICY_CHOICES, load_skill
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS, make_backend
-from forgeplus_llm.baselines import RECOVERY_BASELINES, make_baseline
+from forgeplus_llm.baselines import SELECTOR_BASELINES, make_baseline
 from forgeplus_llm.hook import selector_hook
 from forgeplus_llm.recovery import RecoverySelector
 
@@ -83,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
 
 # the slow layer's backends run in this process, the baselines beside them (forgeplus_llm owns both lists)
 LLM_RECOVERY = BACKENDS
-BASELINE_RECOVERY = tuple(b for b in RECOVERY_BASELINES if b != "none")
+BASELINE_RECOVERY = SELECTOR_BASELINES
 
 
 def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: object | None) -> RecoveryHook | None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS
-from forgeplus_llm.baselines import RECOVERY_BASELINES as BASELINE_NAMES
+from forgeplus_llm.baselines import SELECTOR_BASELINES
 from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGET_BASELINES, baseline_budget
@@ -39,8 +39,7 @@ from .tables import write_tables
 __all__ = ["main", "BUDGETS"]
 
 BUDGETS = ("default", "supervisor", *BUDGET_BASELINES)  # default: the class budget of the paper
-# served by the supervisor node, labelled (forgeplus_llm owns the list; "none" is a recovery of its own here)
-RECOVERY_BASELINES = tuple(b for b in BASELINE_NAMES if b != "none")
+RECOVERY_BASELINES = SELECTOR_BASELINES  # served by the supervisor node, labelled ("none" is a recovery of its own here)
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",

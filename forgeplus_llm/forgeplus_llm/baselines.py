@@ -17,12 +17,18 @@ import numpy as np
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_control.primitives import MENU, bounded_params
 
+from .backends import BACKENDS
 from .errors import LlmError
 from .recovery import RecoveryOutcome, RecoveryRequest
 
-__all__ = ["RECOVERY_BASELINES", "PRESS_HARDER_FACTOR", "VisionProxy", "Rules", "PressHarder", "make_baseline"]
+__all__ = ["RECOVERY_BASELINES", "SELECTOR_BASELINES", "SUPERVISOR_BACKENDS", "PRESS_HARDER_FACTOR", "VisionProxy", "Rules",
+           "PressHarder", "make_baseline"]
 
 RECOVERY_BASELINES: tuple[str, ...] = ("vision_proxy", "rules", "press_harder", "none")
+# the baselines that select a recovery (make_baseline); "none" is no recovery at all
+SELECTOR_BASELINES: tuple[str, ...] = tuple(b for b in RECOVERY_BASELINES if b != "none")
+# what the supervisor node serves: a slow-layer backend, or a selector baseline (labelled)
+SUPERVISOR_BACKENDS: tuple[str, ...] = (*BACKENDS, *SELECTOR_BASELINES)
 PRESS_HARDER_FACTOR = 1.25
 
 
@@ -74,4 +80,4 @@ def make_baseline(name: str, seed: int = 0) -> VisionProxy | Rules | PressHarder
         return Rules()
     if name == "press_harder":
         return PressHarder()
-    raise LlmError(f"unknown recovery baseline {name!r}; valid: {', '.join(b for b in RECOVERY_BASELINES if b != 'none')}")
+    raise LlmError(f"unknown recovery baseline {name!r}; valid: {', '.join(SELECTOR_BASELINES)}")

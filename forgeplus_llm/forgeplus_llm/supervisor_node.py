@@ -37,8 +37,8 @@ from forgeplus_sim.transport.names import SELECT_RECOVERY, SET_BUDGET
 from forgeplus_sim.transport.node_main import run_node
 from forgeplus_sim.transport.params import declare_parameters
 
-from .backends import BACKENDS, make_backend
-from .baselines import RECOVERY_BASELINES, make_baseline
+from .backends import make_backend
+from .baselines import SELECTOR_BASELINES, SUPERVISOR_BACKENDS, make_baseline
 from .budget import BudgetSetter
 from .errors import LlmError
 from .messages import signature_from_msg
@@ -48,16 +48,13 @@ __all__ = ["SupervisorNode", "main"]
 
 
 
-_BASELINES = tuple(b for b in RECOVERY_BASELINES if b != "none")  # none is no supervisor at all
-
-
 class SupervisorParameters(BaseModel):
     """The supervisor's parameters: its backend (a slow-layer backend, or a recovery baseline
     it serves, labelled) and the HTTP backends' options (empty, 0 or -1: their own defaults)."""
 
     model_config = ConfigDict(extra="forbid")
 
-    backend: Literal[(*BACKENDS, *_BASELINES)] = "reasoned"  # type: ignore[valid-type]
+    backend: Literal[SUPERVISOR_BACKENDS] = "reasoned"  # type: ignore[valid-type]
     base_url: str = ""
     model: str = ""
     timeout_s: float = Field(default=0.0, ge=0.0)
@@ -76,7 +73,7 @@ class SupervisorNode(Node):
         self._delay_s = p.delay_s
         self.backend_name = backend
         self._baselines: dict[int, object] = {}  # a baseline selector per episode seed
-        if backend in _BASELINES:
+        if backend in SELECTOR_BASELINES:
             self._budget, self._recovery = None, None
         else:
             core = make_backend(backend) if backend == "reasoned" else make_backend(backend, **options)
