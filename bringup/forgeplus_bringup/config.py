@@ -7,13 +7,14 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import ConfigDict, Field, ValidationError, model_validator
 
 from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_control.primitives import RECOVERIES
 from forgeplus_llm.baselines import SUPERVISOR_BACKENDS
 from forgeplus_sim.catalog import classes_for_task
-from forgeplus_sim.config import CLOCKS, DISTURBANCES, FLOWS, GRIPPERS, TASKS
+from forgeplus_sim.config import CLOCKS, DISTURBANCES
+from forgeplus_sim.transport.params import CellParameters
 
 from .errors import BringupError
 
@@ -22,19 +23,13 @@ __all__ = ["GRAPH_RECOVERIES", "GraphConfig", "config_errors", "load_config"]
 GRAPH_RECOVERIES = RECOVERIES  # the control node's (forgeplus_control.primitives)
 
 
-
-class GraphConfig(BaseModel):
-    """A graph's configuration: the cell, the policy, the slow layer, the run. Every field
-    is checked when it is made (unknown fields, types, ranges, the valid choices), and an
-    error names the field, the value and what it may be."""
+class GraphConfig(CellParameters):
+    """A graph's configuration: the cell (its nodes' own cell parameters), the policy, the slow
+    layer, the run. Every field is checked when it is made (unknown fields, types, ranges,
+    the valid choices), and an error names the field, the value and what it may be."""
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
-    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
-    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
-    object_class: str = ""  # empty: the task's fragile class
-    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
-    disturbance: str = "none"  # of the task's DISTURBANCES
     policy: str = "learned"  # the registered checkpoint of the cell; expert; or a checkpoint path
     recovery: Literal[GRAPH_RECOVERIES] = "supervisor"  # type: ignore[valid-type]
     backend: Literal[SUPERVISOR_BACKENDS] = "reasoned"  # type: ignore[valid-type]
