@@ -14,11 +14,11 @@ from forgeplus_control.primitives import RECOVERIES
 from forgeplus_llm.baselines import SUPERVISOR_BACKENDS
 from forgeplus_sim.catalog import classes_for_task
 from forgeplus_sim.config import CLOCKS, DISTURBANCES
-from forgeplus_sim.transport.params import CellParameters
+from forgeplus_sim.transport.params import CellParameters, validation_errors
 
 from .errors import BringupError
 
-__all__ = ["GRAPH_RECOVERIES", "GraphConfig", "config_errors", "load_config"]
+__all__ = ["GRAPH_RECOVERIES", "GraphConfig", "load_config"]
 
 GRAPH_RECOVERIES = RECOVERIES  # the control node's (forgeplus_control.primitives)
 
@@ -67,18 +67,4 @@ def load_config(path: Path) -> GraphConfig:
     try:
         return GraphConfig(**raw)
     except ValidationError as err:
-        raise BringupError(f"{path}: {config_errors(err)}") from err
-
-
-def config_errors(err: ValidationError) -> str:
-    """A pydantic error as one line per problem: the field, its value, what it may be."""
-    out = []
-    for e in err.errors():
-        field = ".".join(map(str, e["loc"]))
-        if e["type"] == "extra_forbidden":
-            out.append(f"unknown key {field!r}; valid keys: {', '.join(GraphConfig.model_fields)}")
-        elif not field:  # the configuration as a whole (_consistent)
-            out.append(str(e["msg"]).removeprefix("Value error, "))
-        else:
-            out.append(f"{field}: {e['msg']} (got {e.get('input')!r})")
-    return "; ".join(out)
+        raise BringupError(f"{path}: {validation_errors(err, GraphConfig, 'key')}") from err

@@ -11,7 +11,7 @@ from rclpy.node import Node
 from ..config import FLOWS, GRIPPERS, TASKS
 from ..errors import SimError
 
-__all__ = ["CellParameters", "ParameterError", "declare_parameters", "parameter_errors"]
+__all__ = ["CellParameters", "ParameterError", "declare_parameters", "validation_errors"]
 
 
 class CellParameters(BaseModel):
@@ -38,14 +38,20 @@ def declare_parameters(node: Node, model: type[Model]) -> Model:
     try:
         return model(**values)
     except ValidationError as err:
-        raise ParameterError(f"{node.get_name()}: {parameter_errors(err)}") from err
+        raise ParameterError(f"{node.get_name()}: {validation_errors(err, model, 'parameter', 'parameter ')}") from err
 
 
-def parameter_errors(err: ValidationError) -> str:
-    """One line per refused parameter: its name, what is wrong, the value it was given."""
+def validation_errors(err: ValidationError, model: type[BaseModel], kind: str, prefix: str = "") -> str:
+    """A pydantic error of ``model`` as one line per problem: an unknown ``kind`` (key,
+    parameter) with the valid ones, or the field (after ``prefix``), what is wrong with it and
+    the value it was given, or what is wrong with the whole."""
     out = []
     for e in err.errors():
         name = ".".join(map(str, e["loc"]))
-        message = str(e["msg"]).removeprefix("Value error, ")
-        out.append(f"parameter {name}: {message} (got {e.get('input')!r})" if name else message)
+        if e["type"] == "extra_forbidden":
+            out.append(f"unknown {kind} {name!r}; valid {kind}s: {', '.join(model.model_fields)}")
+        elif not name:  # the model as a whole (a model validator)
+            out.append(str(e["msg"]).removeprefix("Value error, "))
+        else:
+            out.append(f"{prefix}{name}: {str(e['msg']).removeprefix('Value error, ')} (got {e.get('input')!r})")
     return "; ".join(out)
