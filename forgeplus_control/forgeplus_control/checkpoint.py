@@ -28,6 +28,7 @@ def save_checkpoint(policy: MlpPolicy, path: Path | str) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+
     def t(a: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
 
@@ -43,6 +44,7 @@ def save_checkpoint(policy: MlpPolicy, path: Path | str) -> Path:
                                "meta": dict(head.meta)}
     torch.save(raw, path)
     return path
+
 
 def load_checkpoint(path: Path | str) -> MlpPolicy:
     """The policy of the checkpoint at ``path``, with its ``path`` and ``sha256`` set."""

@@ -5,9 +5,9 @@ The learned skill is an MLP on what the fast loop may see (:mod:`.features`; FOR
 sec. "The skill"), through the network (:mod:`.model`) of a checkpoint (:mod:`.checkpoint`;
 the registered ones: :mod:`.checkpoints`): position deltas on the impedance controller,
 whose per-tick motion is bounded, a force command, and the release (the checkpoint's
-release head if it has one, else the network's 8th output). Whatever the network emits, the impedance controller bounds the
-motion per tick and the ForceClamp saturates the force at F_max: the skill holds no force
-authority.
+release head if it has one, else the network's 8th output). Whatever the network emits,
+the impedance controller bounds the motion per tick and the ForceClamp saturates the force
+at F_max: the skill holds no force authority.
 """
 from __future__ import annotations
 

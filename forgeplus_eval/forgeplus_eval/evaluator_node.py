@@ -33,6 +33,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from forgeplus_interfaces.msg import ClampedCommand, ContactReport, EpisodeEvent
+from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.transport.cdr import contact_tick_and_peak, stamp_ns
 from forgeplus_sim.transport.intra import IntraProcessBus
 from forgeplus_sim.transport.qos import RECORDED_QOS
@@ -40,7 +41,6 @@ from forgeplus_sim.transport.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENT
 from forgeplus_sim.transport.node_main import run_node
 from forgeplus_sim.transport.params import declare_parameters
 
-from forgeplus_sim.errors import ForgeplusError
 from .fragility import draw_f_break
 from .judge import judge_episode
 from .recording import EpisodeRecorder
@@ -202,7 +202,9 @@ def _all_ticks_in(episode: dict[str, object], end_tick: int) -> bool:
     stamps: dict[str, int] = episode["last_stamp_ns"]  # type: ignore[assignment]
     if int(episode["last_tick"]) < end_tick:  # type: ignore[call-overload]
         return False
-    end_ns = stamps[CONTACT]
+    end_ns = stamps.get(CONTACT)
+    if end_ns is None:  # no report at all (an episode ended at its start): nothing to wait for
+        return True
     return all(stamp >= end_ns for stamp in stamps.values())
 
 
