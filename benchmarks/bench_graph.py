@@ -4,7 +4,8 @@ In one run on this machine:
 
 1. Lockstep throughput, control ticks per second of wall time (staging included), on the
    same seeded episodes (gear, Franka hand, ABS, no disturbance, no recovery):
-   - in-process: ``forgeplus_control.episode.run_episode`` on a plain world;
+   - in-process: ``forgeplus_control.episode.run_episode`` on a plain world, the same
+     learned skill as the graphs (the registered checkpoint);
    - split graph: sim, control, evaluator and supervisor each in its own process;
    - composed: sim, control and evaluator in one process (the supervisor apart).
    The graph's time is the ``run_episode`` service call (the verdict comes after).
@@ -48,6 +49,7 @@ from forgeplus_bringup.config import GraphConfig
 from forgeplus_bringup.graph import Graph
 from forgeplus_control.budgets import default_budget_n
 from forgeplus_control.episode import run_episode
+from forgeplus_control.policy import skill_factory
 from forgeplus_sim import World, default_config
 
 PERIOD_MS = 1000.0 / 120.0
@@ -58,8 +60,9 @@ def _in_process(seed: int) -> tuple[int, float, dict[str, Any]]:
     """One episode in this process: its ticks, wall time [s] and record."""
     config = default_config("gear", "franka_hand")
     world = World(config)
+    skill = skill_factory("learned", config.task, config.gripper)  # the graphs' default policy
     start = time.perf_counter()
-    r = run_episode(world, seed, default_budget_n(config.object_class), None)
+    r = run_episode(world, seed, default_budget_n(config.object_class), None, skill=skill)
     return r.ticks + r.staging_ticks, time.perf_counter() - start, {k: getattr(r, k) for k in _SAME_KEYS}
 
 

@@ -235,7 +235,7 @@ def test_the_control_node_runs_a_checkpoint_on_the_graph(tmp_path: Path):
     assert 240 <= control["ticks"] <= 240 + 5 * len(control["decisions"])
     assert control["peak_command_n"] <= control["f_max_n"] + 1e-9
     assert result["verdict"]["seed"] == 0
-    with pytest.raises(RuntimeError, match="exited during startup"):
+    with pytest.raises(RuntimeError, match="died during startup"):
         Graph(GraphConfig(policy=str(tmp_path / "missing.pt"), compose=True, out_dir=str(tmp_path / "bad"))).start()
     assert "no policy checkpoint" in (tmp_path / "bad" / "logs" / "fast.log").read_text()
 

@@ -33,7 +33,8 @@ def test_a_small_sweep_writes_its_table_and_bags(tmp_path: Path, capsys: pytest.
                        "--step-cap-s", "6", "--out", str(out)])
     assert code == 0
     printed = capsys.readouterr()
-    assert "default-none-franka_hand-abs_gear-none" in printed.out and "episode 1/1 seed 3" in printed.err
+    assert "default-none-franka_hand-abs_gear-none" in printed.out
+    assert "[default-none-franka_hand-abs_gear-none 1/1] seed 3: SEATED" in printed.err  # progress, per cell
     result = json.loads((out / "sweep.json").read_text())
     assert [c["cell"] for c in result["cells"]] == ["default-none-franka_hand-abs_gear-none",
                                                     "default-none-franka_hand-abs_gear-slip_tilt"]

@@ -30,11 +30,15 @@ from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVIC
                                  SET_BUDGET, WRENCH)
 
 from .config import GraphConfig, load_config
-from .errors import BringupError
+from .errors import BringupError, NodeDied
 from .process import NodeProcess, scheduling_of
 from .ros_env import confined_env, domain_id_for_run, release_domain
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
+# the nodes an episode cannot go on without (sim, control, evaluator, or the process composing
+# them): their death ends the episode at once. The slow layer's may not: the control node
+# takes the safe default when a decision does not come (the episode says so, ``infrastructure``).
+FAST_NODES = ("sim", "control", "evaluator", "fast")
 
 __all__ = ["Graph", "EpisodeCall", "main"]
 
@@ -115,9 +119,9 @@ class Graph:
 
     def wait_until_up(self, timeout_s: float = 90.0) -> None:
         def up() -> bool:
-            dead = [n.name for n in self.nodes.values() if not n.running()]
+            dead = self.dead_nodes()
             if dead:
-                raise RuntimeError(f"node(s) {', '.join(dead)} exited during startup; logs in {self.log_dir}")
+                raise NodeDied(dead, str(self.log_dir), "during startup")
             services = {name for name, _ in self._node.get_service_names_and_types()}
             return all(s in services for s in GRAPH_SERVICES) and self._recorded_topics_discovered()
 
@@ -133,6 +137,11 @@ class Graph:
         if self.config.compose:
             return True
         return all(self._node.count_publishers(t) > 0 and self._node.count_subscribers(t) > 0 for t in RECORDED)
+
+    def dead_nodes(self, names: tuple[str, ...] | None = None) -> dict[str, int | None]:
+        """The started nodes (of ``names``, default all) whose process is gone, with exit codes."""
+        return {name: n.exit_code() for name, n in self.nodes.items()
+                if (names is None or name in names) and n.exit_code() is not None}
 
     def status(self) -> dict[str, str]:
         return {name: ("running" if n.running() else "stopped") for name, n in self.nodes.items()}
@@ -183,7 +192,7 @@ class Graph:
             self._node.destroy_client(client)
             raise TimeoutError(f"no {RUN_EPISODE} service")
         future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)))
-        return EpisodeCall(self, client, future, int(seed))
+        return EpisodeCall(self, client, future, int(seed), set(self.dead_nodes()))
 
     def set_budget(self, object_class: str = "", identity: dict[str, Any] | None = None,
                    timeout_s: float = 60.0) -> dict[str, Any]:
@@ -229,6 +238,9 @@ class Graph:
             lines = index.read_text().splitlines() if index.exists() else []
             if len(lines) >= count:
                 return json.loads(lines[count - 1])
+            dead = self.dead_nodes(("evaluator", "fast"))
+            if dead:
+                raise NodeDied(dead, str(self.log_dir), "before it recorded the episode's verdict")
             time.sleep(0.05)
         raise TimeoutError(f"the evaluator recorded no verdict within {timeout_s:g} s")
 
@@ -242,17 +254,28 @@ class Graph:
 
 
 class EpisodeCall:
-    """An episode asked of the graph's control node, not yet answered."""
+    """An episode asked of the graph's control node, not yet answered. A fast node that dies
+    meanwhile raises :class:`NodeDied` at the next poll (its process is gone: no waiting for a
+    timeout); a slow-layer node that dies is named in the result's ``infrastructure``."""
 
-    def __init__(self, graph: Graph, client: Any, future: Any, seed: int) -> None:
+    def __init__(self, graph: Graph, client: Any, future: Any, seed: int, dead_before: set[str]) -> None:
         self.graph, self._client, self._future, self.seed = graph, client, future, seed
+        self._dead_before = dead_before  # e.g. a supervisor killed on purpose before this episode
         self._start = time.perf_counter()
         self._wall_s: float | None = None
+
+    def died(self) -> dict[str, int | None]:
+        """The nodes that died since the episode was asked for."""
+        return {n: c for n, c in self.graph.dead_nodes().items() if n not in self._dead_before}
 
     def poll(self, timeout_s: float = 0.05) -> bool:
         """Spin the bringup node once; True when the control node has answered."""
         if not self._future.done():
             self.graph._executor.spin_once(timeout_sec=timeout_s)
+            fast = {n: c for n, c in self.died().items() if n in FAST_NODES}
+            if fast and not self._future.done():
+                self.graph._node.destroy_client(self._client)
+                raise NodeDied(fast, str(self.graph.log_dir), f"during episode seed {self.seed}")
         if self._future.done() and self._wall_s is None:
             self._wall_s = time.perf_counter() - self._start
         return self._future.done()
@@ -271,7 +294,8 @@ class EpisodeCall:
             raise RuntimeError(f"episode seed {self.seed} failed on the graph: {answer.message}")
         self.graph._episodes_seen += 1
         return {"control": json.loads(answer.result_json), "verdict": self.graph._verdict(self.graph._episodes_seen, 30.0),
-                "episode_wall_s": self._wall_s}
+                "episode_wall_s": self._wall_s,
+                "infrastructure": [f"{n} died (exit code {c})" for n, c in self.died().items()]}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -65,6 +65,10 @@ class NodeProcess:
     def running(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
 
+    def exit_code(self) -> int | None:
+        """The exit code of a started process that is gone (negative: the signal); None while it runs."""
+        return None if self._proc is None else self._proc.poll()
+
     def stop(self, timeout_s: float = 10.0) -> int | None:
         """SIGINT (rclpy shuts down cleanly), then SIGKILL after ``timeout_s``; the exit code."""
         if self._proc is None:
@@ -103,7 +107,12 @@ def scheduling_of(pid: int) -> str:
 def _in_child(scheduling: str) -> None:
     """In the child before exec: its scheduling (inherited by every thread it starts,
     the DDS threads too), and SIGTERM when the process that started it dies, so a crashed
-    or killed bringup leaves no node behind (Linux prctl PR_SET_PDEATHSIG)."""
+    or killed bringup leaves no node behind (Linux prctl PR_SET_PDEATHSIG). SIGINT and SIGTERM
+    get their default action back: a parent that ignores them (a Ray worker does) would hand
+    that on through exec, and the node would sit out its clean stop until killed."""
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())  # none blocked either (inherited through exec too)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if scheduling == "realtime":
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))

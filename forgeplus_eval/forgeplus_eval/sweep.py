@@ -4,12 +4,19 @@
     .venv/bin/python -m forgeplus_eval.sweep --gripper franka_hand robotiq_2f140 --disturbance slip \\
         --recovery supervisor none --episodes 16 --out results/slip
 
-(``ros2 run forgeplus_eval sweep`` on a ROS 2 machine.) Each cell starts its own graph
-through ``forgeplus_bringup`` (evaluator, sim, supervisor and control nodes, each in its
-own process), runs seeded episodes (episode i of a cell uses seed ``--seed + i``, so a
-cell is reproducible), prints progress and a paper-style table, and writes
-``sweep.json``, ``sweep.csv`` and ``sweep.md`` to ``--out``, with each cell's bags and
-``episodes.jsonl`` under ``--out/<cell>/``. Results are rewritten after every episode.
+(``ros2 run forgeplus_eval sweep`` on a ROS 2 machine.) A sweep is cut into shards, a cell
+and a run of its seeds (:mod:`.shards`); each shard runs on a graph of its own, started
+through ``forgeplus_bringup`` on its own DDS domain (the composed graph by default, a process
+per node with ``--graph split``). The shards run one after another (``--workers 1``), on a
+pool of worker processes (``--workers N``, by default one per core) or as Ray tasks
+(``--ray local`` or ``--ray ADDRESS``): episode i of a cell has seed ``--seed + i`` whoever
+runs it, so the results are the same either way. A node that dies is noticed at once, its
+episode recorded as lost to the infrastructure and rerun on a restarted graph; a worker that
+dies costs a retry of its shard; a shard that fails for good is named with its error and the
+rest go on; ``--resume`` continues an interrupted sweep. One progress display counts per
+cell, with episodes per minute and an ETA. Results (:mod:`.sweep_results`) are rewritten
+as each shard finishes: ``sweep.json``, ``sweep.csv`` and ``sweep.md`` in ``--out``, each
+cell's bags and ``episodes.jsonl`` under ``--out/<cell>/``.
 ``--policy`` is ``learned`` (the default: each gripper's registered checkpoint,
 ``forgeplus_control.checkpoints``), ``expert`` (the training-only scripted expert, and
 every result file says so) or the path of a learned-policy checkpoint
@@ -19,10 +26,10 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
+import math
+import os
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +40,12 @@ from forgeplus_llm.backends import BACKENDS
 from forgeplus_llm.baselines import SELECTOR_BASELINES
 from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
-from .budget_baselines import BUDGET_BASELINES, baseline_budget
+from .budget_baselines import BUDGET_BASELINES
+from .errors import EvalError
+from .progress import SweepProgress
+from .runners import PoolRunner, Runner, SerialRunner
+from .shards import GRAPH_MODES, Cell, Shard, SweepSpec, cell_name, plan_shards
+from .sweep_results import SweepResults
 from .tables import write_tables
 
 __all__ = ["main", "BUDGETS"]
@@ -43,7 +55,7 @@ RECOVERY_BASELINES = SELECTOR_BASELINES  # served by the supervisor node, labell
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
-           "over_budget", "bad_releases", "release_mean_n", "f_max_mean_n", "wall_s")
+           "over_budget", "bad_releases", "release_mean_n", "f_max_mean_n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -70,10 +82,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--step-cap-s", type=float, default=30.0)
     p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
     p.add_argument("--out", type=Path, default=Path("results/sweep"))
+    run = p.add_argument_group("how the shards are run (the episodes are the same whichever)")
+    run.add_argument("--graph", default="composed", choices=GRAPH_MODES,
+                     help="composed: sim, control and evaluator in one process (the bulk runner); split: a process "
+                          "per node")
+    run.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                     help="worker processes on this machine, or Ray CPUs for --ray local (default: one per core; "
+                          "1: the shards one after another in this process)")
+    run.add_argument("--ray", default=None, metavar="ADDRESS",
+                     help="run the shards as Ray tasks: 'local' starts a Ray head on 127.0.0.1 for the run, or the "
+                          "address of a running cluster")
+    run.add_argument("--ray-node-ip", default="127.0.0.1", help="this node's address for Ray (loopback by default)")
+    run.add_argument("--shard-size", type=int, default=0,
+                     help="episodes per shard (0: a cell per shard when serial, else up to 8, enough for every worker)")
+    run.add_argument("--retries", type=int, default=2, help="tries again of a shard whose worker process died")
+    run.add_argument("--restarts", type=int, default=2,
+                     help="graph restarts within a shard after one of its nodes died (the episode rerun)")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the sweep in --out from the episodes it finished")
     return p
 
 
-def _row(name: str, records: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
+def _row(name: str, records: list[dict[str, Any]]) -> dict[str, Any]:
     peaks = np.array([float(r["verdict"]["peak_contact_n"]) for r in records]) if records else np.zeros(1)
     released = [float(r["control"]["release_contact_n"]) for r in records
                 if r["control"].get("release_contact_n") is not None]
@@ -88,14 +118,7 @@ def _row(name: str, records: list[dict[str, Any]], wall_s: float) -> dict[str, A
         "bad_releases": sum(bool(r["control"].get("bad_release")) for r in records),
         "release_mean_n": round(float(np.mean(released)), 2) if released else None,
         "f_max_mean_n": round(float(np.mean([r["f_max_n"] for r in records])) if records else 0.0, 2),
-        "wall_s": round(wall_s, 1),
     }
-
-
-def _write(out: Path, config: dict[str, Any], rows: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps({"config": config, "cells": rows, "episodes": episodes}, indent=1))
-    write_tables(out, "sweep", COLUMNS, rows, preamble=f"Policy: {config['policy_note']}.")
 
 
 def _check(args: argparse.Namespace) -> str:
@@ -141,70 +164,104 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config["policy_note"] = note
-    rows: list[dict[str, Any]] = []
-    episodes: list[dict[str, Any]] = []
-    cells = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class, args.disturbance))
-    t_sweep = time.perf_counter()
-    for n_cell, cell in enumerate(cells, 1):
-        name = "-".join(cell)
-        t_cell = time.perf_counter()
+    cells: list[Cell] = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
+                                               args.disturbance))  # type: ignore[arg-type]
+    results = SweepResults(args.out, config, cells, _row,
+                           lambda out, rows: write_tables(out, "sweep", COLUMNS, rows,
+                                                          preamble=f"Policy: {note}."))
+    try:
+        already = results.open(args.resume)
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return _run(args, cells, results, already)
 
-        def progress(records: list[dict[str, Any]]) -> None:
-            _write(args.out, config, [*rows, _row(name, records, time.perf_counter() - t_cell)], episodes)
 
-        records = _run_cell(args, cell, f"[cell {n_cell}/{len(cells)} {name}]", episodes, progress)
-        rows.append(_row(name, records, time.perf_counter() - t_cell))
-        _write(args.out, config, rows, episodes)
+def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, already: int) -> int:
+    """Plan the shards still to run, run them on the chosen runner, merge as they finish."""
+    seeds = [args.seed + i for i in range(args.episodes)]
+    runner = _runner(args)
+    shard_size = args.shard_size or _auto_shard_size(args, len(cells), runner)
+    shards = plan_shards(cells, lambda c: [s for s in seeds if s not in results.done_seeds(c)], shard_size)
+    spec = SweepSpec(task=args.task, flow=args.flow, backend=args.backend, base_url=args.base_url, model=args.model,
+                     step_cap_s=args.step_cap_s, seed=args.seed, graph=args.graph, restarts=args.restarts,
+                     policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
+                     recovery_baselines=tuple(RECOVERY_BASELINES))
+    progress = SweepProgress({cell_name(c): len(seeds) for c in cells},
+                             {cell_name(c): len(results.done_seeds(c)) for c in cells})
+    print(f"sweep: {len(cells)} cell(s) x {len(seeds)} episode(s) on the {args.graph} graph, {len(shards)} "
+          f"shard(s) of {f'up to {shard_size} episodes' if shard_size else 'a cell each'} on {runner.description}"
+          f"{f'; {already} episode(s) resumed' if already else ''}", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    merger = _Merger(results, progress, t0, runner.description)
+    try:
+        runner.run(spec, shards, args.out, merger)
+    finally:
+        progress.close()
+        merger.write()
     print((args.out / "sweep.md").read_text())
-    print(f"sweep: {len(cells)} cell(s), {len(episodes)} episode(s) in {time.perf_counter() - t_sweep:.0f} s; "
+    n_lost, n_failed = len(results.lost), len(results.failed)
+    print(f"sweep: {len(cells)} cell(s), {len(results.records)} episode(s) in {time.perf_counter() - t0:.0f} s"
+          f"{f', {n_lost} lost to the infrastructure and rerun' if n_lost else ''}"
+          f"{f', {n_failed} shard(s) FAILED: ' + '; '.join(f['shard'] for f in results.failed) if n_failed else ''}; "
           f"results in {args.out}/sweep.{{json,csv,md}}, bags under {args.out}/<cell>/", file=sys.stderr)
-    return 0
+    return 1 if n_failed else 0
 
 
-def _graph_config(args: argparse.Namespace, cell: tuple[str, str, str, str, str]) -> Any:
-    """The graph of one cell (budget, recovery, gripper, object class, disturbance): a
-    recovery baseline is served by the supervisor node, labelled."""
-    from forgeplus_bringup.config import GraphConfig
+def _runner(args: argparse.Namespace) -> Runner:
+    if args.ray:
+        from .ray_runner import RayRunner
 
-    _budget, recovery, gripper, object_class, disturbance = cell
-    options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v}
-    baseline = recovery in RECOVERY_BASELINES
-    return GraphConfig(task=args.task, gripper=gripper, object_class=object_class, flow=args.flow,
-                       disturbance=disturbance, recovery="supervisor" if baseline else recovery,
-                       backend=recovery if baseline else args.backend, backend_options={} if baseline else options,
-                       allow_force_escalation=recovery == "press_harder", step_cap_s=args.step_cap_s,
-                       policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
-                       out_dir=str(args.out / "-".join(cell)))
+        return RayRunner(args.ray, args.workers, args.retries, args.ray_node_ip)
+    return SerialRunner() if args.workers == 1 else PoolRunner(args.workers, args.retries)
 
 
-def _run_cell(args: argparse.Namespace, cell: tuple[str, str, str, str, str], label: str,
-              episodes: list[dict[str, Any]], progress: Callable[[list[dict[str, Any]]], None]) -> list[dict[str, Any]]:
-    """One cell's episodes on a graph of its own (episode i: seed ``--seed + i``); each is added
-    to ``episodes`` and ``progress`` told after it. The cell's records."""
-    from forgeplus_bringup.graph import Graph
+def _auto_shard_size(args: argparse.Namespace, n_cells: int, runner: Runner) -> int:
+    """Serial: a cell per shard (one graph). Else enough shards to keep every worker busy,
+    none of more than 8 episodes (a retry costs at most that; a graph start is a few seconds)."""
+    if isinstance(runner, SerialRunner):
+        return 0
+    per_cell = max(1, math.ceil(args.workers / max(n_cells, 1)))
+    return max(1, min(8, math.ceil(args.episodes / per_cell)))
 
-    budget, _recovery, _gripper, object_class, _disturbance = cell
-    name = "-".join(cell)
-    records: list[dict[str, Any]] = []
-    with Graph(_graph_config(args, cell)) as graph:
-        shared = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
-        for i in range(args.episodes):
-            seed = args.seed + i
-            f_max = shared if budget == "supervisor" else (
-                0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
-            result = graph.run_episode(seed, f_max)
-            control, verdict = result["control"], result["verdict"]
-            record = {"cell": name, "seed": seed, "f_max_n": control["f_max_n"], "control": control, "verdict": verdict}
-            records.append(record)
-            episodes.append({k: v for k, v in record.items() if k != "control"} | {
-                "success": control["success"], "attempts": control["attempts"],
-                "decisions": [d["action"] for d in control["decisions"]]})
-            print(f"{label} episode {i + 1}/{args.episodes} seed {seed}: "
-                  f"{'SEATED' if control['success'] else 'fail'}{' BROKEN' if verdict['broken'] else ''} "
-                  f"peak {verdict['peak_contact_n']:.1f} N, decisions {[d['action'] for d in control['decisions']]}",
-                  file=sys.stderr, flush=True)
-            progress(records)
-    return records
+
+class _Merger:
+    """The runner's handlers: finished shards merged into the results, which are rewritten."""
+
+    def __init__(self, results: SweepResults, progress: SweepProgress, t0: float, runner: str) -> None:
+        self.results, self.progress, self.t0 = results, progress, t0
+        self.shard_wall_s: dict[str, float] = {}
+        self.runner = runner
+        self._runs: dict[str, set[str]] = {}  # shard -> the runs of it that told of an episode
+
+    def done(self, shard: Shard, result: dict[str, Any], work_dir: Path) -> None:
+        self.results.commit(result, work_dir)
+        self.shard_wall_s[shard.name] = self.shard_wall_s.get(shard.name, 0.0) + float(result["wall_s"])
+        self.write()
+
+    def failed(self, shard: Shard, error: str) -> None:
+        self.results.fail(shard.shard_id, error)
+        self.progress.failed(shard.shard_id, error)
+        self.write()
+
+    def event(self, event: dict[str, Any]) -> None:
+        self.progress.event(event)
+        shard = str(event.get("shard", ""))
+        if "retry" in event:  # a pool worker died: the runner says so
+            self.results.retries[shard] = int(event["retry"])
+        elif "run" in event:  # a Ray task retried: its events come from a new run
+            runs = self._runs.setdefault(shard, set())
+            runs.add(str(event["run"]))
+            if len(runs) > 1:
+                self.results.retries[shard] = max(self.results.retries.get(shard, 0), len(runs) - 1)
+
+    def write(self) -> None:
+        wall = time.perf_counter() - self.t0
+        new = self.progress.done() - sum(self.progress.already.values())
+        self.results.timing = {"runner": self.runner, "wall_s": round(wall, 1), "episodes_this_run": new,
+                               "episodes_per_min": round(60.0 * new / max(wall, 1e-9), 2),
+                               "shard_wall_s_per_cell": {k: round(v, 1) for k, v in self.shard_wall_s.items()}}
+        self.results.write()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,122 @@
+"""Shards as Ray tasks (``sweep --ray ADDRESS`` or ``--ray local``).
+
+Each shard is a task (one CPU) that runs :func:`~forgeplus_eval.shards.run_shard` in a
+temporary folder of the worker's machine and returns its result with the shard's folder
+(bags and graph logs) packed as a tar archive: the results come back to the driver's ``--out``
+through Ray's object store, no shared filesystem needed. A worker process that dies mid-shard
+(SIGKILL, a lost node) makes Ray run the task again, up to ``retries`` times; a shard that
+failed for good is reported with its error and the rest go on. Events (an episode finished,
+one lost) reach the driver through a small actor as they happen.
+
+Confinement: ``--ray local`` starts a head for the run on 127.0.0.1 (no dashboard) and stops
+it after. Ray left alone reports usage statistics off the machine and resolves a loopback
+node address to the machine's external one (binding its servers there): both are switched
+off in the environment before Ray is imported (:data:`RAY_ENV`); ``tests/test_sweep_ray.py``
+lists every socket the run opens. ``--ray ADDRESS`` joins a running cluster, whose nodes must
+have this workspace installed (``./dev setup``) at the same path.
+"""
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from .runners import Handlers, shard_dir
+from .shards import Event, Shard, ShardFailed, SweepSpec, run_shard
+
+__all__ = ["RAY_ENV", "RayRunner"]
+
+RAY_ENV = {
+    "RAY_USAGE_STATS_ENABLED": "0",  # no usage report sent off the machine
+    # Ray's switch for clusters on Windows and macOS; off, a node's address stays the loopback
+    # one it is given (on, 127.0.0.1 is replaced by the external address and servers bind there)
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+}
+_TASK_NAME = "forgeplus_shard"  # the worker's process title while it runs a shard: ray::forgeplus_shard
+
+
+class RayRunner:
+    def __init__(self, address: str, workers: int, retries: int = 2, node_ip: str = "127.0.0.1") -> None:
+        self.address, self.workers, self.retries, self.node_ip = address, workers, retries, node_ip
+        self.description = ("Ray, a local head on 127.0.0.1 with " f"{workers} CPU(s)" if address == "local"
+                            else f"Ray cluster at {address}")
+
+    def run(self, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers) -> None:
+        os.environ.update(RAY_ENV)
+        import ray
+
+        started = False
+        if self.address == "local":
+            ray.init(num_cpus=self.workers, include_dashboard=False, _node_ip_address=self.node_ip,
+                     object_store_memory=256 * 1024 * 1024, log_to_driver=False, logging_level="WARNING")
+            started = True
+        elif not ray.is_initialized():
+            ray.init(address=self.address, _node_ip_address=self.node_ip, log_to_driver=False,
+                     logging_level="WARNING")
+        try:
+            self._run(ray, spec, shards, root, on)
+        finally:
+            if started:
+                ray.shutdown()
+
+    def _run(self, ray: Any, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers) -> None:
+        sink = ray.remote(num_cpus=0)(_EventSink).remote()
+        task = ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False, name=_TASK_NAME)(_shard_task)
+        spec_json = spec.model_dump(mode="json")
+        refs = {task.remote(spec_json, s.model_dump(mode="json"), sink): s for s in shards}
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.2)
+            for event in ray.get(sink.drain.remote()):
+                on.event(event)
+            for ref in ready:
+                shard = refs.pop(ref)
+                try:
+                    out = ray.get(ref)
+                except ray.exceptions.RayError as err:  # the task died more often than it may be retried
+                    on.failed(shard, f"{type(err).__name__}: {str(err).splitlines()[0]}")
+                    continue
+                if "failed" in out:
+                    on.failed(shard, out["failed"])
+                    continue
+                work = shard_dir(root, shard)
+                with tarfile.open(fileobj=io.BytesIO(out["folder_tar"]), mode="r") as tar:
+                    tar.extractall(work, filter="data")
+                on.done(shard, out["result"], work)
+        for event in ray.get(sink.drain.remote()):
+            on.event(event)
+
+
+class _EventSink:
+    """A Ray actor holding the shards' events until the driver takes them."""
+
+    def __init__(self) -> None:
+        self.events: list[Event] = []
+
+    def put(self, event: Event) -> None:
+        self.events.append(event)
+
+    def drain(self) -> list[Event]:
+        events, self.events = self.events, []
+        return events
+
+
+def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any) -> dict[str, Any]:
+    """A Ray task: one shard in a temporary folder; its result and the folder, packed."""
+    spec, shard = SweepSpec(**spec_json), Shard(**shard_json)
+    work = Path(tempfile.mkdtemp(prefix=f"forgeplus-{shard.shard_id}-"))
+    try:
+        result = run_shard(spec, shard, work, lambda event: sink.put.remote(event))
+        buffer = io.BytesIO()
+        with tarfile.open(fileobj=buffer, mode="w") as tar:
+            for path in sorted(work.iterdir()):
+                tar.add(path, arcname=path.name)
+        return {"result": result, "folder_tar": buffer.getvalue(), "host_wall_s": time.time()}
+    except ShardFailed as err:
+        return {"failed": str(err)}
+    finally:
+        shutil.rmtree(work, ignore_errors=True)

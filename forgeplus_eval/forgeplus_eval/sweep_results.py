@@ -1,0 +1,140 @@
+"""The merged results of one sweep under ``--out``, whichever workers ran its shards.
+
+- ``journal.jsonl``: one line per episode committed (its whole record), appended after its bag
+  is in place and synced: what ``--resume`` reads. An episode is in the results once, or not
+  at all: a shard's episodes are committed only when the shard has finished, and a bag left
+  behind by a crash between the two steps is replaced when its episode is run again.
+- ``<cell>/ep_<i>_seed<seed>/``: episode i's bag (i from 1, seed ``--seed + i - 1``), and
+  ``<cell>/episodes.jsonl``: the evaluator's index of them, in seed order.
+- ``sweep.json`` / ``.csv`` / ``.md``: the config, a row per cell, every episode, the episodes
+  lost to the infrastructure (rerun), the shards that failed for good, those run again after
+  their worker died (and how often), and the timing.
+- ``shards/<shard>/``: each shard's work folders (its graphs' logs).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .errors import EvalError
+from .shards import Cell, cell_name, summary
+
+__all__ = ["RUNNER_KEYS", "SweepResults"]
+
+# how a sweep is run, not what it measures: may differ between a run and its --resume
+RUNNER_KEYS = frozenset({"out", "resume", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts",
+                         "quick", "episodes"})
+
+
+class SweepResults:
+    def __init__(self, out: Path, config: dict[str, Any], cells: Sequence[Cell],
+                 row: Callable[[str, list[dict[str, Any]]], dict[str, Any]],
+                 write_tables: Callable[[Path, list[dict[str, Any]]], None]) -> None:
+        self.out = Path(out)
+        self.config = config
+        self.cells = list(cells)
+        self._row = row
+        self._write_tables = write_tables
+        self.records: dict[tuple[str, int], dict[str, Any]] = {}
+        self.lost: list[dict[str, Any]] = []
+        self.failed: list[dict[str, str]] = []
+        self.timing: dict[str, Any] = {}
+        self.retries: dict[str, int] = {}  # shard -> how often it was run again after its worker died
+
+    @property
+    def journal(self) -> Path:
+        return self.out / "journal.jsonl"
+
+    def open(self, resume: bool) -> int:
+        """Start the results (``resume``: continue those already in ``out``); how many
+        episodes were there already."""
+        if not resume:
+            if self.journal.exists() or (self.out / "sweep.json").exists():
+                raise EvalError(f"{self.out} holds a sweep already; --resume continues it, or choose another --out")
+            self.out.mkdir(parents=True, exist_ok=True)
+            return 0
+        if not (self.out / "sweep.json").exists():
+            raise EvalError(f"nothing to resume in {self.out} (no sweep.json)")
+        before = json.loads((self.out / "sweep.json").read_text())
+        was = before["config"]
+        differ = sorted(k for k in set(was) | set(self.config) if k not in RUNNER_KEYS and was.get(k) != self.config.get(k))
+        if differ:
+            changes = ", ".join(f"{k} was {was.get(k)!r}, now {self.config.get(k)!r}" for k in differ)
+            raise EvalError(f"--resume with another sweep in {self.out}: {changes}")
+        self.lost = list(before.get("lost_to_infrastructure", []))
+        names = {cell_name(c) for c in self.cells}
+        if self.journal.exists():
+            for line in self.journal.read_text().splitlines():
+                try:
+                    record = json.loads(line)
+                except json.JSONDecodeError:  # the last line of a run killed while writing it
+                    continue
+                bag = self.out / record["cell"] / record["verdict"]["bag"]
+                if record["cell"] in names and (bag / "metadata.yaml").exists():
+                    self.records[(record["cell"], int(record["seed"]))] = record
+        return len(self.records)
+
+    def done_seeds(self, cell: Cell) -> set[int]:
+        name = cell_name(cell)
+        return {seed for (c, seed) in self.records if c == name}
+
+    def commit(self, result: dict[str, Any], work_dir: Path) -> list[dict[str, Any]]:
+        """Move a finished shard's bags into place and journal its episodes; their summaries."""
+        self.lost += result["lost"]
+        done = []
+        for record in result["records"]:
+            name, seed = record["cell"], int(record["seed"])
+            if (name, seed) in self.records:  # a shard run twice (e.g. a retry racing its first try)
+                continue
+            index = seed - int(self.config["seed"]) + 1
+            final = f"ep_{index:04d}_seed{seed}"
+            dest = self.out / name / final
+            if dest.exists():  # left by a crash after the move, before the journal line
+                shutil.rmtree(dest)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(Path(work_dir) / record["bag"]), str(dest))
+            record = {**record, "bag": f"{name}/{final}",
+                      "verdict": {**record["verdict"], "episode": final, "bag": final}}
+            with open(self.journal, "a", encoding="utf-8") as journal:
+                journal.write(json.dumps(record, sort_keys=True) + "\n")
+                journal.flush()
+                os.fsync(journal.fileno())
+            self.records[(name, seed)] = record
+            done.append(summary(record))
+        return done
+
+    def fail(self, shard_id: str, error: str) -> None:
+        self.failed.append({"shard": shard_id, "error": error})
+
+    def ordered(self, cell: Cell) -> list[dict[str, Any]]:
+        name = cell_name(cell)
+        return [self.records[k] for k in sorted(k for k in self.records if k[0] == name)]
+
+    def write(self) -> None:
+        """Rewrite every result file from the committed episodes (cells in order, seeds in order)."""
+        rows, episodes = [], []
+        for cell in self.cells:
+            records = self.ordered(cell)
+            if not records:
+                continue
+            rows.append(self._row(cell_name(cell), records))
+            episodes += [summary(r) for r in records]
+            index = "".join(json.dumps(r["verdict"], sort_keys=True) + "\n" for r in records)
+            _write_atomic(self.out / cell_name(cell) / "episodes.jsonl", index)
+        body = {"config": self.config, "cells": rows, "episodes": episodes,
+                "lost_to_infrastructure": self.lost, "failed_shards": self.failed,
+                "retried_shards": dict(sorted(self.retries.items())),
+                "timing": self.timing}
+        _write_atomic(self.out / "sweep.json", json.dumps(body, indent=1))
+        self._write_tables(self.out, rows)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
