@@ -18,6 +18,7 @@ have this workspace installed (``./dev setup``) at the same path.
 from __future__ import annotations
 
 import io
+import logging
 import os
 import shutil
 import tarfile
@@ -47,17 +48,21 @@ class RayRunner:
                             else f"Ray cluster at {address}")
 
     def run(self, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers) -> None:
-        os.environ.update(RAY_ENV)
+        os.environ.update(RAY_ENV)  # read by Ray at import, and by the processes it starts
         import ray
+        from ray._private import ray_constants
+
+        # Ray imported before (by a test, a notebook) read the switch already: the same setting
+        ray_constants.ENABLE_RAY_CLUSTER = False
 
         started = False
         if self.address == "local":
             ray.init(num_cpus=self.workers, include_dashboard=False, _node_ip_address=self.node_ip,
-                     object_store_memory=256 * 1024 * 1024, log_to_driver=False, logging_level="WARNING")
+                     object_store_memory=256 * 1024 * 1024, log_to_driver=False, logging_level=logging.WARNING)
             started = True
         elif not ray.is_initialized():
             ray.init(address=self.address, _node_ip_address=self.node_ip, log_to_driver=False,
-                     logging_level="WARNING")
+                     logging_level=logging.WARNING)
         try:
             self._run(ray, spec, shards, root, on)
         finally:
