@@ -71,10 +71,11 @@ def main() -> None:
         print(f"gates of {g} written", flush=True)
     sweep = args.out / "sweep-run"
     subprocess.run([sys.executable, "-m", "forgeplus_eval.sweep", "--gripper", *GRIPPERS, "--disturbance",
-                    "slip_tilt", "--recovery", "supervisor", "--episodes", "1", "--out", str(sweep)],
+                    "slip_tilt", "--recovery", "supervisor", "--episodes", "1", "--graph", "split", "--workers", "1",
+                    "--out", str(sweep)],
                    check=True, capture_output=True)
     lines = sorted(json.dumps(stable(json.loads(x)), sort_keys=True)
-                   for f in sorted(sweep.rglob("episodes.jsonl")) for x in f.read_text().splitlines())
+                   for f in sorted(sweep.glob("*/episodes.jsonl")) for x in f.read_text().splitlines())  # not shards/
     (args.out / "sweep-episodes.jsonl").write_text("\n".join(lines) + "\n")
     digests = {}
     from rosbags.rosbag2 import Reader

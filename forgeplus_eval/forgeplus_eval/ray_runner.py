@@ -17,6 +17,7 @@ have this workspace installed (``./dev setup``) at the same path.
 """
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 import os
@@ -24,6 +25,7 @@ import shutil
 import tarfile
 import tempfile
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -73,7 +75,8 @@ class RayRunner:
         sink = ray.remote(num_cpus=0)(_EventSink).remote()
         task = ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False, name=_TASK_NAME)(_shard_task)
         spec_json = spec.model_dump(mode="json")
-        refs = {task.remote(spec_json, s.model_dump(mode="json"), sink): s for s in shards}
+        sweep_id = uuid.uuid4().hex[:12]
+        refs = {task.remote(spec_json, s.model_dump(mode="json"), sink, sweep_id): s for s in shards}
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.2)
             for event in ray.get(sink.drain.remote()):
@@ -110,10 +113,13 @@ class _EventSink:
         return events
 
 
-def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any) -> dict[str, Any]:
-    """A Ray task: one shard in a temporary folder; its result and the folder, packed."""
+def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any, sweep_id: str) -> dict[str, Any]:
+    """A Ray task: one shard in a temporary folder of this sweep's; its result and the folder,
+    packed. A try of the shard that was killed left its folder behind: this one clears it."""
     spec, shard = SweepSpec(**spec_json), Shard(**shard_json)
-    work = Path(tempfile.mkdtemp(prefix=f"forgeplus-{shard.shard_id}-"))
+    work = Path(tempfile.gettempdir()) / "forgeplus-ray-shards" / sweep_id / shard.shard_id
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
     try:
         result = run_shard(spec, shard, work, lambda event: sink.put.remote(event))
         buffer = io.BytesIO()
@@ -125,3 +131,5 @@ def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any
         return {"failed": str(err)}
     finally:
         shutil.rmtree(work, ignore_errors=True)
+        with contextlib.suppress(OSError):  # the sweep's folder, once its last shard is done here
+            work.parent.rmdir()

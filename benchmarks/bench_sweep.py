@@ -1,0 +1,90 @@
+"""Benchmark (not a test): how fast a sweep runs on this machine, serially, on 2 local workers
+and on a local Ray head with 2 CPUs, in one run; and the graph's share of the in-process loop.
+
+1. The fast loop (``bench_graph.py``'s lockstep part): the composed and the split graph
+   against the in-process loop, ticks per second, median over seeds (targets of issue 15:
+   composed >= 80%, split >= 50%).
+2. One sweep (gear, Franka hand, ABS; no disturbance and a tilted slip; the supervisor's
+   recovery; ``--episodes`` per cell, composed graphs) three times: ``--workers 1``,
+   ``--workers 2`` and ``--workers 2 --ray local``. Each run's wall time is the whole command
+   (Ray's start and stop included), its episodes per minute, and its ratio to 1 worker; the
+   three must give the same episodes (checked and printed).
+3. What that projects for the paper's full protocol (:data:`PAPER_PROTOCOL`, its episode
+   counts) on a cluster of N such machines, at this run's 2-worker Ray rate per machine.
+
+    .venv/bin/python benchmarks/bench_sweep.py [--episodes 8] [--graph-episodes 6] [--out results/bench_sweep]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_graph import _lockstep  # noqa: E402
+
+# the paper's protocol in episodes (forge-plus-paper.tex, sections 5-6): 256 per gear gate
+# cell (2 grippers x 2 classes, pinned), 64 per table-pick and bottle cell (2 x 2 each), about
+# 200 per budget cell (4 setters), 25 per recovery cell (5 selectors x 2 grippers)
+PAPER_PROTOCOL = {"gear gates, pinned": 256 * 4, "gear gates, table pick": 64 * 4, "bottle gates": 64 * 4,
+                  "budget table": 200 * 4, "recovery sweep": 25 * 5 * 2}
+SWEEP = ["--recovery", "supervisor", "--disturbance", "none", "slip_tilt", "--seed", "7200"]
+RUNS = {"1 worker": ["--workers", "1"], "2 workers": ["--workers", "2"],
+        "Ray local, 2 workers": ["--workers", "2", "--ray", "local"]}
+
+
+def _sweep(name: str, how: list[str], episodes: int, out: Path) -> dict[str, Any]:
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "forgeplus_eval.sweep", *SWEEP, "--episodes", str(episodes), *how,
+                    "--out", str(out)], check=True, capture_output=True)
+    wall = time.perf_counter() - start
+    body = json.loads((out / "sweep.json").read_text())
+    n = len(body["episodes"])
+    print(f"  {name}: {n} episodes in {wall:.1f} s, {60 * n / wall:.1f} episodes/min", flush=True)
+    return {"wall_s": wall, "episodes": n, "per_min": 60 * n / wall,
+            "same": {"episodes": body["episodes"], "cells": body["cells"]}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--episodes", type=int, default=8, help="episodes per cell of the sweep (2 cells)")
+    p.add_argument("--graph-episodes", type=int, default=6, help="episodes per mode of the fast-loop part (0: skip)")
+    p.add_argument("--out", type=Path, default=Path("results/bench_sweep"))
+    args = p.parse_args(argv)
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    args.out.mkdir(parents=True)
+    report: dict[str, Any] = {}
+    if args.graph_episodes > 0:
+        report["graph"] = _lockstep(list(range(args.graph_episodes)), args.out / "graph")
+    print(f"\none sweep of 2 cells x {args.episodes} episodes, three ways", flush=True)
+    runs = {name: _sweep(name, how, args.episodes, args.out / name.replace(" ", "_").replace(",", ""))
+            for name, how in RUNS.items()}
+    base = runs["1 worker"]["per_min"]
+    same = all(r["same"] == runs["1 worker"]["same"] for r in runs.values())
+    print("\n| runner | episodes/min | ratio to 1 worker |\n|---|---|---|")
+    for name, r in runs.items():
+        print(f"| {name} | {r['per_min']:.1f} | {r['per_min'] / base:.2f} |")
+    print(f"same episodes and rows in all three: {'yes' if same else 'NO'}")
+    total = sum(PAPER_PROTOCOL.values())
+    rate = runs["Ray local, 2 workers"]["per_min"]
+    print(f"\nthe paper's protocol: {total} episodes ({', '.join(f'{k} {v}' for k, v in PAPER_PROTOCOL.items())}); "
+          f"at {rate:.1f} episodes/min per machine (this run's mix: half of them clean, half a slip recovered):")
+    projection = {n: total / (rate * n) for n in (1, 2, 4, 8, 16)}
+    for n, minutes in projection.items():
+        print(f"  {n:>2} machine(s): {minutes:.0f} min")
+    report["sweeps"] = {k: {kk: vv for kk, vv in v.items() if kk != "same"} for k, v in runs.items()}
+    report.update({"same_episodes": same, "paper_protocol_episodes": total,
+                   "projected_min_by_machines": projection})
+    (args.out / "bench.json").write_text(json.dumps(report, indent=2))
+    print(f"\nwritten: {args.out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
