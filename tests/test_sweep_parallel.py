@@ -157,12 +157,12 @@ def test_the_sim_node_killed_mid_episode_is_rerun_and_the_sweep_goes_on(tmp_path
     assert run.finish() == 0, "".join(run.lines)
     body = _every_episode_once(out, [7200, 7201, 7202])
     lost = body["lost_to_infrastructure"]
-    assert [(x["seed"], x["graph"]) for x in lost] == [(7201, 0)]  # type: ignore[union-attr]
+    assert [(x["seed"], x["graph"]) for x in lost] == [(7201, "graph0")]  # type: ignore[union-attr]
     # noticed as the process that died, not as a timeout waiting for its answer
     assert "sim (exit code -9) died during episode seed 7201" in lost[0]["error"]  # type: ignore[index]
     assert any("seed 7201 LOST to the infrastructure" in line for line in run.lines)
-    shard = out / "shards" / "default-none-franka_hand-abs_gear-slip_tilt.seeds7200-7202" / "try0"
-    assert (shard / "graph0" / "logs" / "sim.log").exists() and (shard / "graph1" / "logs" / "sim.log").exists()
+    graphs = sorted(p.parent.parent.name for p in (out / "shards").glob("serial.*/graph*/logs/sim.log"))
+    assert graphs == ["graph0", "graph1"]  # the first graph's logs kept, the second started for the rest
 
 
 def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):

@@ -71,7 +71,7 @@ class Graph:
         else:
             # in real time the sim and control nodes come first on the cores (SCHED_FIFO where
             # permitted); the evaluator (its queues 5000 deep) and the slow layer take what is left
-            first, behind = ("realtime", "background") if c.clock == "realtime" else ("normal", "normal")
+            first, behind = ("realtime", "background") if c.clock == "realtime" else ("normal", "behind")
             self.nodes = {
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
                                          evaluator, scheduling=behind),

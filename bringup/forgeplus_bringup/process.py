@@ -13,10 +13,14 @@ from pathlib import Path
 
 __all__ = ["REALTIME_PRIORITY", "SCHEDULING", "NodeProcess", "scheduling_of"]
 
-SCHEDULING = ("normal", "realtime", "background")
+SCHEDULING = ("normal", "realtime", "behind", "background")
 # SCHED_FIFO priority of the real-time nodes: ros2_control's default for its control
 # thread (controller_manager's thread_priority parameter, 50)
 REALTIME_PRIORITY = 50
+# "behind": a lockstep graph's evaluator and slow layer, niced so that their wake-ups (six
+# messages a tick to record) yield the cores to the sim and control nodes' round trip, yet,
+# unlike SCHED_IDLE, still get their share on a machine other work keeps busy
+BEHIND_NICE = 10
 
 
 class NodeProcess:
@@ -119,6 +123,8 @@ def _in_child(scheduling: str) -> None:
         except (AttributeError, PermissionError):  # not Linux, or no CAP_SYS_NICE / RLIMIT_RTPRIO
             with contextlib.suppress(PermissionError):
                 os.nice(-10)
+    elif scheduling == "behind":
+        os.nice(BEHIND_NICE)
     elif scheduling == "background":
         if hasattr(os, "SCHED_IDLE"):
             os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))

@@ -4,12 +4,13 @@ worker processes on this machine (:class:`PoolRunner`, ``--workers N``), or a Ra
 same three things, in the driver's thread: a shard finished (its result and the folder its
 bags are in), a shard failed for good (its error), and the events of running shards.
 
-A pool worker is a process of its own (``python -m forgeplus_eval.shard_worker FOLDER``): it
-reads ``task.json``, prints its events as JSON lines, writes ``result.json`` when done and
-exits 0. A worker that dies (killed, crashed) costs a retry of its shard in a new folder, up
-to ``retries`` times; what it had finished is dropped, so an episode is never merged twice
-or half-written. A shard that failed in its worker (:class:`~.shards.ShardFailed`: exit code 3)
-is not retried: its graph already was.
+A pool worker is a process of its own (``python -m forgeplus_eval.shard_worker FOLDER``) that
+runs a shard at a time and keeps its graph up for the next shard of the same cell (a graph
+start costs seconds); the runner hands a free worker a shard of the cell it ran last when
+one is left. A worker that dies (killed, crashed) costs a retry of its shard in a new folder,
+up to ``retries`` times, on a new worker; what it had finished of that shard is dropped, so
+an episode is never merged twice or half-written. A shard that failed in its worker
+(:class:`~.shards.ShardFailed`) is not retried: its graph already was.
 """
 from __future__ import annotations
 
@@ -23,15 +24,14 @@ import subprocess
 import sys
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, Protocol
 
-from .shards import Event, Shard, ShardFailed, SweepSpec, run_shard
+from .shards import Event, GraphCache, Shard, ShardFailed, SweepSpec, run_shard
 
-__all__ = ["FAILED_EXIT", "Handlers", "PoolRunner", "Runner", "SerialRunner", "shard_dir"]
-
-FAILED_EXIT = 3  # a pool worker's exit code for a shard that failed for good
+__all__ = ["Handlers", "PoolRunner", "Runner", "SerialRunner", "serve", "shard_dir"]
 
 
 class Handlers(Protocol):
@@ -58,23 +58,28 @@ def shard_dir(root: Path, shard: Shard) -> Path:
 
 
 class SerialRunner:
-    """The shards in this process, one after another."""
+    """The shards in this process, one after another, on one graph while the cell stays."""
 
     description = "serial (this process)"
 
     def run(self, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers) -> None:
-        for shard in shards:
-            work = shard_dir(root, shard)
-            try:
-                result = run_shard(spec, shard, work, on.event)
-            except ShardFailed as err:
-                on.failed(shard, str(err))
-                continue
-            on.done(shard, result, work)
+        graphs = GraphCache(root / "shards" / f"serial.{uuid.uuid4().hex[:8]}")
+        try:
+            for shard in shards:
+                work = shard_dir(root, shard)
+                try:
+                    result = run_shard(spec, shard, work, on.event, graphs)
+                except ShardFailed as err:
+                    on.failed(shard, str(err))
+                    continue
+                on.done(shard, result, work)
+        finally:
+            graphs.close()
 
 
 class PoolRunner:
-    """Up to ``workers`` shards at once, each in a worker process of its own."""
+    """``workers`` worker processes, each given a shard at a time; a worker keeps its graph up
+    for the next shard of the same cell, and is given one when any is left."""
 
     def __init__(self, workers: int, retries: int = 2) -> None:
         if workers < 1:
@@ -84,77 +89,117 @@ class PoolRunner:
 
     def run(self, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers) -> None:
         pending = collections.deque((shard, 0) for shard in shards)
-        running: dict[subprocess.Popen[bytes], tuple[Shard, int, Path, threading.Thread]] = {}
-        events: queue.Queue[Event] = queue.Queue()
+        inbox: queue.Queue[tuple[_Worker, Event]] = queue.Queue()
+        workers = [_Worker(root, inbox) for _ in range(min(self.workers, len(shards)))]
         try:
-            while pending or running:
-                while pending and len(running) < self.workers:
-                    shard, attempt = pending.popleft()
-                    work = shard_dir(root, shard)
-                    proc, reader = _start_worker(spec, shard, work, events)
-                    running[proc] = (shard, attempt, work, reader)
-                _drain(events, on)
-                for proc in [p for p in running if p.poll() is not None]:
-                    shard, attempt, work, reader = running.pop(proc)
-                    reader.join(timeout=5.0)
-                    _drain(events, on)
-                    outcome = _outcome(proc.returncode, work)
-                    if isinstance(outcome, dict):
-                        on.done(shard, outcome, work)
-                    elif proc.returncode == FAILED_EXIT or attempt >= self.retries:
-                        on.failed(shard, outcome if proc.returncode == FAILED_EXIT else
-                                  f"{outcome}; given up after {attempt + 1} tries")
-                    else:
-                        on.event({"shard": shard.shard_id, "cell": shard.name, "retry": attempt + 1, "error": outcome})
-                        pending.appendleft((shard, attempt + 1))
-                time.sleep(0.05)
+            while pending or any(w.task is not None for w in workers):
+                for w in workers:
+                    if w.task is None and pending:
+                        w.assign(spec, _next_for(pending, w.last_cell), root)
+                self._take(inbox, on)
+                for i, w in enumerate(workers):
+                    if w.proc.poll() is None:
+                        continue
+                    w.reader.join(timeout=5.0)
+                    self._take(inbox, on)  # what it said before it died
+                    if w.task is not None:
+                        shard, attempt, work = w.task
+                        error = _died(w.proc.returncode, w.log)
+                        if attempt >= self.retries:
+                            on.failed(shard, f"{error}; given up after {attempt + 1} tries")
+                        else:
+                            on.event({"shard": shard.shard_id, "cell": shard.name, "retry": attempt + 1,
+                                      "error": error})
+                            pending.appendleft((shard, attempt + 1))
+                    workers[i] = _Worker(root, inbox)
+                time.sleep(0.02)
         finally:
-            for proc in running:  # interrupted: stop the workers (their graphs stop with them)
-                with contextlib.suppress(ProcessLookupError):
-                    proc.send_signal(signal.SIGTERM)
-            for proc in running:
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    proc.wait(timeout=30.0)
+            for w in workers:
+                w.stop()
+
+    @staticmethod
+    def _take(inbox: queue.Queue[tuple[_Worker, Event]], on: Handlers) -> None:
+        while True:
+            try:
+                worker, message = inbox.get_nowait()
+            except queue.Empty:
+                return
+            if "done" not in message and "failed" not in message:
+                on.event(message)
+                continue
+            assert worker.task is not None
+            shard, _attempt, work = worker.task
+            worker.task = None
+            if "done" in message:
+                on.done(shard, dict(json.loads((work / "result.json").read_text())), work)
+            else:
+                on.failed(shard, str(message["failed"]))
 
 
-def _start_worker(spec: SweepSpec, shard: Shard, work: Path,
-                  events: queue.Queue[Event]) -> tuple[subprocess.Popen[bytes], threading.Thread]:
-    (work / "task.json").write_text(json.dumps({"spec": spec.model_dump(mode="json"),
-                                                "shard": shard.model_dump(mode="json")}))
-    log = open(work / "worker.log", "ab")  # noqa: SIM115 - the worker owns it until it exits
-    proc = subprocess.Popen([sys.executable, "-m", "forgeplus_eval.shard_worker", str(work)], stdout=subprocess.PIPE,
-                            stderr=log, stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
-    log.close()
-    assert proc.stdout is not None
-    reader = threading.Thread(target=_read_events, args=(proc.stdout, events), daemon=True)
-    reader.start()
-    return proc, reader
+def _next_for(pending: collections.deque[tuple[Shard, int]], cell: tuple[str, ...] | None) -> tuple[Shard, int]:
+    """The first pending shard of ``cell`` (its graph is up in that worker), else the first."""
+    for i, (shard, attempt) in enumerate(pending):
+        if shard.cell == cell:
+            del pending[i]
+            return shard, attempt
+    return pending.popleft()
 
 
-def _read_events(stream: IO[bytes], events: queue.Queue[Event]) -> None:
-    for line in stream:
-        with contextlib.suppress(json.JSONDecodeError):
-            events.put(json.loads(line))
+class _Worker:
+    """A pool worker process (``python -m forgeplus_eval.shard_worker FOLDER``): it reads a work
+    folder per line on stdin, runs the shard of its ``task.json`` and says ``done`` or ``failed``
+    on stdout, between the shard's events."""
 
+    def __init__(self, root: Path, inbox: queue.Queue[tuple[_Worker, Event]]) -> None:
+        self.dir = root / "shards" / f"worker.{uuid.uuid4().hex[:8]}"  # its graphs
+        self.dir.mkdir(parents=True)
+        self.log = self.dir / "worker.log"
+        with open(self.log, "ab") as log:
+            self.proc = subprocess.Popen([sys.executable, "-m", "forgeplus_eval.shard_worker", str(self.dir)],
+                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log,
+                                         preexec_fn=_die_with_parent)
+        self.task: tuple[Shard, int, Path] | None = None
+        self.last_cell: tuple[str, ...] | None = None
+        self.reader = threading.Thread(target=self._read, args=(inbox,), daemon=True)
+        self.reader.start()
 
-def _drain(events: queue.Queue[Event], on: Handlers) -> None:
-    while True:
+    def _read(self, inbox: queue.Queue[tuple[_Worker, Event]]) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            with contextlib.suppress(json.JSONDecodeError):
+                inbox.put((self, json.loads(line)))
+
+    def assign(self, spec: SweepSpec, task: tuple[Shard, int], root: Path) -> None:
+        shard, attempt = task
+        work = shard_dir(root, shard)
+        (work / "task.json").write_text(json.dumps({"spec": spec.model_dump(mode="json"),
+                                                    "shard": shard.model_dump(mode="json")}))
+        self.task, self.last_cell = (shard, attempt, work), shard.cell
+        assert self.proc.stdin is not None
         try:
-            on.event(events.get_nowait())
-        except queue.Empty:
-            return
+            self.proc.stdin.write(f"{work}\n".encode())
+            self.proc.stdin.flush()
+        except BrokenPipeError:  # it died already: noticed by the runner's poll
+            pass
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        """No more work (its graph stops cleanly); SIGTERM, then SIGKILL, if it does not leave."""
+        with contextlib.suppress(BrokenPipeError, OSError):
+            assert self.proc.stdin is not None
+            self.proc.stdin.close()
+        if self.task is not None:  # interrupted mid-shard
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
 
 
-def _outcome(code: int, work: Path) -> dict[str, Any] | str:
-    """A finished worker's result, or what went wrong."""
-    result = work / "result.json"
-    if code == 0 and result.exists():
-        return dict(json.loads(result.read_text()))
-    failed = work / "failed.txt"
-    if code == FAILED_EXIT and failed.exists():
-        return failed.read_text()
+def _died(code: int, log: Path) -> str:
     how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
-    return f"the worker process died ({how}); its log: {work / 'worker.log'}"
+    return f"the worker process died ({how}); its log: {log}"
 
 
 def _die_with_parent() -> None:
@@ -170,16 +215,24 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)
 
 
-def worker_main(work: Path, emit: Callable[[Event], None]) -> int:
-    """A pool worker's body: the shard of ``work/task.json``, run in ``work``."""
-    task = json.loads((work / "task.json").read_text())
-    spec, shard = SweepSpec(**task["spec"]), Shard(**task["shard"])
+def serve(worker_dir: Path, tasks: IO[str], emit: Callable[[Event], None]) -> int:
+    """A pool worker's body: a shard per work folder read from ``tasks``, on a graph kept under
+    ``worker_dir`` while the cell stays; ``done`` (``result.json`` written) or ``failed`` each."""
+    graphs = GraphCache(worker_dir)
     try:
-        result = run_shard(spec, shard, work, emit)
-    except ShardFailed as err:
-        (work / "failed.txt").write_text(str(err))
-        return FAILED_EXIT
-    tmp = work / "result.json.tmp"
-    tmp.write_text(json.dumps(result))
-    os.replace(tmp, work / "result.json")
+        for line in tasks:
+            work = Path(line.strip())
+            task = json.loads((work / "task.json").read_text())
+            spec, shard = SweepSpec(**task["spec"]), Shard(**task["shard"])
+            try:
+                result = run_shard(spec, shard, work, emit, graphs)
+            except ShardFailed as err:
+                emit({"failed": str(err)})
+                continue
+            tmp = work / "result.json.tmp"
+            tmp.write_text(json.dumps(result))
+            os.replace(tmp, work / "result.json")
+            emit({"done": shard.shard_id})
+    finally:
+        graphs.close()
     return 0

@@ -14,6 +14,7 @@ the shard fails (:class:`ShardFailed`) and the sweep goes on without it.
 """
 from __future__ import annotations
 
+import os
 import time
 import uuid
 from collections.abc import Callable, Iterable, Sequence
@@ -25,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from .budget_baselines import baseline_budget
 from .errors import EvalError
 
-__all__ = ["Cell", "GRAPH_MODES", "Shard", "ShardFailed", "SweepSpec", "cell_name", "plan_shards", "run_shard"]
+__all__ = ["Cell", "GRAPH_MODES", "GraphCache", "Shard", "ShardFailed", "SweepSpec", "cell_name", "plan_shards", "run_shard"]
 
 Cell = tuple[str, str, str, str, str]  # budget setter, recovery, gripper, object class, disturbance
 GRAPH_MODES = ("composed", "split")
@@ -100,10 +101,44 @@ def graph_config(spec: SweepSpec, cell: Cell, out_dir: Path) -> Any:
                        policy=spec.policy, compose=spec.graph == "composed", out_dir=str(out_dir))
 
 
+class GraphCache:
+    """The graph a worker keeps up between shards of one cell (a graph start is seconds:
+    the node processes, their imports, discovery), started under ``root`` as ``graph<k>/``.
+    A graph of another cell, or one that lost a node, is stopped and a new one started."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = Path(root)
+        self.started = 0
+        self.cell: Cell | None = None
+        self.graph: Any = None
+        self.dir = self.root
+        self.shared_f_max_n = 0.0  # the supervisor's budget for the cell (budget setter "supervisor")
+
+    def graph_for(self, spec: SweepSpec, cell: Cell) -> Any:
+        from forgeplus_bringup.graph import Graph
+
+        if self.graph is not None and self.cell == cell and not self.graph.dead_nodes():
+            return self.graph
+        self.close()
+        self.dir = self.root / f"graph{self.started}"
+        self.started += 1
+        graph = Graph(graph_config(spec, cell, self.dir)).start()
+        self.graph, self.cell = graph, cell
+        budget, object_class = cell[0], cell[3]
+        self.shared_f_max_n = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
+        return graph
+
+    def close(self) -> None:
+        if self.graph is not None:
+            self.graph.stop()
+        self.graph, self.cell = None, None
+
+
 def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[[Event], None] = lambda e: None,
-              ) -> dict[str, Any]:
-    """Run ``shard`` under ``work_dir`` (``graph<k>/`` per graph started). Returns the shard,
-    its episodes' ``records`` in seed order (each with ``bag``, its folder relative to
+              graphs: GraphCache | None = None) -> dict[str, Any]:
+    """Run ``shard``: on the graph of ``graphs`` if it is the cell's (else a new one there; by
+    default a cache of its own under ``work_dir``, stopped at the end). Returns the shard, its
+    episodes' ``records`` in seed order (each with ``bag``, its folder relative to
     ``work_dir``), what was ``lost`` to the infrastructure, and ``wall_s``. ``on_event`` hears
     every finished (``episode``) and lost (``lost``) episode, with the ``shard`` and this
     ``run`` of it (a retried shard's events come from a new run)."""
@@ -114,23 +149,30 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
     def tell(event: Event) -> None:
         on_event({"shard": shard.shard_id, "cell": shard.name, "run": run, **event})
 
+    own = graphs is None
+    cache = GraphCache(work_dir) if graphs is None else graphs
     t0 = time.perf_counter()
     todo = list(shard.seeds)
     records: list[dict[str, Any]] = []
     lost: list[dict[str, Any]] = []
-    attempt = 0
-    while todo:
-        graph_dir = Path(work_dir) / f"graph{attempt}"
-        try:
-            _run_graph(spec, shard, graph_dir, todo, records, tell)
-        except (NodeDied, TimeoutError, _SlowLayerDied) as err:
-            entry = {"cell": shard.name, "seed": todo[0], "graph": attempt, "error": str(err)}
-            lost.append(entry)
-            tell({"lost": entry})
-            attempt += 1
-            if attempt > spec.restarts:
-                raise ShardFailed(f"shard {shard.shard_id}: {len(todo)} episode(s) not run after {attempt} "
-                                  f"graph(s) lost nodes; last: {err}") from err
+    restarts = 0
+    try:
+        while todo:
+            try:
+                graph = cache.graph_for(spec, shard.cell)
+                _run_on(graph, cache, Path(work_dir), shard, todo, records, tell)
+            except (NodeDied, TimeoutError, _SlowLayerDied) as err:
+                cache.close()
+                entry = {"cell": shard.name, "seed": todo[0], "graph": cache.dir.name, "error": str(err)}
+                lost.append(entry)
+                tell({"lost": entry})
+                restarts += 1
+                if restarts > spec.restarts:
+                    raise ShardFailed(f"shard {shard.shard_id}: {len(todo)} episode(s) not run after {restarts} "
+                                      f"graph(s) lost nodes; last: {err}") from err
+    finally:
+        if own:
+            cache.close()
     return {"shard": shard.model_dump(mode="json"), "records": records, "lost": lost,
             "wall_s": time.perf_counter() - t0}
 
@@ -140,28 +182,24 @@ class _SlowLayerDied(RuntimeError):
     default, so the episode does not show the selector it was meant to measure."""
 
 
-def _run_graph(spec: SweepSpec, shard: Shard, graph_dir: Path, todo: list[int], records: list[dict[str, Any]],
-               on_event: Callable[[Event], None]) -> None:
-    """Run seeds off the front of ``todo`` on one graph until it is empty or a node dies."""
-    from forgeplus_bringup.graph import Graph
-
-    budget, _recovery, _gripper, object_class, _disturbance = shard.cell
-    with Graph(graph_config(spec, shard.cell, graph_dir)) as graph:
-        shared = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
-        while todo:
-            seed = todo[0]
-            f_max = shared if budget == "supervisor" else (
-                0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
-            result = graph.run_episode(seed, f_max)
-            if result["infrastructure"]:
-                raise _SlowLayerDied(f"episode seed {seed}: {'; '.join(result['infrastructure'])}")
-            control, verdict = result["control"], result["verdict"]
-            record = {"cell": shard.name, "seed": seed, "f_max_n": control["f_max_n"], "control": control,
-                      "verdict": verdict, "bag": f"{graph_dir.name}/{verdict['bag']}",
-                      "episode_wall_s": result["episode_wall_s"]}
-            records.append(record)
-            todo.pop(0)
-            on_event({"episode": summary(record)})
+def _run_on(graph: Any, cache: GraphCache, work_dir: Path, shard: Shard, todo: list[int],
+            records: list[dict[str, Any]], on_event: Callable[[Event], None]) -> None:
+    """Run seeds off the front of ``todo`` on ``graph`` until it is empty or a node dies."""
+    budget, object_class = shard.cell[0], shard.cell[3]
+    while todo:
+        seed = todo[0]
+        f_max = cache.shared_f_max_n if budget == "supervisor" else (
+            0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
+        result = graph.run_episode(seed, f_max)
+        if result["infrastructure"]:
+            raise _SlowLayerDied(f"episode seed {seed}: {'; '.join(result['infrastructure'])}")
+        control, verdict = result["control"], result["verdict"]
+        record = {"cell": shard.name, "seed": seed, "f_max_n": control["f_max_n"], "control": control,
+                  "verdict": verdict, "bag": os.path.relpath(cache.dir / verdict["bag"], work_dir),
+                  "episode_wall_s": result["episode_wall_s"]}
+        records.append(record)
+        todo.pop(0)
+        on_event({"episode": summary(record)})
 
 
 def summary(record: dict[str, Any]) -> dict[str, Any]:

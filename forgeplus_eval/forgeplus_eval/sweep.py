@@ -194,6 +194,7 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
           f"{f'; {already} episode(s) resumed' if already else ''}", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     merger = _Merger(results, progress, t0, runner.description)
+    merger.write()  # the config is on disk before the first episode: --resume can read it
     try:
         runner.run(spec, shards, args.out, merger)
     finally:
@@ -217,12 +218,18 @@ def _runner(args: argparse.Namespace) -> Runner:
 
 
 def _auto_shard_size(args: argparse.Namespace, n_cells: int, runner: Runner) -> int:
-    """Serial: a cell per shard (one graph). Else enough shards to keep every worker busy,
-    none of more than 8 episodes (a retry costs at most that; a graph start is a few seconds)."""
+    """Serial: a cell per shard (one graph). Else about four shards per worker, so that a
+    worker done with a short cell helps with a long one: up to 4 episodes on a local pool
+    (its workers keep their graph from one shard of a cell to the next) and up to 8 on Ray
+    (a task starts a graph of its own, a few seconds); a retry costs at most that many."""
     if isinstance(runner, SerialRunner):
         return 0
-    per_cell = max(1, math.ceil(args.workers / max(n_cells, 1)))
-    return max(1, min(8, math.ceil(args.episodes / per_cell)))
+    cap = 4 if isinstance(runner, PoolRunner) else 8
+    per_cell = max(1, math.ceil(4 * args.workers / max(n_cells, 1)))
+    return max(1, min(cap, math.ceil(args.episodes / per_cell)))
+
+
+_REWRITE_S = 5.0
 
 
 class _Merger:
@@ -233,11 +240,13 @@ class _Merger:
         self.shard_wall_s: dict[str, float] = {}
         self.runner = runner
         self._runs: dict[str, set[str]] = {}  # shard -> the runs of it that told of an episode
+        self._written = 0.0
 
     def done(self, shard: Shard, result: dict[str, Any], work_dir: Path) -> None:
-        self.results.commit(result, work_dir)
+        self.results.commit(result, work_dir)  # journaled at once: what --resume reads
         self.shard_wall_s[shard.name] = self.shard_wall_s.get(shard.name, 0.0) + float(result["wall_s"])
-        self.write()
+        if time.perf_counter() - self._written > _REWRITE_S:  # the result files: every few seconds, and at the end
+            self.write()
 
     def failed(self, shard: Shard, error: str) -> None:
         self.results.fail(shard.shard_id, error)
@@ -256,7 +265,8 @@ class _Merger:
                 self.results.retries[shard] = max(self.results.retries.get(shard, 0), len(runs) - 1)
 
     def write(self) -> None:
-        wall = time.perf_counter() - self.t0
+        self._written = time.perf_counter()
+        wall = self._written - self.t0
         new = self.progress.done() - sum(self.progress.already.values())
         self.results.timing = {"runner": self.runner, "wall_s": round(wall, 1), "episodes_this_run": new,
                                "episodes_per_min": round(60.0 * new / max(wall, 1e-9), 2),
