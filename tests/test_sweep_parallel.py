@@ -2,8 +2,8 @@
 
 - the same small sweep serially, with ``--workers 2`` and on ``--ray local`` gives the same
   episodes (seeds, outcomes, peaks, decisions) and the same merged tables;
-- a Ray worker SIGKILLed mid-shard costs a retry of the shard: every episode once, its bag
-  readable;
+- a Ray worker, or a pool worker, SIGKILLed mid-shard costs a retry of the shard: every
+  episode once, its bag readable;
 - the sim node SIGKILLed during a sweep's second episode: noticed at once, the episode lost
   to the infrastructure and rerun on a restarted graph, the sweep goes on;
 - a driver killed mid-sweep is continued by ``--resume``: every episode once;
@@ -144,6 +144,19 @@ def test_a_ray_worker_killed_mid_shard_costs_a_retry_of_it(tmp_path: Path):
     assert body["retried_shards"] == {"default-none-franka_hand-abs_gear-none.seeds7200-7202": 1}
     assert body["failed_shards"] == [] and body["lost_to_infrastructure"] == []
     assert sum("] seed 7200: " in line for line in run.lines) == 2  # run again from the shard's start
+
+
+def test_a_pool_worker_killed_mid_shard_costs_a_retry_of_it(tmp_path: Path):
+    out = tmp_path / "pool"
+    # one shard: the pool starts one worker of the two (--workers 1 would run it serially)
+    run = _Sweep(["--recovery", "none", "--disturbance", "none", "--episodes", "3", "--seed", "7200",
+                  "--workers", "2", "--shard-size", "3", "--out", str(out)])
+    run.wait_for("] seed 7200: ")
+    _kill_descendant(run.proc.pid, "forgeplus_eval.shard_worker")
+    assert run.finish() == 0, "".join(run.lines)
+    body = _every_episode_once(out, [7200, 7201, 7202])
+    assert body["retried_shards"] == {"default-none-franka_hand-abs_gear-none.seeds7200-7202": 1}
+    assert any("worker lost, retry 1: the worker process died (killed by signal 9)" in line for line in run.lines)
 
 
 def test_the_sim_node_killed_mid_episode_is_rerun_and_the_sweep_goes_on(tmp_path: Path):

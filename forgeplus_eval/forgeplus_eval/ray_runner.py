@@ -1,8 +1,9 @@
 """Shards as Ray tasks (``sweep --ray ADDRESS`` or ``--ray local``).
 
 Each shard is a task (one CPU) that runs :func:`~forgeplus_eval.shards.run_shard` in a
-temporary folder of the worker's machine and returns its result with the shard's folder
-(bags and graph logs) packed as a tar archive: the results come back to the driver's ``--out``
+temporary folder of the worker's machine, on the graph its worker process keeps up from one
+shard of a cell to the next (Ray runs a worker's tasks one after another), and returns its
+result with the shard's bags and its graph's logs packed as a tar archive: the results come back to the driver's ``--out``
 through Ray's object store, no shared filesystem needed. A worker process that dies mid-shard
 (SIGKILL, a lost node) makes Ray run the task again, up to ``retries`` times; a shard that
 failed for good is reported with its error and the rest go on. Events (an episode finished,
@@ -17,20 +18,19 @@ have this workspace installed (``./dev setup``) at the same path.
 """
 from __future__ import annotations
 
-import contextlib
+import atexit
 import io
 import logging
 import os
 import shutil
 import tarfile
 import tempfile
-import time
 import uuid
 from pathlib import Path
 from typing import Any
 
 from .runners import Handlers, shard_dir
-from .shards import Event, Shard, ShardFailed, SweepSpec, run_shard
+from .shards import Event, GraphCache, Shard, ShardFailed, SweepSpec, run_shard
 
 __all__ = ["RAY_ENV", "RayRunner"]
 
@@ -40,6 +40,7 @@ RAY_ENV = {
     # one it is given (on, 127.0.0.1 is replaced by the external address and servers bind there)
     "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
 }
+_TMP = Path(tempfile.gettempdir()) / "forgeplus-ray-shards"  # on each worker's machine
 _TASK_NAME = "forgeplus_shard"  # the worker's process title while it runs a shard: ray::forgeplus_shard
 
 
@@ -65,17 +66,18 @@ class RayRunner:
         elif not ray.is_initialized():
             ray.init(address=self.address, _node_ip_address=self.node_ip, log_to_driver=False,
                      logging_level=logging.WARNING)
+        sweep_id = uuid.uuid4().hex[:12]
         try:
-            self._run(ray, spec, shards, root, on)
+            self._run(ray, spec, shards, root, on, sweep_id)
         finally:
             if started:
-                ray.shutdown()
+                ray.shutdown()  # its workers go, and their graphs with them
+                shutil.rmtree(_TMP / sweep_id, ignore_errors=True)  # on this machine: the workers' folders
 
-    def _run(self, ray: Any, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers) -> None:
+    def _run(self, ray: Any, spec: SweepSpec, shards: list[Shard], root: Path, on: Handlers, sweep_id: str) -> None:
         sink = ray.remote(num_cpus=0)(_EventSink).remote()
         task = ray.remote(num_cpus=1, max_retries=self.retries, retry_exceptions=False, name=_TASK_NAME)(_shard_task)
         spec_json = spec.model_dump(mode="json")
-        sweep_id = uuid.uuid4().hex[:12]
         refs = {task.remote(spec_json, s.model_dump(mode="json"), sink, sweep_id): s for s in shards}
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.2)
@@ -113,23 +115,43 @@ class _EventSink:
         return events
 
 
+# a Ray worker process runs one task after another: its graph stays up for the next shard of
+# the same cell of the same sweep (a graph start is seconds), like a pool worker's
+_GRAPHS: dict[str, GraphCache] = {}
+
+
+def _graphs_for(sweep_id: str, root: Path) -> GraphCache:
+    for other in [k for k in _GRAPHS if k != sweep_id]:  # a sweep before on this worker: done
+        _GRAPHS.pop(other).close()
+    if sweep_id not in _GRAPHS:
+        _GRAPHS[sweep_id] = GraphCache(root / f"worker.{os.getpid()}")
+        atexit.register(_GRAPHS[sweep_id].close)
+    return _GRAPHS[sweep_id]
+
+
 def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any, sweep_id: str) -> dict[str, Any]:
-    """A Ray task: one shard in a temporary folder of this sweep's; its result and the folder,
-    packed. A try of the shard that was killed left its folder behind: this one clears it."""
+    """A Ray task: one shard, on this worker's graph of the cell; its result with its bags and
+    its graph's logs, packed (``bags/``, ``logs/``)."""
     spec, shard = SweepSpec(**spec_json), Shard(**shard_json)
-    work = Path(tempfile.gettempdir()) / "forgeplus-ray-shards" / sweep_id / shard.shard_id
-    shutil.rmtree(work, ignore_errors=True)
+    root = _TMP / sweep_id
+    graphs = _graphs_for(sweep_id, root)
+    work = root / shard.shard_id
+    shutil.rmtree(work, ignore_errors=True)  # a try of this shard that was killed left it behind
     work.mkdir(parents=True)
     try:
-        result = run_shard(spec, shard, work, lambda event: sink.put.remote(event))
+        result = run_shard(spec, shard, work, lambda event: sink.put.remote(event), graphs)
+        bags = [(work / record["bag"]).resolve() for record in result["records"]]
         buffer = io.BytesIO()
         with tarfile.open(fileobj=buffer, mode="w") as tar:
-            for path in sorted(work.iterdir()):
-                tar.add(path, arcname=path.name)
-        return {"result": result, "folder_tar": buffer.getvalue(), "host_wall_s": time.time()}
+            for record, bag in zip(result["records"], bags, strict=True):
+                record["bag"] = f"bags/{bag.name}"
+                tar.add(bag, arcname=record["bag"])
+            for logs in sorted(graphs.root.glob("graph*/logs")):
+                tar.add(logs, arcname=f"logs/{logs.parent.name}")
+        for bag in bags:  # packed: the driver keeps them
+            shutil.rmtree(bag, ignore_errors=True)
+        return {"result": result, "folder_tar": buffer.getvalue()}
     except ShardFailed as err:
         return {"failed": str(err)}
     finally:
         shutil.rmtree(work, ignore_errors=True)
-        with contextlib.suppress(OSError):  # the sweep's folder, once its last shard is done here
-            work.parent.rmdir()
