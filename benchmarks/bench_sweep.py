@@ -12,7 +12,7 @@ and on a local Ray head with 2 CPUs, in one run; and the graph's share of the in
 3. What that projects for the paper's full protocol (:data:`PAPER_PROTOCOL`, its episode
    counts) on a cluster of N such machines, at this run's 2-worker Ray rate per machine.
 
-    .venv/bin/python benchmarks/bench_sweep.py [--episodes 8] [--graph-episodes 6] [--out results/bench_sweep]
+    .venv/bin/python benchmarks/bench_sweep.py [--episodes 24] [--graph-episodes 6] [--out results/bench_sweep]
 """
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def _sweep(name: str, how: list[str], episodes: int, out: Path) -> dict[str, Any
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=8, help="episodes per cell of the sweep (2 cells)")
+    p.add_argument("--episodes", type=int, default=24, help="episodes per cell of the sweep (2 cells)")
     p.add_argument("--graph-episodes", type=int, default=6, help="episodes per mode of the fast-loop part (0: skip)")
     p.add_argument("--out", type=Path, default=Path("results/bench_sweep"))
     args = p.parse_args(argv)
