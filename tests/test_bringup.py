@@ -17,7 +17,7 @@ from forgeplus_bringup.errors import BringupError  # noqa: E402
 from forgeplus_bringup.config import GraphConfig, load_config  # noqa: E402
 from forgeplus_bringup.graph import Graph  # noqa: E402
 from forgeplus_eval import replay  # noqa: E402
-from forgeplus_bringup.process import REALTIME_PRIORITY, NodeProcess, _in_child, scheduling_of  # noqa: E402
+from forgeplus_bringup.process import BEHIND_NICE, REALTIME_PRIORITY, NodeProcess, _in_child, scheduling_of  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -49,7 +49,7 @@ def test_config_errors_name_the_field_the_value_and_the_choices(tmp_path: Path, 
         load_config(path)
 
 
-@pytest.mark.parametrize("scheduling", ["normal", "realtime", "background"])
+@pytest.mark.parametrize("scheduling", ["normal", "realtime", "behind", "background"])
 def test_a_node_process_gets_its_scheduling(scheduling: str):
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
                              preexec_fn=functools.partial(_in_child, scheduling))
@@ -63,12 +63,15 @@ def test_a_node_process_gets_its_scheduling(scheduling: str):
         assert got == ours
     elif scheduling == "background":
         assert got == "idle"
+    elif scheduling == "behind":
+        nice = os.getpriority(os.PRIO_PROCESS, os.getpid())
+        assert got == f"other nice {min(nice + BEHIND_NICE, 19)}"
     else:  # SCHED_FIFO where permitted, else nice -10, else as the parent
         assert got in (f"fifo {REALTIME_PRIORITY}", "other nice -10", ours)
 
 
 def test_an_unknown_scheduling_names_the_valid_ones(tmp_path: Path):
-    with pytest.raises(ValueError, match="unknown scheduling 'fast'; valid: normal, realtime, background"):
+    with pytest.raises(ValueError, match="unknown scheduling 'fast'; valid: normal, realtime, behind, background"):
         NodeProcess("sim", "forgeplus_sim.sim_node", {}, tmp_path, scheduling="fast")
 
 

@@ -11,7 +11,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-__all__ = ["REALTIME_PRIORITY", "SCHEDULING", "NodeProcess", "scheduling_of"]
+__all__ = ["BEHIND_NICE", "REALTIME_PRIORITY", "SCHEDULING", "NodeProcess", "scheduling_of"]
 
 SCHEDULING = ("normal", "realtime", "behind", "background")
 # SCHED_FIFO priority of the real-time nodes: ros2_control's default for its control
