@@ -6,6 +6,7 @@
   episode once, its bag readable;
 - the sim node SIGKILLed during a sweep's second episode: noticed at once, the episode lost
   to the infrastructure and rerun on a restarted graph, the sweep goes on;
+- a shard that fails for good (no restarts left) is named with its error, the rest finish;
 - a driver killed mid-sweep is continued by ``--resume``: every episode once;
 - no process of a Ray sweep (Ray's own and the graphs') opens a socket off loopback.
 """
@@ -176,6 +177,25 @@ def test_the_sim_node_killed_mid_episode_is_rerun_and_the_sweep_goes_on(tmp_path
     assert any("seed 7201 LOST to the infrastructure" in line for line in run.lines)
     graphs = sorted(p.parent.parent.name for p in (out / "shards").glob("serial.*/graph*/logs/sim.log"))
     assert graphs == ["graph0", "graph1"]  # the first graph's logs kept, the second started for the rest
+
+
+def test_a_shard_that_fails_for_good_is_named_and_the_rest_finish(tmp_path: Path):
+    out = tmp_path / "failing"
+    # no restarts allowed: the sim killed in the first cell fails its shard for good
+    run = _Sweep(["--recovery", "none", "--disturbance", "slip_tilt", "none", "--episodes", "2", "--seed", "7200",
+                  "--step-cap-s", "12", "--graph", "split", "--workers", "1", "--restarts", "0", "--out", str(out)])
+    run.wait_for("] seed 7200: ")
+    time.sleep(1.0)
+    _kill_descendant(run.proc.pid, "forgeplus_sim.sim_node")
+    assert run.finish() == 1, "".join(run.lines)  # not a clean sweep: says so
+    body = json.loads((out / "sweep.json").read_text())
+    [failed] = body["failed_shards"]
+    assert failed["shard"] == "default-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201"
+    assert "sim (exit code -9) died during episode seed 7201" in failed["error"]
+    assert [(e["cell"].split("abs_gear-")[1], e["seed"]) for e in body["episodes"]] == [
+        ("slip_tilt", 7200), ("none", 7200), ("none", 7201)]  # what finished is kept; the other cell ran
+    assert any("FAILED for good" in line for line in run.lines)
+    assert "1 shard(s) FAILED: default-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201" in "".join(run.lines)
 
 
 def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):

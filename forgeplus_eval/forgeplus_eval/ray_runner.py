@@ -90,13 +90,12 @@ class RayRunner:
                 except ray.exceptions.RayError as err:  # the task died more often than it may be retried
                     on.failed(shard, f"{type(err).__name__}: {str(err).splitlines()[0]}")
                     continue
-                if "failed" in out:
-                    on.failed(shard, out["failed"])
-                    continue
                 work = shard_dir(root, shard)
                 with tarfile.open(fileobj=io.BytesIO(out["folder_tar"]), mode="r") as tar:
                     tar.extractall(work, filter="data")
-                on.done(shard, out["result"], work)
+                on.done(shard, out["result"], work)  # all of it, or what a shard that failed finished
+                if out["failed"]:
+                    on.failed(shard, out["failed"])
         for event in ray.get(sink.drain.remote()):
             on.event(event)
 
@@ -138,8 +137,12 @@ def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any
     work = root / shard.shard_id
     shutil.rmtree(work, ignore_errors=True)  # a try of this shard that was killed left it behind
     work.mkdir(parents=True)
+    failed = ""
     try:
-        result = run_shard(spec, shard, work, lambda event: sink.put.remote(event), graphs)
+        try:
+            result = run_shard(spec, shard, work, lambda event: sink.put.remote(event), graphs)
+        except ShardFailed as err:
+            result, failed = err.result, str(err)  # what it finished comes back too
         bags = [(work / record["bag"]).resolve() for record in result["records"]]
         buffer = io.BytesIO()
         with tarfile.open(fileobj=buffer, mode="w") as tar:
@@ -150,8 +153,6 @@ def _shard_task(spec_json: dict[str, Any], shard_json: dict[str, Any], sink: Any
                 tar.add(logs, arcname=f"logs/{logs.parent.name}")
         for bag in bags:  # packed: the driver keeps them
             shutil.rmtree(bag, ignore_errors=True)
-        return {"result": result, "folder_tar": buffer.getvalue()}
-    except ShardFailed as err:
-        return {"failed": str(err)}
+        return {"result": result, "folder_tar": buffer.getvalue(), "failed": failed}
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -70,6 +70,7 @@ class SerialRunner:
                 try:
                     result = run_shard(spec, shard, work, on.event, graphs)
                 except ShardFailed as err:
+                    on.done(shard, err.result, work)  # what it finished counts
                     on.failed(shard, str(err))
                     continue
                 on.done(shard, result, work)
@@ -130,9 +131,8 @@ class PoolRunner:
             assert worker.task is not None
             shard, _attempt, work = worker.task
             worker.task = None
-            if "done" in message:
-                on.done(shard, dict(json.loads((work / "result.json").read_text())), work)
-            else:
+            on.done(shard, dict(json.loads((work / "result.json").read_text())), work)  # all, or what it finished
+            if "failed" in message:
                 on.failed(shard, str(message["failed"]))
 
 
@@ -224,15 +224,15 @@ def serve(worker_dir: Path, tasks: IO[str], emit: Callable[[Event], None]) -> in
             work = Path(line.strip())
             task = json.loads((work / "task.json").read_text())
             spec, shard = SweepSpec(**task["spec"]), Shard(**task["shard"])
+            failed = ""
             try:
                 result = run_shard(spec, shard, work, emit, graphs)
             except ShardFailed as err:
-                emit({"failed": str(err)})
-                continue
+                result, failed = err.result, str(err)
             tmp = work / "result.json.tmp"
             tmp.write_text(json.dumps(result))
             os.replace(tmp, work / "result.json")
-            emit({"done": shard.shard_id})
+            emit({"failed": failed} if failed else {"done": shard.shard_id})
     finally:
         graphs.close()
     return 0

@@ -10,7 +10,8 @@ episode depends on its seed alone: the same sweep sharded any way gives the same
 A node that dies mid-shard is noticed at once (:class:`~forgeplus_bringup.errors.NodeDied`),
 the episode is recorded as lost to the infrastructure (``lost``: not an outcome of the policy),
 the graph restarted in a new folder and the episode rerun, up to ``spec.restarts`` times; then
-the shard fails (:class:`ShardFailed`) and the sweep goes on without it.
+the shard fails (:class:`ShardFailed`, with what it finished, which is merged) and the
+sweep goes on without the rest of it (``--resume`` runs that).
 """
 from __future__ import annotations
 
@@ -34,7 +35,12 @@ Event = dict[str, Any]
 
 
 class ShardFailed(EvalError, RuntimeError):
-    """A shard that could not be finished (its graph kept losing nodes, or would not start)."""
+    """A shard that could not be finished (its graph kept losing nodes, or would not start).
+    ``result``: what it did finish, as :func:`run_shard` returns it (merged all the same)."""
+
+    def __init__(self, message: str, result: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 class SweepSpec(BaseModel):
@@ -168,8 +174,10 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
                 tell({"lost": entry})
                 restarts += 1
                 if restarts > spec.restarts:
+                    done = {"shard": shard.model_dump(mode="json"), "records": records, "lost": lost,
+                            "wall_s": time.perf_counter() - t0}
                     raise ShardFailed(f"shard {shard.shard_id}: {len(todo)} episode(s) not run after {restarts} "
-                                      f"graph(s) lost nodes; last: {err}") from err
+                                      f"graph(s) lost nodes; last: {err}", done) from err
     finally:
         if own:
             cache.close()
