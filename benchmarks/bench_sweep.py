@@ -6,13 +6,14 @@ and on a local Ray head with 2 CPUs, in one run; and the graph's share of the in
    composed >= 80%, split >= 50%).
 2. One sweep (gear, Franka hand, ABS; no disturbance and a tilted slip; the supervisor's
    recovery; ``--episodes`` per cell, composed graphs) three times: ``--workers 1``,
-   ``--workers 2`` and ``--workers 2 --ray local``. Each run's wall time is the whole command
-   (Ray's start and stop included), its episodes per minute, and its ratio to 1 worker; the
-   three must give the same episodes (checked and printed).
+   ``--workers 2`` and ``--workers 2 --ray local``, ``--rounds`` times (every other round in
+   reverse order). Each run's wall time is the whole command (Ray's start and stop
+   included); per runner, episodes per minute over its rounds and the ratio to 1 worker;
+   every run must give the same episodes (checked and printed).
 3. What that projects for the paper's full protocol (:data:`PAPER_PROTOCOL`, its episode
    counts) on a cluster of N such machines, at this run's 2-worker Ray rate per machine.
 
-    .venv/bin/python benchmarks/bench_sweep.py [--episodes 24] [--graph-episodes 6] [--out results/bench_sweep]
+    .venv/bin/python benchmarks/bench_sweep.py [--episodes 24] [--rounds 2] [--graph-episodes 6] [--out results/bench_sweep]
 """
 from __future__ import annotations
 
@@ -53,6 +54,7 @@ def _sweep(name: str, how: list[str], episodes: int, out: Path) -> dict[str, Any
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=24, help="episodes per cell of the sweep (2 cells)")
+    p.add_argument("--rounds", type=int, default=2, help="runs of each runner, the order reversed every other round")
     p.add_argument("--graph-episodes", type=int, default=6, help="episodes per mode of the fast-loop part (0: skip)")
     p.add_argument("--out", type=Path, default=Path("results/bench_sweep"))
     args = p.parse_args(argv)
@@ -62,15 +64,23 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {}
     if args.graph_episodes > 0:
         report["graph"] = _lockstep(list(range(args.graph_episodes)), args.out / "graph")
-    print(f"\none sweep of 2 cells x {args.episodes} episodes, three ways", flush=True)
-    runs = {name: _sweep(name, how, args.episodes, args.out / name.replace(" ", "_").replace(",", ""))
-            for name, how in RUNS.items()}
+    print(f"\none sweep of 2 cells x {args.episodes} episodes, three ways, {args.rounds} round(s) "
+          "(every other round in reverse order, so that a host whose speed drifts slows all alike)", flush=True)
+    tries: dict[str, list[dict[str, Any]]] = {name: [] for name in RUNS}
+    for k in range(args.rounds):
+        for name in (list(RUNS) if k % 2 == 0 else list(RUNS)[::-1]):
+            folder = args.out / f"{name.replace(' ', '_').replace(',', '')}.{k}"
+            tries[name].append(_sweep(name, RUNS[name], args.episodes, folder))
+    runs = {name: {"wall_s": sum(t["wall_s"] for t in ts), "episodes": sum(t["episodes"] for t in ts),
+                   "per_min": 60 * sum(t["episodes"] for t in ts) / sum(t["wall_s"] for t in ts),
+                   "rounds_per_min": [t["per_min"] for t in ts]} for name, ts in tries.items()}
     base = runs["1 worker"]["per_min"]
-    same = all(r["same"] == runs["1 worker"]["same"] for r in runs.values())
-    print("\n| runner | episodes/min | ratio to 1 worker |\n|---|---|---|")
+    same = all(t["same"] == tries["1 worker"][0]["same"] for ts in tries.values() for t in ts)
+    print("\n| runner | episodes/min | ratio to 1 worker | per round |\n|---|---|---|---|")
     for name, r in runs.items():
-        print(f"| {name} | {r['per_min']:.1f} | {r['per_min'] / base:.2f} |")
-    print(f"same episodes and rows in all three: {'yes' if same else 'NO'}")
+        print(f"| {name} | {r['per_min']:.1f} | {r['per_min'] / base:.2f} | "
+              f"{', '.join(f'{x:.1f}' for x in r['rounds_per_min'])} |")
+    print(f"same episodes and rows in every run: {'yes' if same else 'NO'}")
     total = sum(PAPER_PROTOCOL.values())
     rate = runs["Ray local, 2 workers"]["per_min"]
     print(f"\nthe paper's protocol: {total} episodes ({', '.join(f'{k} {v}' for k, v in PAPER_PROTOCOL.items())}); "
@@ -78,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     projection = {n: total / (rate * n) for n in (1, 2, 4, 8, 16)}
     for n, minutes in projection.items():
         print(f"  {n:>2} machine(s): {minutes:.0f} min")
-    report["sweeps"] = {k: {kk: vv for kk, vv in v.items() if kk != "same"} for k, v in runs.items()}
+    report["sweeps"] = runs
     report.update({"same_episodes": same, "paper_protocol_episodes": total,
                    "projected_min_by_machines": projection})
     (args.out / "bench.json").write_text(json.dumps(report, indent=2))
