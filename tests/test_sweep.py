@@ -1,5 +1,6 @@
 """``sweep``: bad cells refused naming the valid choices; a small sweep on the graph
-writes its table, its files and the bags of each cell, and says which policy ran."""
+writes its table, its files and the bags of each cell, says which policy ran, and takes
+its budget from the budget setter, once per class."""
 from __future__ import annotations
 
 import csv
@@ -16,7 +17,7 @@ pytestmark = pytest.mark.xdist_group("ros_graph")
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--budget", "generous"], "unknown budget 'generous'; valid: default"),
+    (["--budget", "generous"], "unknown budget 'generous'; valid: supervisor, class_table, oracle"),
     (["--recovery", "pray"], "unknown recovery 'pray'; valid: supervisor, none"),
     (["--gripper", "suction"], "suction"),
     (["--policy", "missing.pt"], "no policy checkpoint at missing.pt; valid policies: learned"),
@@ -33,12 +34,16 @@ def test_a_small_sweep_writes_its_table_and_bags(tmp_path: Path, capsys: pytest.
                        "--step-cap-s", "6", "--out", str(out)])
     assert code == 0
     printed = capsys.readouterr()
-    assert "default-none-franka_hand-abs_gear-none" in printed.out
-    assert "[default-none-franka_hand-abs_gear-none 1/1] seed 3: SEATED" in printed.err  # progress, per cell
+    assert "supervisor-none-franka_hand-abs_gear-none" in printed.out
+    assert "[supervisor-none-franka_hand-abs_gear-none 1/1] seed 3: SEATED" in printed.err  # progress, per cell
     result = json.loads((out / "sweep.json").read_text())
-    assert [c["cell"] for c in result["cells"]] == ["default-none-franka_hand-abs_gear-none",
-                                                    "default-none-franka_hand-abs_gear-slip_tilt"]
+    assert [c["cell"] for c in result["cells"]] == ["supervisor-none-franka_hand-abs_gear-none",
+                                                    "supervisor-none-franka_hand-abs_gear-slip_tilt"]
     assert result["config"]["policy_note"].startswith("franka_hand: registered learned policy")  # the default
+    # the budget: the budget setter's, from the identity, asked once for the class
+    budget = result["budgets"]["abs_gear"]
+    assert budget["backend"] == "reasoned" and budget["valid"] is True and budget["f_max_n"] > 0
+    assert [e["f_max_n"] for e in result["episodes"]] == [budget["f_max_n"]] * 2
     clean, slip = result["cells"]
     assert clean["success"] == 1 and clean["breaks"] == 0 and slip["success"] == 0  # a 7.5-9.5 deg tilt cannot thread
     with open(out / "sweep.csv") as f:

@@ -142,7 +142,7 @@ def test_a_ray_worker_killed_mid_shard_costs_a_retry_of_it(tmp_path: Path):
     _kill_descendant(run.proc.pid, "forgeplus_shard")  # the Ray worker process running the shard
     assert run.finish() == 0, "".join(run.lines)
     body = _every_episode_once(out, [7200, 7201, 7202])
-    assert body["retried_shards"] == {"default-none-franka_hand-abs_gear-none.seeds7200-7202": 1}
+    assert body["retried_shards"] == {"supervisor-none-franka_hand-abs_gear-none.seeds7200-7202": 1}
     assert body["failed_shards"] == [] and body["lost_to_infrastructure"] == []
     assert sum("] seed 7200: " in line for line in run.lines) == 2  # run again from the shard's start
 
@@ -156,7 +156,7 @@ def test_a_pool_worker_killed_mid_shard_costs_a_retry_of_it(tmp_path: Path):
     _kill_descendant(run.proc.pid, "forgeplus_eval.shard_worker")
     assert run.finish() == 0, "".join(run.lines)
     body = _every_episode_once(out, [7200, 7201, 7202])
-    assert body["retried_shards"] == {"default-none-franka_hand-abs_gear-none.seeds7200-7202": 1}
+    assert body["retried_shards"] == {"supervisor-none-franka_hand-abs_gear-none.seeds7200-7202": 1}
     assert any("worker lost, retry 1: the worker process died (killed by signal 9)" in line for line in run.lines)
 
 
@@ -190,12 +190,12 @@ def test_a_shard_that_fails_for_good_is_named_and_the_rest_finish(tmp_path: Path
     assert run.finish() == 1, "".join(run.lines)  # not a clean sweep: says so
     body = json.loads((out / "sweep.json").read_text())
     [failed] = body["failed_shards"]
-    assert failed["shard"] == "default-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201"
+    assert failed["shard"] == "supervisor-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201"
     assert "sim (exit code -9) died during episode seed 7201" in failed["error"]
     assert [(e["cell"].split("abs_gear-")[1], e["seed"]) for e in body["episodes"]] == [
         ("slip_tilt", 7200), ("none", 7200), ("none", 7201)]  # what finished is kept; the other cell ran
     assert any("FAILED for good" in line for line in run.lines)
-    assert "1 shard(s) FAILED: default-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201" in "".join(run.lines)
+    assert "1 shard(s) FAILED: supervisor-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201" in "".join(run.lines)
 
 
 def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):

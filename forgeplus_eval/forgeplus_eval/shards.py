@@ -27,7 +27,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from .budget_baselines import baseline_budget
 from .errors import EvalError
 
-__all__ = ["Cell", "GRAPH_MODES", "GraphCache", "Shard", "ShardFailed", "SweepSpec", "cell_name", "plan_shards", "run_shard"]
+__all__ = ["Cell", "GRAPH_MODES", "GraphCache", "Shard", "ShardFailed", "SweepSpec", "ask_budgets", "cell_name",
+           "episode_budget_n", "plan_shards", "run_shard"]
 
 Cell = tuple[str, str, str, str, str]  # budget setter, recovery, gripper, object class, disturbance
 GRAPH_MODES = ("composed", "split")
@@ -59,6 +60,7 @@ class SweepSpec(BaseModel):
     graph: Literal["composed", "split"] = "composed"
     restarts: int = Field(default=2, ge=0)  # graph restarts per shard after a node died
     recovery_baselines: tuple[str, ...] = ()  # recoveries the supervisor node serves as labelled baselines
+    budgets: dict[str, float] = Field(default_factory=dict)  # the budget setter's F_max per class [N]
 
 
 class Shard(BaseModel):
@@ -118,7 +120,6 @@ class GraphCache:
         self.cell: Cell | None = None
         self.graph: Any = None
         self.dir = self.root
-        self.shared_f_max_n = 0.0  # the supervisor's budget for the cell (budget setter "supervisor")
 
     def graph_for(self, spec: SweepSpec, cell: Cell) -> Any:
         from forgeplus_bringup.graph import Graph
@@ -128,11 +129,9 @@ class GraphCache:
         self.close()
         self.dir = self.root / f"graph{self.started}"
         self.started += 1
-        graph = Graph(graph_config(spec, cell, self.dir)).start()
-        self.graph, self.cell = graph, cell
-        budget, object_class = cell[0], cell[3]
-        self.shared_f_max_n = graph.set_budget(object_class)["f_max_n"] if budget == "supervisor" else 0.0
-        return graph
+        self.graph = Graph(graph_config(spec, cell, self.dir)).start()
+        self.cell = cell
+        return self.graph
 
     def close(self) -> None:
         if self.graph is not None:
@@ -166,7 +165,7 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
         while todo:
             try:
                 graph = cache.graph_for(spec, shard.cell)
-                _run_on(graph, cache, Path(work_dir), shard, todo, records, tell)
+                _run_on(spec, graph, cache, Path(work_dir), shard, todo, records, tell)
             except (NodeDied, TimeoutError, _SlowLayerDied) as err:
                 cache.close()
                 entry = {"cell": shard.name, "seed": todo[0], "graph": cache.dir.name, "error": str(err)}
@@ -190,15 +189,12 @@ class _SlowLayerDied(RuntimeError):
     default, so the episode does not show the selector it was meant to measure."""
 
 
-def _run_on(graph: Any, cache: GraphCache, work_dir: Path, shard: Shard, todo: list[int],
+def _run_on(spec: SweepSpec, graph: Any, cache: GraphCache, work_dir: Path, shard: Shard, todo: list[int],
             records: list[dict[str, Any]], on_event: Callable[[Event], None]) -> None:
     """Run seeds off the front of ``todo`` on ``graph`` until it is empty or a node dies."""
-    budget, object_class = shard.cell[0], shard.cell[3]
     while todo:
         seed = todo[0]
-        f_max = cache.shared_f_max_n if budget == "supervisor" else (
-            0.0 if budget == "default" else baseline_budget(budget, object_class, seed).f_max_n)
-        result = graph.run_episode(seed, f_max)
+        result = graph.run_episode(seed, episode_budget_n(spec, shard.cell, seed))
         if result["infrastructure"]:
             raise _SlowLayerDied(f"episode seed {seed}: {'; '.join(result['infrastructure'])}")
         control, verdict = result["control"], result["verdict"]
@@ -208,6 +204,30 @@ def _run_on(graph: Any, cache: GraphCache, work_dir: Path, shard: Shard, todo: l
         records.append(record)
         todo.pop(0)
         on_event({"episode": summary(record)})
+
+
+def episode_budget_n(spec: SweepSpec, cell: Cell, seed: int) -> float:
+    """The F_max [N] an episode of ``cell`` is given: the budget setter's for its class
+    (``supervisor``), 0 for the control node's class table (``class_table``), or a baseline's."""
+    budget, object_class = cell[0], cell[3]
+    if budget == "supervisor":
+        if object_class not in spec.budgets:
+            raise EvalError(f"no budget of the budget setter for {object_class!r} (ask_budgets first)")
+        return spec.budgets[object_class]
+    if budget == "class_table":
+        return 0.0  # the control node applies the class budget
+    return baseline_budget(budget, object_class, seed).f_max_n
+
+
+def ask_budgets(spec: SweepSpec, cell: Cell, classes: Sequence[str], out_dir: Path) -> dict[str, dict[str, Any]]:
+    """The budget setter's answer for each object class, asked once through the supervisor node
+    of a graph of ``cell`` (so every shard of a class gets the same F_max, whichever backend)."""
+    from forgeplus_bringup.graph import Graph
+
+    with Graph(graph_config(spec, cell, out_dir)) as graph:
+        answers = {c: graph.set_budget(c) for c in classes}
+    return {c: {k: a[k] for k in ("f_max_n", "valid", "backend", "fallback_reason", "rationale")}
+            for c, a in answers.items()}
 
 
 def summary(record: dict[str, Any]) -> dict[str, Any]:

@@ -44,16 +44,19 @@ from .budget_baselines import BUDGET_BASELINES
 from .errors import EvalError
 from .progress import SweepProgress
 from .runners import PoolRunner, Runner, SerialRunner
-from .shards import GRAPH_MODES, Cell, Shard, SweepSpec, cell_name, plan_shards
+from .shards import GRAPH_MODES, Cell, Shard, SweepSpec, ask_budgets, cell_name, plan_shards
 from .sweep_results import SweepResults
 from .tables import write_tables
 
 __all__ = ["main", "BUDGETS"]
 
-BUDGETS = ("default", "supervisor", *BUDGET_BASELINES)  # default: the class budget of the paper
+# supervisor (the default): the budget setter's F_max from the object's identity, asked once per
+# class before the shards run; class_table: the paper's class budgets (forgeplus_control.budgets),
+# a labelled baseline like the others
+BUDGETS = ("supervisor", "class_table", *BUDGET_BASELINES)
 RECOVERY_BASELINES = SELECTOR_BASELINES  # served by the supervisor node, labelled ("none" is a recovery of its own here)
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
-         "recovery": ["supervisor"], "budget": ["default"], "episodes": 2}
+         "recovery": ["supervisor"], "budget": ["supervisor"], "episodes": 2}
 COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
            "over_budget", "bad_releases", "release_mean_n", "f_max_mean_n")
 
@@ -69,7 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--recovery", nargs="+", default=["supervisor"],
                    help=f"supervisor (its --backend decides), none, a fixed menu action ({', '.join(MENU)}), or a "
                         f"baseline: {', '.join(RECOVERY_BASELINES)}")
-    p.add_argument("--budget", nargs="+", default=["default"], help=f"budget setters: {', '.join(BUDGETS)}")
+    p.add_argument("--budget", nargs="+", default=["supervisor"],
+                   help=f"budget setters: {', '.join(BUDGETS)} (supervisor, the default: the budget setter from the "
+                        "object's identity, once per class; the others are labelled baselines)")
     p.add_argument("--backend", default="reasoned", help=f"the supervisor's backend: {', '.join(BACKENDS)}")
     p.add_argument("--base-url", default=None)
     p.add_argument("--model", default=None)
@@ -187,6 +192,15 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
                      step_cap_s=args.step_cap_s, seed=args.seed, graph=args.graph, restarts=args.restarts,
                      policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
                      recovery_baselines=tuple(RECOVERY_BASELINES))
+    classes = sorted({c[3] for c in cells if c[0] == "supervisor"} - set(results.budgets))
+    if classes and shards:
+        results.budgets.update(ask_budgets(spec, next(c for c in cells if c[0] == "supervisor"), classes,
+                                           args.out / "shards" / "budgets"))
+        for object_class in classes:
+            b = results.budgets[object_class]
+            print(f"budget {object_class}: F_max {b['f_max_n']:g} N from the budget setter ({b['backend']}"
+                  f"{'' if b['valid'] else ', fallback: ' + b['fallback_reason']})", file=sys.stderr, flush=True)
+    spec = spec.model_copy(update={"budgets": {k: float(v["f_max_n"]) for k, v in results.budgets.items()}})
     progress = SweepProgress({cell_name(c): len(seeds) for c in cells},
                              {cell_name(c): len(results.done_seeds(c)) for c in cells})
     print(f"sweep: {len(cells)} cell(s) x {len(seeds)} episode(s) on the {args.graph} graph, {len(shards)} "

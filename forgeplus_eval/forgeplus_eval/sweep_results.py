@@ -43,6 +43,7 @@ class SweepResults:
         self.lost: list[dict[str, Any]] = []
         self.failed: list[dict[str, str]] = []
         self.timing: dict[str, Any] = {}
+        self.budgets: dict[str, dict[str, Any]] = {}  # the budget setter's answer per class, asked once
         self.retries: dict[str, int] = {}  # shard -> how often it was run again after its worker died
 
     @property
@@ -66,6 +67,7 @@ class SweepResults:
             changes = ", ".join(f"{k} was {was.get(k)!r}, now {self.config.get(k)!r}" for k in differ)
             raise EvalError(f"--resume with another sweep in {self.out}: {changes}")
         self.lost = list(before.get("lost_to_infrastructure", []))
+        self.budgets = dict(before.get("budgets", {}))  # a resumed sweep keeps the budgets it ran with
         names = {cell_name(c) for c in self.cells}
         if self.journal.exists():
             for line in self.journal.read_text().splitlines():
@@ -125,7 +127,7 @@ class SweepResults:
             episodes += [summary(r) for r in records]
             index = "".join(json.dumps(r["verdict"], sort_keys=True) + "\n" for r in records)
             _write_atomic(self.out / cell_name(cell) / "episodes.jsonl", index)
-        body = {"config": self.config, "cells": rows, "episodes": episodes,
+        body = {"config": self.config, "budgets": self.budgets, "cells": rows, "episodes": episodes,
                 "lost_to_infrastructure": self.lost, "failed_shards": self.failed,
                 "retried_shards": dict(sorted(self.retries.items())),
                 "timing": self.timing}
