@@ -63,15 +63,19 @@ class Graph:
         self.nodes: dict[str, NodeProcess]
         if c.compose:
             self.nodes = {
+                # not real-time: composed, the fast process computes a whole episode without blocking,
+                # and two of them (a pool of two workers) would hold both cores from everything else
                 "fast": NodeProcess("fast", "forgeplus_eval.composed", self.env, self.log_dir,
                                     {**control, **evaluator}),
                 "encoder": NodeProcess("encoder", "forgeplus_llm.encoder_node", self.env, self.log_dir),
                 "supervisor": self._supervisor(c.backend, c.backend_options),
             }
         else:
-            # in real time the sim and control nodes come first on the cores (SCHED_FIFO where
-            # permitted); the evaluator (its queues 5000 deep) and the slow layer take what is left
-            first, behind = ("realtime", "background") if c.clock == "realtime" else ("normal", "behind")
+            # the sim and control nodes come first on the cores (SCHED_FIFO where permitted): in
+            # lockstep they take turns and block between (their round trip is the tick's critical
+            # path: bench_graph.py), in real time they keep the wall clock. The evaluator (its queues
+            # 5000 deep) and the slow layer take what is left: niced in lockstep, SCHED_IDLE in real time
+            first, behind = ("realtime", "background") if c.clock == "realtime" else ("realtime", "behind")
             self.nodes = {
                 "evaluator": NodeProcess("evaluator", "forgeplus_eval.evaluator_node", self.env, self.log_dir,
                                          evaluator, scheduling=behind),
