@@ -134,3 +134,24 @@ def test_a_claimed_domain_is_never_handed_to_another_process():
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free again: this would raise if still held
         finally:
             os.close(fd)
+
+
+def test_a_partial_graph_names_the_nodes_it_may_start(tmp_path: Path):
+    from forgeplus_bringup.config import GraphConfig
+    from forgeplus_bringup.errors import BringupError
+    from forgeplus_bringup.graph import Graph
+
+    with pytest.raises(BringupError, match="no node 'planner' in this graph; its nodes: evaluator, sim, encoder, "
+                                           "supervisor, control"):
+        Graph(GraphConfig(out_dir=str(tmp_path)), only=("sim", "planner"))
+    with pytest.raises(BringupError, match="its nodes: fast, encoder, supervisor"):
+        Graph(GraphConfig(compose=True, out_dir=str(tmp_path)), only=("sim",))
+    from forgeplus_bringup.graph import NODES_COMPOSED, NODES_SPLIT
+
+    for compose, names in ((False, NODES_SPLIT), (True, NODES_COMPOSED)):
+        whole = Graph(GraphConfig(compose=compose, out_dir=str(tmp_path)))
+        whole.stop()  # gives back the domain it claimed
+        assert tuple(whole.nodes) == names
+    graph = Graph(GraphConfig(out_dir=str(tmp_path)), only=("supervisor",))
+    graph.stop()
+    assert list(graph.nodes) == ["supervisor"]

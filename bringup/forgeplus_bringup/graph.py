@@ -26,8 +26,8 @@ from typing import Any
 
 from forgeplus_sim.identity import parse_identity
 from forgeplus_sim.transport.matching import wait_until
-from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, GRAPH_SERVICES, JOINT_STATES, PART_POSE, RUN_EPISODE,
-                                 SET_BUDGET, WRENCH)
+from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, ENCODE_SIGNATURE, GRAPH_SERVICES, JOINT_STATES,
+                                           PART_POSE, RUN_EPISODE, SELECT_RECOVERY, SET_BUDGET, WRENCH)
 
 from .config import GraphConfig, load_config
 from .errors import BringupError, NodeDied
@@ -35,6 +35,10 @@ from .process import NodeProcess, scheduling_of
 from .ros_env import confined_env, domain_id_for_run, release_domain
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
+NODES_SPLIT = ("evaluator", "sim", "encoder", "supervisor", "control")
+NODES_COMPOSED = ("fast", "encoder", "supervisor")
+SERVED_BY = {RUN_EPISODE: "control", ENCODE_SIGNATURE: "encoder", SET_BUDGET: "supervisor",
+             SELECT_RECOVERY: "supervisor"}
 # the nodes an episode cannot go on without (sim, control, evaluator, or the process composing
 # them): their death ends the episode at once. The slow layer's may not: the control node
 # takes the safe default when a decision does not come (the episode says so, ``infrastructure``).
@@ -46,7 +50,12 @@ __all__ = ["Graph", "EpisodeCall", "main"]
 class Graph:
     """Starts, watches and stops the processes of one graph."""
 
-    def __init__(self, config: GraphConfig) -> None:
+    def __init__(self, config: GraphConfig, only: tuple[str, ...] = ()) -> None:
+        """``only``: start just these nodes (e.g. ``("supervisor",)`` to ask budgets)."""
+        names = NODES_COMPOSED if config.compose else NODES_SPLIT
+        unknown = [n for n in only if n not in names]
+        if unknown:
+            raise BringupError(f"no node {unknown[0]!r} in this graph; its nodes: {', '.join(names)}")
         self.config = config
         c = config
         self.out_dir = Path(c.out_dir)
@@ -88,6 +97,10 @@ class Graph:
                 "control": NodeProcess("control", "forgeplus_control.control_node", self.env, self.log_dir, control,
                                        scheduling=first),
             }
+        if only:
+            self.nodes = {n: p for n, p in self.nodes.items() if n in only}
+        served_by = {**SERVED_BY, RUN_EPISODE: "fast" if c.compose else "control"}
+        self._services = tuple(s for s in GRAPH_SERVICES if not only or served_by[s] in only)
         self._saved_env: dict[str, str] | None = None
         self._context: Any = None
         self._node: Any = None
@@ -127,7 +140,7 @@ class Graph:
             if dead:
                 raise NodeDied(dead, str(self.log_dir), "during startup")
             services = {name for name, _ in self._node.get_service_names_and_types()}
-            return all(s in services for s in GRAPH_SERVICES) and self._recorded_topics_discovered()
+            return all(s in services for s in self._services) and self._recorded_topics_discovered()
 
         if not wait_until(up, timeout_s, lambda: self._executor.spin_once(timeout_sec=0.1)):
             raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
@@ -138,7 +151,7 @@ class Graph:
         transient-local: a late match still delivers the first ticks); it lets the first
         episode's ticks reach the evaluator as they are written, not as a burst at the match.
         Composed, they travel intra-process."""
-        if self.config.compose:
+        if self.config.compose or "evaluator" not in self.nodes:
             return True
         return all(self._node.count_publishers(t) > 0 and self._node.count_subscribers(t) > 0 for t in RECORDED)
 

@@ -221,10 +221,11 @@ def episode_budget_n(spec: SweepSpec, cell: Cell, seed: int) -> float:
 
 def ask_budgets(spec: SweepSpec, cell: Cell, classes: Sequence[str], out_dir: Path) -> dict[str, dict[str, Any]]:
     """The budget setter's answer for each object class, asked once through the supervisor node
-    of a graph of ``cell`` (so every shard of a class gets the same F_max, whichever backend)."""
+    of ``cell``'s graph, started alone (so every shard of a class gets the same F_max, whichever
+    backend)."""
     from forgeplus_bringup.graph import Graph
 
-    with Graph(graph_config(spec, cell, out_dir)) as graph:
+    with Graph(graph_config(spec, cell, out_dir), only=("supervisor",)) as graph:
         answers = {c: graph.set_budget(c) for c in classes}
     return {c: {k: a[k] for k in ("f_max_n", "valid", "backend", "fallback_reason", "rationale")}
             for c, a in answers.items()}
