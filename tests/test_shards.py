@@ -86,8 +86,10 @@ def test_resume_continues_from_the_journal_and_refuses_another_sweep(tmp_path: P
     # a bag moved into place by a driver killed before its journal line: rerun, replaced
     (out / "-".join(CELL_B) / "ep_0001_seed100").mkdir(parents=True)
 
-    with pytest.raises(EvalError, match="holds a sweep already; --resume continues it"):
+    with pytest.raises(EvalError, match="holds a sweep already; --resume continues it, --overwrite replaces it"):
         _results(out).open(resume=False)
+    with pytest.raises(EvalError, match="not both"):
+        _results(out).open(resume=True, overwrite=True)
     with pytest.raises(EvalError, match="policy was 'learned', now 'expert'"):
         _results(out, {**CONFIG, "policy": "expert"}).open(resume=True)
     again = _results(out, {**CONFIG, "workers": 1, "episodes": 4})  # how it runs may change
@@ -97,6 +99,12 @@ def test_resume_continues_from_the_journal_and_refuses_another_sweep(tmp_path: P
     assert (out / "-".join(CELL_B) / "ep_0001_seed100" / "metadata.yaml").exists()
     with pytest.raises(EvalError, match="nothing to resume"):
         _results(tmp_path / "empty").open(resume=True)
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "keep.txt").write_text("not a sweep")
+    assert _results(tmp_path / "elsewhere").open(resume=False, overwrite=True) == 0  # nothing of a sweep: kept
+    assert (tmp_path / "elsewhere" / "keep.txt").exists()
+    assert _results(out).open(resume=False, overwrite=True) == 0  # a sweep's folder: replaced
+    assert not (out / "journal.jsonl").exists() and not (out / "-".join(CELL_A)).exists()
 
 
 def test_progress_counts_per_cell_and_a_retried_shard_from_its_new_run():

@@ -105,6 +105,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="graph restarts within a shard after one of its nodes died (the episode rerun)")
     run.add_argument("--resume", action="store_true",
                      help="continue the sweep in --out from the episodes it finished")
+    run.add_argument("--overwrite", action="store_true", help="replace the sweep --out holds (./dev main does)")
     return p
 
 
@@ -175,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
                            lambda out, rows: write_tables(out, "sweep", COLUMNS, rows,
                                                           preamble=f"Policy: {note}."))
     try:
-        already = results.open(args.resume)
+        already = results.open(args.resume, args.overwrite)
     except EvalError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -26,7 +26,7 @@ from .shards import Cell, cell_name, summary
 __all__ = ["RUNNER_KEYS", "SweepResults"]
 
 # how a sweep is run, not what it measures: may differ between a run and its --resume
-RUNNER_KEYS = frozenset({"out", "resume", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts",
+RUNNER_KEYS = frozenset({"out", "resume", "overwrite", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts",
                          "quick", "episodes"})
 
 
@@ -50,12 +50,18 @@ class SweepResults:
     def journal(self) -> Path:
         return self.out / "journal.jsonl"
 
-    def open(self, resume: bool) -> int:
-        """Start the results (``resume``: continue those already in ``out``); how many
-        episodes were there already."""
+    def open(self, resume: bool, overwrite: bool = False) -> int:
+        """Start the results (``resume``: continue those already in ``out``; ``overwrite``:
+        replace the sweep ``out`` holds); how many episodes were there already."""
+        if resume and overwrite:
+            raise EvalError("--resume continues the sweep in --out, --overwrite replaces it: not both")
+        held = self.journal.exists() or (self.out / "sweep.json").exists()
         if not resume:
-            if self.journal.exists() or (self.out / "sweep.json").exists():
-                raise EvalError(f"{self.out} holds a sweep already; --resume continues it, or choose another --out")
+            if held and not overwrite:
+                raise EvalError(f"{self.out} holds a sweep already; --resume continues it, --overwrite replaces it, "
+                                "or choose another --out")
+            if held:  # a sweep's folder (only such a folder is removed)
+                shutil.rmtree(self.out)
             self.out.mkdir(parents=True, exist_ok=True)
             return 0
         if not (self.out / "sweep.json").exists():
