@@ -29,6 +29,7 @@ pytest.importorskip("ray")
 from rosbags.rosbag2 import Reader  # noqa: E402
 
 from forgeplus_eval import sweep  # noqa: E402
+from test_ros_supervisor import _socket_inodes  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -217,12 +218,8 @@ def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):
 
 def _off_loopback(pid: int) -> list[str]:
     """The TCP/UDP sockets of ``pid`` bound to, or connected to, an address off loopback."""
-    inodes = set()
     try:
-        for fd in Path(f"/proc/{pid}/fd").iterdir():
-            target = os.readlink(fd)
-            if target.startswith("socket:["):
-                inodes.add(target[8:-1])
+        inodes = _socket_inodes(pid)
     except OSError:  # the process is gone
         return []
     bad = []

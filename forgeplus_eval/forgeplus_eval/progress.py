@@ -28,10 +28,13 @@ class SweepProgress:
             return sum(self.done(c) for c in self.totals)
         return self.already[cell] + sum(n for _, n, c in self._runs.values() if c == cell)
 
+    def done_this_run(self) -> int:
+        """Episodes done by this run (not counting those resumed)."""
+        return self.done() - sum(self.already.values())
+
     def rate_per_min(self) -> float:
-        """Episodes per minute of this run (not counting those resumed)."""
-        new = self.done() - sum(self.already.values())
-        return 60.0 * new / max(time.monotonic() - self._t0, 1e-9)
+        """Episodes per minute of this run."""
+        return 60.0 * self.done_this_run() / max(time.monotonic() - self._t0, 1e-9)
 
     def eta_s(self) -> float | None:
         rate = self.rate_per_min()

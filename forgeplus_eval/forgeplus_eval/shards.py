@@ -161,11 +161,16 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
     records: list[dict[str, Any]] = []
     lost: list[dict[str, Any]] = []
     restarts = 0
+
+    def result() -> dict[str, Any]:
+        return {"shard": shard.model_dump(mode="json"), "records": records, "lost": lost,
+                "wall_s": time.perf_counter() - t0}
+
     try:
         while todo:
             try:
-                graph = cache.graph_for(spec, shard.cell)
-                _run_on(spec, graph, cache, Path(work_dir), shard, todo, records, tell)
+                cache.graph_for(spec, shard.cell)
+                _run_on(spec, cache, Path(work_dir), shard, todo, records, tell)
             except (NodeDied, TimeoutError, _SlowLayerDied) as err:
                 cache.close()
                 entry = {"cell": shard.name, "seed": todo[0], "graph": cache.dir.name, "error": str(err)}
@@ -173,15 +178,12 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
                 tell({"lost": entry})
                 restarts += 1
                 if restarts > spec.restarts:
-                    done = {"shard": shard.model_dump(mode="json"), "records": records, "lost": lost,
-                            "wall_s": time.perf_counter() - t0}
                     raise ShardFailed(f"shard {shard.shard_id}: {len(todo)} episode(s) not run after {restarts} "
-                                      f"graph(s) lost nodes; last: {err}", done) from err
+                                      f"graph(s) lost nodes; last: {err}", result()) from err
     finally:
         if own:
             cache.close()
-    return {"shard": shard.model_dump(mode="json"), "records": records, "lost": lost,
-            "wall_s": time.perf_counter() - t0}
+    return result()
 
 
 class _SlowLayerDied(RuntimeError):
@@ -189,12 +191,12 @@ class _SlowLayerDied(RuntimeError):
     default, so the episode does not show the selector it was meant to measure."""
 
 
-def _run_on(spec: SweepSpec, graph: Any, cache: GraphCache, work_dir: Path, shard: Shard, todo: list[int],
+def _run_on(spec: SweepSpec, cache: GraphCache, work_dir: Path, shard: Shard, todo: list[int],
             records: list[dict[str, Any]], on_event: Callable[[Event], None]) -> None:
-    """Run seeds off the front of ``todo`` on ``graph`` until it is empty or a node dies."""
+    """Run seeds off the front of ``todo`` on the cache's graph until it is empty or a node dies."""
     while todo:
         seed = todo[0]
-        result = graph.run_episode(seed, episode_budget_n(spec, shard.cell, seed))
+        result = cache.graph.run_episode(seed, episode_budget_n(spec, shard.cell, seed))
         if result["infrastructure"]:
             raise _SlowLayerDied(f"episode seed {seed}: {'; '.join(result['infrastructure'])}")
         control, verdict = result["control"], result["verdict"]

@@ -282,7 +282,7 @@ class _Merger:
     def write(self) -> None:
         self._written = time.perf_counter()
         wall = self._written - self.t0
-        new = self.progress.done() - sum(self.progress.already.values())
+        new = self.progress.done_this_run()
         self.results.timing = {"runner": self.runner, "wall_s": round(wall, 1), "episodes_this_run": new,
                                "episodes_per_min": round(60.0 * new / max(wall, 1e-9), 2),
                                "shard_wall_s_per_cell": {k: round(v, 1) for k, v in self.shard_wall_s.items()}}
