@@ -28,10 +28,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, EpisodeFacts, cell_metrics, transfer_rows
 from .recording import PRIVATE_TOPIC
 from .tables import write_tables
 
-__all__ = ["EpisodeReplay", "find_bags", "main", "replay_bag"]
+__all__ = ["EpisodeReplay", "facts_from_replay", "find_bags", "main", "metrics_rows", "replay_bag"]
 
 CONTACT, COMMAND, WRENCH, EVENTS, POSE = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/wrench",
                                           "/forgeplus/episode_events", "/forgeplus/part_pose")
@@ -64,7 +65,12 @@ class EpisodeReplay:
     ticks_over_f_max: int = 0
     peak_command_n: float = 0.0  # replayed from the commands, after the clamp
     saturated_ticks: int = 0
-    f_max_n: float = 0.0
+    f_max_n: float = 0.0  # the highest ceiling of any command (press-harder raises it)
+    f_max_start_n: float = 0.0  # the budget the episode started with
+    success: bool = False
+    timed_out: bool = False
+    bad_release: bool = False
+    release_contact_n: float | None = None
     peak_wrist_n: float = 0.0
     attempts: int = 0
     decisions: list[str] = field(default_factory=list)
@@ -163,6 +169,11 @@ def _fill_record(r: EpisodeReplay, d: _BagData, started: dict[str, Any], result:
     r.policy = str(result.get("policy", "expert" if result else ""))
     r.f_break_n = float(draw.get("f_break_n", math.nan))
     r.seated = result.get("seated")
+    r.success, r.timed_out = bool(result.get("success")), bool(result.get("timed_out"))
+    r.bad_release = bool(result.get("bad_release"))
+    release = result.get("release_contact_n")
+    r.release_contact_n = None if release is None else float(release)
+    r.f_max_start_n = float(started.get("f_max_n", 0.0))
     r.attempts = int(result.get("attempts", 0))
     r.decisions = [str(x.get("action")) for x in result.get("decisions", [])]
 
@@ -227,6 +238,27 @@ def _write_series(path: Path, ticks: list[int], contacts: dict[int, Any], comman
                         poses.get(stamp, "")])
 
 
+def facts_from_replay(r: EpisodeReplay) -> EpisodeFacts:
+    """The metrics' facts of one replayed episode: the peak from its contact reports, the
+    breakage re-judged against its recorded draw, the saturations from its commands, the rest
+    from its ``started`` and ``ended`` events; the cell is the bag's folder (a sweep's cell)."""
+    return EpisodeFacts(
+        cell=Path(r.bag).parent.name, seed=r.seed, seated=r.success, timed_out=r.timed_out,
+        broken=r.peak_contact_n > r.f_break_n, f_max_n=r.f_max_start_n, f_break_n=r.f_break_n,
+        peak_contact_n=r.peak_contact_n, saturated_ticks=r.saturated_ticks, attempts=r.attempts,
+        actions=tuple(r.decisions), bad_release=r.bad_release, release_contact_n=r.release_contact_n)
+
+
+def metrics_rows(replays: Iterable[EpisodeReplay]) -> list[dict[str, Any]]:
+    """The seven metrics per cell (:mod:`.metrics`), from replayed episodes alone, cells sorted."""
+    by_cell: dict[str, list[EpisodeFacts]] = {}
+    for r in replays:
+        if r.ok:
+            f = facts_from_replay(r)
+            by_cell.setdefault(f.cell, []).append(f)
+    return [cell_metrics(cell, sorted(facts, key=lambda f: f.seed)) for cell, facts in sorted(by_cell.items())]
+
+
 def _label(bag: Path) -> str:
     """A bag's name with its run's (a sweep's cells hold bags of the same names)."""
     return f"{bag.parent.name}/{bag.name}"
@@ -269,8 +301,14 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "replay.json").write_text(json.dumps([asdict(r) | {"ok": r.ok} for r in replays], indent=1))
     print("\n".join(write_tables(out, "replay", TABLE_COLUMNS, [_row(r) for r in replays])))
+    rows = metrics_rows(replays)
+    (out / "metrics.json").write_text(json.dumps({"cells": rows, "transfer": transfer_rows(rows)}, indent=1))
+    write_tables(out, "metrics", METRIC_COLUMNS, rows, preamble="The seven metrics per cell, from the bags alone.")
+    if transfer_rows(rows):
+        write_tables(out, "transfer", TRANSFER_COLUMNS, transfer_rows(rows), preamble="Cross-gripper transfer.")
     failed = sum(not r.ok for r in replays)
-    print(f"replay: {len(replays)} episode(s), {failed} with a failed check; results in {out}/replay.{{json,csv,md}}"
+    print(f"replay: {len(replays)} episode(s), {failed} with a failed check; results in {out}/replay.{{json,csv,md}}, "
+          f"the metrics per cell in {out}/metrics.{{json,csv,md}}"
           + (f", per-tick series in {out}/series" if args.series else ""), file=sys.stderr)
     return 1 if failed else 0
 

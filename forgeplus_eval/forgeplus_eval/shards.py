@@ -56,6 +56,8 @@ class SweepSpec(BaseModel):
     base_url: str | None = None
     model: str | None = None
     step_cap_s: float
+    decision_timeout_s: float = 10.0  # how long the control node waits for a recovery decision [s]
+    llm_timeout_s: float | None = None  # the HTTP backend's per-request timeout [s] (None: the backend's own)
     seed: int  # episode i of a cell: seed + i
     graph: Literal["composed", "split"] = "composed"
     restarts: int = Field(default=2, ge=0)  # graph restarts per shard after a node died
@@ -100,12 +102,14 @@ def graph_config(spec: SweepSpec, cell: Cell, out_dir: Path) -> Any:
     from forgeplus_bringup.config import GraphConfig
 
     _budget, recovery, gripper, object_class, disturbance = cell
-    options = {k: v for k, v in (("base_url", spec.base_url), ("model", spec.model)) if v}
+    options = {k: v for k, v in (("base_url", spec.base_url), ("model", spec.model), ("timeout_s", spec.llm_timeout_s))
+               if v}
     baseline = recovery in spec.recovery_baselines
     return GraphConfig(task=spec.task, gripper=gripper, object_class=object_class, flow=spec.flow,
                        disturbance=disturbance, recovery="supervisor" if baseline else recovery,
                        backend=recovery if baseline else spec.backend, backend_options={} if baseline else options,
                        allow_force_escalation=recovery == "press_harder", step_cap_s=spec.step_cap_s,
+                       decision_timeout_s=spec.decision_timeout_s,
                        policy=spec.policy, compose=spec.graph == "composed", out_dir=str(out_dir))
 
 

@@ -33,7 +33,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS
@@ -42,7 +41,10 @@ from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGET_BASELINES
 from .errors import EvalError
+from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, cell_metrics, facts_from_record, transfer_rows
+from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
+from .provenance import append_run
 from .runners import PoolRunner, Runner, SerialRunner
 from .shards import GRAPH_MODES, Cell, Shard, SweepSpec, ask_budgets, cell_name, plan_shards
 from .sweep_results import SweepResults
@@ -54,37 +56,48 @@ __all__ = ["main", "BUDGETS"]
 # class before the shards run; class_table: the paper's class budgets (forgeplus_control.budgets),
 # a labelled baseline like the others
 BUDGETS = ("supervisor", "class_table", *BUDGET_BASELINES)
+PRESET_SEED = 7200  # a preset's first seed: no training run used it (training seeds start at 100000)
 RECOVERY_BASELINES = SELECTOR_BASELINES  # served by the supervisor node, labelled ("none" is a recovery of its own here)
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["supervisor"], "episodes": 2}
-COLUMNS = ("cell", "episodes", "success", "breaks", "timeouts", "attempts_mean", "peak_mean_n", "peak_max_n",
-           "over_budget", "bad_releases", "release_mean_n", "f_max_mean_n")
+COLUMNS = METRIC_COLUMNS
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.sweep", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.sweep", description=__doc__, epilog=describe(),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="gear", choices=TASKS)
-    p.add_argument("--gripper", nargs="+", default=["franka_hand"], help=", ".join(GRIPPERS))
-    p.add_argument("--object-class", nargs="+", default=["abs_gear"])
-    p.add_argument("--disturbance", nargs="+", default=["slip"],
+    p.add_argument("--preset", default=None, choices=PRESETS,
+                   help="run one of the paper's experiments (its groups of cells: below) into --out/<group>/; "
+                        "the cell options are then the preset's")
+    p.add_argument("--scale", default="standard", choices=SCALES,
+                   help="a preset's episodes per cell: smoke, standard (all in under an hour on 2 cores), full "
+                        "(the paper's counts)")
+    p.add_argument("--task", default=None, help=f"{', '.join(TASKS)} (default gear)")
+    p.add_argument("--gripper", nargs="+", default=None, help=", ".join(GRIPPERS) + " (default franka_hand)")
+    p.add_argument("--object-class", nargs="+", default=None, help="(default abs_gear)")
+    p.add_argument("--disturbance", nargs="+", default=None,
                    help="; ".join(f"{task}: {', '.join(names)}" for task, names in DISTURBANCES.items()))
-    p.add_argument("--recovery", nargs="+", default=["supervisor"],
+    p.add_argument("--recovery", nargs="+", default=None,
                    help=f"supervisor (its --backend decides), none, a fixed menu action ({', '.join(MENU)}), or a "
                         f"baseline: {', '.join(RECOVERY_BASELINES)}")
-    p.add_argument("--budget", nargs="+", default=["supervisor"],
+    p.add_argument("--budget", nargs="+", default=None,
                    help=f"budget setters: {', '.join(BUDGETS)} (supervisor, the default: the budget setter from the "
                         "object's identity, once per class; the others are labelled baselines)")
     p.add_argument("--backend", default="reasoned", help=f"the supervisor's backend: {', '.join(BACKENDS)}")
     p.add_argument("--base-url", default=None)
     p.add_argument("--model", default=None)
-    p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--flow", default="pinned")
+    p.add_argument("--episodes", type=int, default=None, help="per cell (default 4; a preset's come from --scale)")
+    p.add_argument("--seed", type=int, default=None, help="episode i of a cell has seed --seed + i (default 0; "
+                                                          f"{PRESET_SEED} with a preset: seeds no training used)")
+    p.add_argument("--flow", default=None, help="pinned, table_pick (default pinned)")
     p.add_argument("--policy", default="learned",
                    help="learned (the default: each gripper's registered checkpoint), expert (the training-only "
                         "scripted expert) or the path of a learned-policy checkpoint")
-    p.add_argument("--step-cap-s", type=float, default=30.0)
+    p.add_argument("--step-cap-s", type=float, default=None, help="simulated seconds after staging (default 30)")
+    p.add_argument("--decision-timeout-s", type=float, default=10.0,
+                   help="how long the control node waits for a recovery decision before its safe default [s]")
+    p.add_argument("--llm-timeout-s", type=float, default=None,
+                   help="the HTTP backend's per-request timeout [s] (default: the backend's, 10 s)")
     p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
     p.add_argument("--out", type=Path, default=Path("results/sweep"))
     run = p.add_argument_group("how the shards are run (the episodes are the same whichever)")
@@ -110,21 +123,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _row(name: str, records: list[dict[str, Any]]) -> dict[str, Any]:
-    peaks = np.array([float(r["verdict"]["peak_contact_n"]) for r in records]) if records else np.zeros(1)
-    released = [float(r["control"]["release_contact_n"]) for r in records
-                if r["control"].get("release_contact_n") is not None]
-    return {
-        "cell": name, "episodes": len(records),
-        "success": sum(bool(r["control"]["success"]) for r in records),
-        "breaks": sum(bool(r["verdict"]["broken"]) for r in records),
-        "timeouts": sum(bool(r["control"]["timed_out"]) for r in records),
-        "attempts_mean": round(float(np.mean([r["control"]["attempts"] for r in records])) if records else 0.0, 2),
-        "peak_mean_n": round(float(peaks.mean()), 2), "peak_max_n": round(float(peaks.max()), 2),
-        "over_budget": sum(bool(r["verdict"]["over_budget"]) for r in records),
-        "bad_releases": sum(bool(r["control"].get("bad_release")) for r in records),
-        "release_mean_n": round(float(np.mean(released)), 2) if released else None,
-        "f_max_mean_n": round(float(np.mean([r["f_max_n"] for r in records])) if records else 0.0, 2),
-    }
+    return cell_metrics(name, [facts_from_record(name, r) for r in records])
+
+
+def _write_tables(out: Path, rows: list[dict[str, Any]], note: str) -> None:
+    """``sweep.{csv,md}`` (a row per cell: the seven metrics) and, when cells ran on both grippers,
+    ``transfer.{csv,md}`` (metric 7)."""
+    write_tables(out, "sweep", COLUMNS, rows, preamble=f"Policy: {note}.")
+    transfer = transfer_rows(rows)
+    if transfer:
+        write_tables(out, "transfer", TRANSFER_COLUMNS, transfer, preamble="Cross-gripper transfer (metric 7).")
 
 
 def _check(args: argparse.Namespace) -> str:
@@ -147,11 +155,29 @@ def _check(args: argparse.Namespace) -> str:
     return ""
 
 
+# the options that say which cells a sweep runs (a preset sets them) and their defaults
+CELL_DEFAULTS: dict[str, Any] = {"task": "gear", "gripper": ["franka_hand"], "object_class": ["abs_gear"],
+                                 "disturbance": ["slip"], "recovery": ["supervisor"], "budget": ["supervisor"],
+                                 "episodes": 4, "flow": "pinned", "step_cap_s": 30.0}
+# what every group of a preset takes from the command line: how it runs, the policy, the seeds, the backend
+PRESET_PASSED = ("graph", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts", "overwrite", "seed",
+                 "policy", "backend", "base_url", "model")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.preset:
+        return _run_preset(args)
+    for key, value in CELL_DEFAULTS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    args.seed = 0 if args.seed is None else args.seed
     if args.quick:
         for key, value in QUICK.items():
             setattr(args, key, value)
+    if args.task not in TASKS:
+        print(f"error: unknown task {args.task!r}; valid: {', '.join(TASKS)}", file=sys.stderr)
+        return 2
     bad = [b for b in args.budget if b not in BUDGETS]
     if bad:
         print(f"error: unknown budget {bad[0]!r}; valid: {', '.join(BUDGETS)}", file=sys.stderr)
@@ -171,15 +197,14 @@ def main(argv: list[str] | None = None) -> int:
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config["policy_note"] = note
     cells: list[Cell] = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
-                                               args.disturbance))  # type: ignore[arg-type]
-    results = SweepResults(args.out, config, cells, _row,
-                           lambda out, rows: write_tables(out, "sweep", COLUMNS, rows,
-                                                          preamble=f"Policy: {note}."))
+                                               args.disturbance))
+    results = SweepResults(args.out, config, cells, _row, lambda out, rows: _write_tables(out, rows, note))
     try:
         already = results.open(args.resume, args.overwrite)
     except EvalError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    append_run(args.out, list(sys.argv[1:] if argv is None else argv))
     return _run(args, cells, results, already)
 
 
@@ -190,7 +215,8 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
     shard_size = args.shard_size or _auto_shard_size(args, len(cells), runner)
     shards = plan_shards(cells, lambda c: [s for s in seeds if s not in results.done_seeds(c)], shard_size)
     spec = SweepSpec(task=args.task, flow=args.flow, backend=args.backend, base_url=args.base_url, model=args.model,
-                     step_cap_s=args.step_cap_s, seed=args.seed, graph=args.graph, restarts=args.restarts,
+                     step_cap_s=args.step_cap_s, decision_timeout_s=args.decision_timeout_s,
+                     llm_timeout_s=args.llm_timeout_s, seed=args.seed, graph=args.graph, restarts=args.restarts,
                      policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
                      recovery_baselines=tuple(RECOVERY_BASELINES))
     classes = sorted({c[3] for c in cells if c[0] == "supervisor"} - set(results.budgets))
@@ -224,6 +250,36 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
     return 1 if n_failed else 0
 
 
+def _run_preset(args: argparse.Namespace) -> int:
+    """``--preset``: each of its groups a sweep of its own into ``--out/<group>/`` (:mod:`.presets`)."""
+    given = [k for k in CELL_DEFAULTS if getattr(args, k) is not None] + (["quick"] if args.quick else [])
+    if given:
+        print(f"error: --preset {args.preset} sets the cells itself; drop --{given[0].replace('_', '-')} "
+              "(--scale sets the episodes)", file=sys.stderr)
+        return 2
+    if args.seed is None:
+        args.seed = PRESET_SEED
+    runner_argv: list[str] = []
+    for key in PRESET_PASSED:
+        value = getattr(args, key)
+        flag = "--" + key.replace("_", "-")
+        if isinstance(value, bool):
+            runner_argv += [flag] if value else []
+        elif value is not None:
+            runner_argv += [flag, str(value)]
+
+    def identity(out: Path, base_url: str | None) -> dict[str, Any]:
+        from .identity_robustness import run_for_preset
+
+        return run_for_preset(out, base_url)
+
+    try:
+        return run_preset(args.preset, args.scale, args.out, runner_argv, args.resume, main, identity)
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
 def _runner(args: argparse.Namespace) -> Runner:
     if args.ray:
         from .ray_runner import RayRunner
@@ -241,7 +297,7 @@ def _auto_shard_size(args: argparse.Namespace, n_cells: int, runner: Runner) -> 
         return 0
     cap = 4 if isinstance(runner, PoolRunner) else 8
     per_cell = max(1, math.ceil(4 * args.workers / max(n_cells, 1)))
-    return max(1, min(cap, math.ceil(args.episodes / per_cell)))
+    return max(1, min(cap, math.ceil(int(args.episodes) / per_cell)))
 
 
 _REWRITE_S = 5.0

@@ -25,9 +25,11 @@ from .shards import Cell, cell_name, summary
 
 __all__ = ["RUNNER_KEYS", "SweepResults"]
 
-# how a sweep is run, not what it measures: may differ between a run and its --resume
+# how a sweep is run, not what it measures: may differ between a run and its --resume (base_url: where
+# the backend's server listens, e.g. a local model server on a new port each run; --model names what it serves;
+# preset and scale: a preset's group is a sweep of its own cells)
 RUNNER_KEYS = frozenset({"out", "resume", "overwrite", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts",
-                         "quick", "episodes"})
+                         "quick", "episodes", "base_url", "preset", "scale"})
 
 
 class SweepResults:

@@ -1,0 +1,495 @@
+"""A report of a results folder: tables beside the paper's, figures, chosen episodes.
+
+    .venv/bin/python -m forgeplus_eval.report results/all --out results/all/report [--videos]
+
+``RESULTS`` is a preset's ``--out`` (``preset.json`` and a sweep per group) or one sweep's
+``--out``. Writes ``report.md`` and PNG figures (matplotlib) to ``--out``, and
+``report.html``, the same report with the figures embedded (one file to send):
+
+- every table of the paper that the run measured (clean gates, budget, both recovery
+  tables, bottle), this world's numbers beside the paper's (``data/paper_tables.yaml``,
+  which cites each table), then every cell's seven metrics (:mod:`.metrics`), the
+  cross-gripper transfer, and the identity-robustness and counterfactual tables when the
+  run has them;
+- figures: the recovery sweep as grouped bars (success, breaks, timeouts per selector, the
+  paper's values as markers), the contact overshoot above ``F_max`` per budget, and force
+  traces of chosen episodes against ``F_max`` and ``F_break`` (read from their bags);
+- the chosen episodes (a clean seat, a regrasp recovery, a press-harder break, an oracle
+  break, when the run has one), with ``--videos`` rendered from their bags
+  (:mod:`.render`) into ``--out/videos/`` and linked;
+- the run's configuration per group, the code version and checkpoint hashes, wall times.
+"""
+from __future__ import annotations
+
+import argparse
+import base64
+import json
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import EvalError
+from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, split_cell, transfer_rows
+
+__all__ = ["Run", "load_run", "main", "write_report"]
+
+PAPER = Path(__file__).with_name("data") / "paper_tables.yaml"
+SELECTOR_ORDER = ("supervisor", "vision_proxy", "rules", "press_harder", "none")
+BUDGET_ORDER = ("supervisor", "class_table", "oracle", "fixed", "no_ceiling")
+
+
+@dataclass
+class Sweep:
+    """One sweep's results folder: its ``sweep.json``, its journal (every record), its provenance."""
+
+    name: str
+    folder: Path
+    doc: dict[str, Any]
+    records: list[dict[str, Any]]
+    provenance: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        return list(self.doc["cells"])
+
+    def label(self, cell: str) -> str:
+        """The cell's name, with the backend when the supervisor is not the default one."""
+        backend = self.doc["config"].get("backend", "reasoned")
+        model = self.doc["config"].get("model")
+        return f"{cell} [{backend}{':' + model if model else ''}]" if backend != "reasoned" else cell
+
+
+@dataclass
+class Run:
+    folder: Path
+    preset: dict[str, Any] | None
+    sweeps: dict[str, Sweep]
+
+    def group(self, name: str) -> Sweep | None:
+        return self.sweeps.get(name)
+
+
+def _load_sweep(name: str, folder: Path) -> Sweep:
+    doc = json.loads((folder / "sweep.json").read_text())
+    journal = folder / "journal.jsonl"
+    records = []
+    if journal.exists():
+        for line in journal.read_text().splitlines():
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:  # a torn last line of a crash
+                continue
+    prov = folder / "provenance.json"
+    return Sweep(name, folder, doc, records, json.loads(prov.read_text())["runs"] if prov.exists() else [])
+
+
+def load_run(folder: Path) -> Run:
+    """A preset's results (a sweep per group) or one sweep's."""
+    folder = Path(folder)
+    if (folder / "preset.json").exists():
+        preset = json.loads((folder / "preset.json").read_text())
+        sweeps = {g: _load_sweep(g, folder / g) for g in preset["groups"] if (folder / g / "sweep.json").exists()}
+        return Run(folder, preset, sweeps)
+    if (folder / "sweep.json").exists():
+        return Run(folder, None, {folder.name: _load_sweep(folder.name, folder)})
+    raise EvalError(f"{folder} holds no results (no preset.json or sweep.json)")
+
+
+def _md_table(columns: list[str], rows: list[list[Any]]) -> list[str]:
+    fmt = [["-" if v is None else str(v) for v in r] for r in rows]
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns), *("| " + " | ".join(r) + " |" for r in fmt)]
+
+
+def _pm(x: Any, nd: int = 1) -> str:
+    return "-" if x is None else f"{float(x):.{nd}f}"
+
+
+def _trio(row: dict[str, Any]) -> str:
+    return f"{_pm(row.get('peak_mean_n'))} / {_pm(row.get('peak_p95_n'))} / {_pm(row.get('peak_max_n'))}"
+
+
+def _paper() -> dict[str, Any]:
+    data: dict[str, Any] = yaml.safe_load(PAPER.read_text())
+    return data
+
+
+# ---- the paper's tables beside ours ----------------------------------------------------------
+
+def _gates_section(run: Run, paper: dict[str, Any]) -> list[str]:
+    rows = []
+    for g in ("clean-gear-pinned", "clean-gear-table", "clean-bottle"):
+        s = run.group(g)
+        if s is None:
+            continue
+        flow = s.doc["config"].get("flow", "pinned")
+        for r in s.rows:
+            parts = split_cell(r["cell"])
+            key = f"{parts['gripper']}/{parts['object_class']}/{flow}"
+            p = paper["gates"]["rows"].get(key)
+            ours = (f"{r['success']}/{r['episodes']}, {r['breaks']} breaks, {r['bad_releases']} bad rel., "
+                    f"{r['over_budget']} over budget; peak {_trio(r)}")
+            theirs = (f"{p['success']}/{p['episodes']}, {p['breaks']} breaks; peak {_trio(p)}" if p else "-")
+            rows.append([key, f"{r['f_max_mean_n']:g}", ours, theirs])
+    if not rows:
+        return []
+    return ["## Clean gates", "", f"Paper: {paper['gates']['source']}. Peak contact mean / p95 / max [N].", "",
+            *_md_table(["cell", "F_max", "this world", "paper"], rows), ""]
+
+
+def _budget_section(run: Run, paper: dict[str, Any]) -> list[str]:
+    rows = []
+    for g in ("budget", "budget-local"):
+        s = run.group(g)
+        if s is None:
+            continue
+        for r in sorted(s.rows, key=lambda r: BUDGET_ORDER.index(split_cell(r["cell"])["budget"])):
+            budget = split_cell(r["cell"])["budget"]
+            p = paper["budget"]["rows"].get(budget, {})
+            label = s.label(budget)
+            rows.append([label, _pm(r["f_max_mean_n"]), f"{r['success_rate']:.3f}", f"{r['breakage_rate']:.3f}",
+                         _trio(r), f"{r['over_budget']}/{r['episodes']}", _pm(r["overshoot_p95_n"]),
+                         f"{r['peak_over_f_max_p95']:.2f}",
+                         f"{p.get('f_max_n', '-')} N: {p.get('success_rate', '-')} / {p.get('breakage_rate', '-')}; "
+                         f"peak {_trio(p) if 'peak_mean_n' in p else '-'}; over {p.get('over_budget', '-')}"])
+    if not rows:
+        return []
+    return ["## Budget baselines (fragile ABS gear, Franka hand)", "",
+            f"Paper: {paper['budget']['source']}. Rates: success / breakage. Overshoot: contact above F_max (p95).",
+            "", *_md_table(["budget", "F_max mean", "success", "breakage", "peak mean/p95/max", "over-budget",
+                            "overshoot p95", "peak/F_max p95", "paper"], rows), ""]
+
+
+def _recovery_section(run: Run, paper: dict[str, Any]) -> list[str]:
+    out: list[str] = []
+    for gripper, short in (("robotiq_2f140", "2f140"), ("franka_hand", "franka")):
+        rows = []
+        for g in (f"recovery-{short}", f"recovery-{short}-local"):
+            s = run.group(g)
+            if s is None:
+                continue
+            cap = s.doc["config"].get("step_cap_s")
+            for r in sorted(s.rows, key=lambda r: SELECTOR_ORDER.index(split_cell(r["cell"])["recovery"])):
+                sel = split_cell(r["cell"])["recovery"]
+                p = paper["recovery"][gripper].get(sel, {}) if g.endswith(short) else {}
+                n = r["episodes"]
+                rows.append([s.label(sel), f"{r['success_rate']:.0%} ({r['success']}/{n})", f"{r['breaks']}",
+                             f"{r['timeouts']}", _pm(r["attempts_mean"], 2),
+                             f"{_pm(r['peak_mean_n'])} / {_pm(r['peak_max_n'])}", r["decisions"],
+                             f"{p['success']}/25, {p['breaks']} br, {p['timeouts']} to; {_pm(p['peak_mean_n'])} / "
+                             f"{_pm(p['peak_max_n'])}" if p else "-"])
+        if rows:
+            out += [f"## Recovery sweep: {gripper} (step cap {cap:g} s)", "",
+                    f"Paper: {paper['recovery']['source']}. Breaks and timeouts are episode counts.", "",
+                    *_md_table(["recovery", "success", "breaks", "timeouts", "attempts", "peak mean/max",
+                                "decisions", "paper"], rows), ""]
+    s = run.group("recovery-physical-slip")
+    if s is not None:
+        out += ["## The physical slip (no hand-set tilt)", "",
+                *_md_table(["cell", "success", "breaks", "timeouts", "attempts", "peak mean/max", "decisions"],
+                           [[r["cell"], f"{r['success']}/{r['episodes']}", r["breaks"], r["timeouts"],
+                             _pm(r["attempts_mean"], 2), f"{_pm(r['peak_mean_n'])} / {_pm(r['peak_max_n'])}",
+                             r["decisions"]] for r in s.rows]), ""]
+    return out
+
+
+def _bottle_section(run: Run, paper: dict[str, Any]) -> list[str]:
+    s = run.group("bottle-recovery")
+    if s is None:
+        return []
+    rows = []
+    for r in s.rows:
+        parts = split_cell(r["cell"])
+        p = paper["bottle"]["rows"].get(f"{parts['gripper']}/{parts['object_class']}") \
+            if parts["recovery"] == "supervisor" else None
+        rows.append([r["cell"], f"{r['success']}/{r['episodes']}", r["breaks"], r["timeouts"],
+                     _pm(r["attempts_mean"], 2), _trio(r), r["decisions"],
+                     f"{p['success']}/{p['episodes']}, {p['breaks']} breaks, {p['attempts']} attempts" if p else "-"])
+    return ["## Bottle: rim-wedge recovery", "", f"Paper: {paper['bottle']['source']}.", "",
+            *_md_table(["cell", "success", "breaks", "timeouts", "attempts", "peak mean/p95/max", "decisions",
+                        "paper"], rows), ""]
+
+
+# ---- figures --------------------------------------------------------------------------------
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _fig_recovery(run: Run, paper: dict[str, Any], out: Path) -> Path | None:
+    panels = [(g, short, run.group(f"recovery-{short}")) for g, short in (("robotiq_2f140", "2f140"),
+                                                                          ("franka_hand", "franka"))]
+    panels = [p for p in panels if p[2] is not None]
+    if not panels:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False)
+    for ax, (gripper, short, s) in zip(axes[0], panels, strict=True):
+        assert s is not None
+        by_sel = {split_cell(r["cell"])["recovery"]: r for r in s.rows}
+        local = run.group(f"recovery-{short}-local")
+        if local is not None and local.rows:
+            by_sel["local model"] = local.rows[0]
+        names = [n for n in (*SELECTOR_ORDER, "local model") if n in by_sel]
+        width = 0.27
+        for k, (metric, color) in enumerate((("success", "#2e7d32"), ("breaks", "#c62828"), ("timeouts", "#9e9e9e"))):
+            xs = [i + (k - 1) * width for i in range(len(names))]
+            ax.bar(xs, [by_sel[n][metric] / max(by_sel[n]["episodes"], 1) for n in names], width, color=color,
+                   label=metric)
+            ref = paper["recovery"][gripper]
+            ax.scatter([x for x, n in zip(xs, names, strict=True) if n in ref],
+                       [ref[n][metric] / 25 for n in names if n in ref], marker="_", s=220, color="black",
+                       zorder=3, label="paper" if k == 0 else None)
+        ax.set_xticks(range(len(names)), [n.replace("_", "\n") for n in names])
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel("fraction of episodes")
+        ax.set_title(f"{gripper}: slip recovery ({s.rows[0]['episodes']} episodes/cell)")
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    path = out / "fig_recovery.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _fig_overshoot(run: Run, out: Path) -> Path | None:
+    groups = [s for s in (run.group("budget"), run.group("budget-local")) if s is not None]
+    if not groups:
+        return None
+    plt = _plt()
+    data, labels = [], []
+    for s in groups:
+        for cell in sorted({r["cell"] for r in s.records},
+                           key=lambda c: BUDGET_ORDER.index(split_cell(c)["budget"])):
+            recs = [r for r in s.records if r["cell"] == cell]
+            data.append([float(r["verdict"]["peak_contact_n"]) - float(r["f_max_n"]) for r in recs])
+            labels.append(f"{s.label(split_cell(cell)['budget'])}\nF_max {sum(r['f_max_n'] for r in recs) / len(recs):.0f} N")
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ax.boxplot(data, showfliers=True)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.set_ylabel("peak contact - F_max [N]")
+    ax.set_title("clamp fidelity: contact overshoot above the budget, per budget (fragile ABS gear, Franka)")
+    fig.tight_layout()
+    path = out / "fig_overshoot.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+@dataclass
+class Chosen:
+    title: str
+    sweep: Sweep
+    record: dict[str, Any]
+
+    @property
+    def bag(self) -> Path:
+        return self.sweep.folder / str(self.record["bag"])
+
+
+def _choose(run: Run) -> list[Chosen]:
+    """A clean seat, a regrasp recovery, a press-harder break, an oracle break (those the run has)."""
+    def first(group: str, cell_part: dict[str, str], want: Any) -> dict[str, Any] | None:
+        s = run.group(group)
+        for r in (s.records if s else []):
+            parts = split_cell(r["cell"])
+            if all(parts.get(k) == v for k, v in cell_part.items()) and want(r):
+                return r
+        return None
+
+    picks = [
+        ("a clean seat (fragile gear, Franka hand)", "clean-gear-pinned",
+         {"gripper": "franka_hand", "object_class": "abs_gear"},
+         lambda r: r["control"]["success"] and not r["verdict"]["broken"]),
+        ("a regrasp recovery (slip, 2F-140)", "recovery-2f140", {"recovery": "supervisor"},
+         lambda r: r["control"]["success"] and any(d["action"] == "regrasp" for d in r["control"]["decisions"])),
+        ("a regrasp recovery (slip, Franka hand)", "recovery-franka", {"recovery": "supervisor"},
+         lambda r: r["control"]["success"] and any(d["action"] == "regrasp" for d in r["control"]["decisions"])),
+        ("a press-harder break (slip, Franka hand)", "recovery-franka", {"recovery": "press_harder"},
+         lambda r: r["verdict"]["broken"]),
+        ("a press-harder episode (slip, 2F-140)", "recovery-2f140", {"recovery": "press_harder"}, lambda r: True),
+        ("an oracle-budget break", "budget", {"budget": "oracle"}, lambda r: r["verdict"]["broken"]),
+    ]
+    out = []
+    for title, group, part, want in picks:
+        r = first(group, part, want)
+        s = run.group(group)
+        if r is not None and s is not None:
+            out.append(Chosen(title, s, r))
+    return out
+
+
+def _fig_traces(chosen: list[Chosen], out: Path) -> Path | None:
+    if not chosen:
+        return None
+    from .replay import _read_bag
+
+    plt = _plt()
+    fig, axes = plt.subplots(len(chosen), 1, figsize=(9, 2.3 * len(chosen)), squeeze=False)
+    for ax, c in zip(axes[:, 0], chosen, strict=True):
+        d = _read_bag(c.bag)
+        ticks = sorted(d.contacts)
+        t0 = ticks[0] if ticks else 0
+        ax.plot([(t - t0) / 120.0 for t in ticks], [d.contacts[t].peak_env_normal_n for t in ticks], lw=0.8,
+                label="contact on the part")
+        ax.plot([(t - t0) / 120.0 for t in sorted(d.commands)], [d.commands[t].f_max_n for t in sorted(d.commands)],
+                color="#ef6c00", lw=1.0, label="F_max")
+        ax.axhline(float(c.record["verdict"]["f_break_n"]), color="#c62828", ls="--", lw=1.0, label="F_break")
+        ax.set_ylabel("N")
+        v = c.record["verdict"]
+        ax.set_title(f"{c.title}: {c.record['cell']} seed {c.record['seed']} "
+                     f"({'BROKEN' if v['broken'] else 'seated' if c.record['control']['success'] else 'not seated'}, "
+                     f"decisions {[d['action'] for d in c.record['control']['decisions']] or '-'})", fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("time [s] (120 Hz ticks, staging included)")
+    fig.tight_layout()
+    path = out / "fig_traces.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _videos(chosen: list[Chosen], out: Path) -> dict[str, Path]:
+    from . import render
+
+    made: dict[str, Path] = {}
+    (out / "videos").mkdir(parents=True, exist_ok=True)
+    for c in chosen:
+        name = re.sub(r"[^a-z0-9]+", "_", c.title.lower()).strip("_") + ".mp4"
+        path = out / "videos" / name
+        if render.main([str(c.bag), "--out", str(path)]) == 0:
+            made[c.title] = path
+    return made
+
+
+# ---- provenance -----------------------------------------------------------------------------
+
+def _provenance(run: Run) -> list[str]:
+    lines = ["## Configuration, code and checkpoints", ""]
+    if run.preset:
+        lines.append(f"Preset `{run.preset['preset']}` at scale `{run.preset['scale']}`, wall time "
+                     f"{run.preset['wall_s'] / 60:.1f} min.")
+        lines.append("")
+    versions = sorted({p["code_version"] for s in run.sweeps.values() for p in s.provenance})
+    lines.append(f"Code version(s): {', '.join(f'`{v}`' for v in versions) or 'not recorded'}.")
+    notes = sorted({s.doc["config"].get("policy_note", "") for s in run.sweeps.values()})
+    hashes = sorted({f"{m.group(1)} (sha256 {m.group(2)})" for n in notes
+                     for m in re.finditer(r"checkpoints/([\w.]+\.pt) \(sha256 ([0-9a-f]+)", n)})
+    lines += [f"Checkpoints: {', '.join(hashes) or 'none (expert)'}.", ""]
+    rows = []
+    for s in run.sweeps.values():
+        cfg, timing = s.doc["config"], s.doc.get("timing", {})
+        rows.append([s.name, len(s.rows), len(s.records), cfg.get("backend"), cfg.get("model") or "-",
+                     cfg.get("step_cap_s"), cfg.get("seed"), cfg.get("graph"), timing.get("runner", "-"),
+                     _pm(timing.get("wall_s", 0) / 60, 1), _pm(timing.get("episodes_per_min"), 1),
+                     " ".join(f"{k}: {v['f_max_n']:g} N{'' if v['valid'] else ' (fail-safe)'}"
+                              for k, v in s.doc.get("budgets", {}).items()) or "-"])
+    lines += _md_table(["group", "cells", "episodes", "backend", "model", "step cap s", "first seed", "graph",
+                        "runner", "wall min", "episodes/min", "budget setter's F_max"], rows)
+    return [*lines, ""]
+
+
+# ---- the report -----------------------------------------------------------------------------
+
+def _extra_tables(run: Run) -> list[str]:
+    lines: list[str] = []
+    for stem, title in (("identity/identity_robustness.md", "Identity robustness"),
+                        ("counterfactual/counterfactual.md", "Counterfactual replay of the recovery failures")):
+        path = run.folder / stem
+        if path.exists():
+            lines += [f"## {title}", "", path.read_text().strip(), ""]
+    return lines
+
+
+def _metric_tables(run: Run) -> list[str]:
+    lines = ["## Every cell: the seven metrics", "", "Definitions: `forgeplus_eval/metrics.py`. The same numbers "
+             "come out of `python -m forgeplus_eval.replay` on the bags alone.", ""]
+    all_rows = []
+    for s in run.sweeps.values():
+        lines += [f"### {s.name}", "", *_md_table(list(METRIC_COLUMNS),
+                                                  [[r.get(c) for c in METRIC_COLUMNS] for r in s.rows]), ""]
+        all_rows += s.rows
+    transfer = transfer_rows(all_rows)
+    if transfer:
+        lines += ["## Cross-gripper transfer (metric 7)", "",
+                  *_md_table(list(TRANSFER_COLUMNS), [[r[c] for c in TRANSFER_COLUMNS] for r in transfer]), ""]
+    return lines
+
+
+def write_report(results: Path, out: Path, videos: bool = False) -> Path:
+    """Write ``report.md``, its figures and ``report.html`` for ``results`` into ``out``."""
+    run = load_run(results)
+    out.mkdir(parents=True, exist_ok=True)
+    paper = _paper()
+    chosen = _choose(run)
+    figures = [(t, p) for t, p in (("Recovery sweep", _fig_recovery(run, paper, out)),
+                                   ("Clamp fidelity per budget", _fig_overshoot(run, out)),
+                                   ("Force traces of chosen episodes", _fig_traces(chosen, out))) if p is not None]
+    made = _videos(chosen, out) if videos else {}
+    lines = [f"# forgeplus report: {results}", "",
+             "Numbers of this world (MuJoCo, the learned default skill unless the configuration says otherwise) "
+             "beside the paper's. Results are findings, not targets.", ""]
+    lines += [*_gates_section(run, paper), *_budget_section(run, paper), *_recovery_section(run, paper),
+              *_bottle_section(run, paper), *_extra_tables(run)]
+    lines += ["## Figures", ""] + [f"![{t}]({p.name})\n" for t, p in figures]
+    if chosen:
+        lines += ["## Chosen episodes", ""]
+        for c in chosen:
+            link = f" - [video]({made[c.title].relative_to(out)})" if c.title in made else ""
+            lines.append(f"- {c.title}: `{c.bag}`{link}")
+        lines.append("")
+    lines += [*_metric_tables(run), *_provenance(run)]
+    md = out / "report.md"
+    md.write_text("\n".join(lines) + "\n")
+    _write_html(md, out / "report.html")
+    return md
+
+
+def _write_html(md: Path, html: Path) -> None:
+    """``report.md`` as one self-contained HTML file: the figures inlined as data URIs."""
+    from markdown_it import MarkdownIt
+
+    body = MarkdownIt("commonmark").enable("table").render(md.read_text())
+
+    def inline(m: re.Match[str]) -> str:
+        src = md.parent / m.group(1)
+        if not src.is_file() or src.suffix != ".png":
+            return m.group(0)
+        return f'src="data:image/png;base64,{base64.b64encode(src.read_bytes()).decode()}"'
+
+    body = re.sub(r'src="([^"]+)"', inline, body)
+    style = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;font-size:14px}"
+             "table{border-collapse:collapse;font-size:12px;margin-bottom:1em}td,th{border:1px solid #ccc;"
+             "padding:2px 6px}img{max-width:100%}code{font-size:12px}")
+    html.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>forgeplus report</title>"
+                    f"<style>{style}</style></head><body>{body}</body></html>\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.report", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("results", type=Path, help="a preset's or a sweep's --out")
+    p.add_argument("--out", type=Path, default=None, help="where the report goes (default RESULTS/report)")
+    p.add_argument("--videos", action="store_true", help="also render the chosen episodes from their bags")
+    args = p.parse_args(argv)
+    try:
+        md = write_report(args.results, args.out or args.results / "report", args.videos)
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    files = sorted(p.name for p in md.parent.iterdir() if p.is_file())
+    print(f"report: {md} and {md.with_suffix('.html').name} ({', '.join(files)})", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""The seven metrics: a small sweep with a break and a recovery in it, its own table, and
+the table ``replay`` recomputes from its bags alone, which must be the same, cell by cell."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from forgeplus_eval.metrics import EpisodeFacts, cell_metrics, transfer_rows
+
+pytestmark = pytest.mark.xdist_group("ros_graph")
+
+
+def _facts(**kw: object) -> EpisodeFacts:
+    base: dict[str, object] = dict(cell="c", seed=0, seated=True, timed_out=False, broken=False, f_max_n=10.0,
+                                   f_break_n=38.0, peak_contact_n=12.0, saturated_ticks=0, attempts=0, actions=(),
+                                   bad_release=False, release_contact_n=0.5)
+    return EpisodeFacts(**{**base, **kw})  # type: ignore[arg-type]
+
+
+def test_cell_metrics_by_hand():
+    facts = [_facts(seed=0, peak_contact_n=12.0),  # seated, 2 N over its 10 N budget
+             _facts(seed=1, seated=False, broken=True, peak_contact_n=40.0, f_break_n=35.0, attempts=1,
+                    actions=("regrasp",)),  # recovered? no: broke
+             _facts(seed=2, seated=False, timed_out=True, peak_contact_n=9.0, saturated_ticks=4, attempts=2,
+                    actions=("regrasp", "wiggle_search"), release_contact_n=None),  # held back by its ceiling
+             _facts(seed=3, f_max_n=40.0, f_break_n=33.0, peak_contact_n=20.0, attempts=1, actions=("regrasp",))]
+    row = cell_metrics("c", facts)
+    assert (row["episodes"], row["success"], row["breaks"], row["timeouts"]) == (4, 2, 1, 1)
+    assert cell_metrics("c", [_facts(broken=True)])["success"] == 0  # a seat that broke the part is no success
+    assert row["success_rate"] == 0.5 and row["breakage_rate"] == 0.25
+    assert row["over_budget"] == 1 and row["under_budget"] == 1  # 40 N > 33 N; the saturated timeout
+    assert row["margin_min_n"] == -7.0 and row["margin_mean_n"] == round((28 + 25 + 28 - 7) / 4, 2)
+    assert (row["with_recovery"], row["recovered"], row["recovery_efficacy"]) == (3, 1, round(1 / 3, 3))
+    assert row["decisions"] == "regrasp:3 wiggle_search:1"
+    assert row["peak_max_n"] == 40.0 and row["peak_per_success_n"] == 16.0  # (12 + 20) / 2
+    assert row["overshoot_max_n"] == 30.0 and row["overshoot_episodes"] == 2  # 40 - 10, and 12 - 10
+    assert row["overshoot_mean_n"] == 8.0  # (2 + 30 + 0 + 0) / 4
+    assert row["release_mean_n"] == 0.5
+
+
+def test_transfer_pairs_the_grippers():
+    rows = [cell_metrics(f"supervisor-none-{g}-abs_gear-none", [_facts(seated=s)])
+            for g, s in (("franka_hand", True), ("robotiq_2f140", False))]
+    rows.append(cell_metrics("supervisor-none-franka_hand-steel_gear-none", [_facts()]))  # one gripper only
+    assert transfer_rows(rows) == [{"cell": "supervisor-none-abs_gear-none", "franka_hand_success_rate": 1.0,
+                                    "robotiq_2f140_success_rate": 0.0, "franka_hand_breakage_rate": 0.0,
+                                    "robotiq_2f140_breakage_rate": 0.0, "success_ratio_2f140_to_franka": 0.0}]
+
+
+def test_replay_recomputes_the_sweeps_table_from_the_bags(tmp_path: Path):
+    pytest.importorskip("rclpy")
+    from forgeplus_eval import replay, sweep
+
+    out = tmp_path / "sweep"
+    # the fixed 60 N ceiling breaks the ABS gear; the tilted slip is recovered by the supervisor
+    for budget, recovery, disturbance in (("fixed", "none", "none"), ("supervisor", "supervisor", "slip_tilt")):
+        assert sweep.main(["--budget", budget, "--recovery", recovery, "--disturbance", disturbance, "--episodes", "1",
+                           "--seed", "1", "--step-cap-s", "25", "--workers", "1", "--out", str(out / budget)]) == 0
+    rows = [c for budget in ("fixed", "supervisor") for c in json.loads((out / budget / "sweep.json").read_text())["cells"]]
+    assert sum(r["breaks"] for r in rows) >= 1 and sum(r["recovered"] for r in rows) >= 1
+    for budget in ("fixed", "supervisor"):  # bags alone: nothing else of the sweep is left
+        shutil.rmtree(out / budget / "shards")
+        for p in [*(out / budget).glob("*.*"), *(out / budget).glob("*/episodes.jsonl")]:
+            p.unlink()
+    left = [p for p in out.rglob("*") if p.is_file()]
+    assert left and all((p.parent / "metadata.yaml").is_file() for p in left)  # only bags are left
+    assert replay.main([str(out), "--out", str(tmp_path / "replayed")]) == 0
+    replayed = json.loads((tmp_path / "replayed" / "metrics.json").read_text())["cells"]
+    assert replayed == sorted(rows, key=lambda r: r["cell"])
