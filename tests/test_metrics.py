@@ -70,3 +70,23 @@ def test_replay_recomputes_the_sweeps_table_from_the_bags(tmp_path: Path):
     assert replay.main([str(out), "--out", str(tmp_path / "replayed")]) == 0
     replayed = json.loads((tmp_path / "replayed" / "metrics.json").read_text())["cells"]
     assert replayed == sorted(rows, key=lambda r: r["cell"])
+
+
+def test_counterfactual_asks_every_selector_at_every_recorded_failure(tmp_path: Path):
+    pytest.importorskip("rclpy")
+    from forgeplus_eval import replay, sweep
+
+    out = tmp_path / "sweep"
+    assert sweep.main(["--recovery", "supervisor", "--disturbance", "slip_tilt", "--episodes", "1", "--seed", "1",
+                       "--step-cap-s", "25", "--workers", "1", "--out", str(out)]) == 0
+    record = json.loads((out / "journal.jsonl").read_text().splitlines()[0])
+    decisions = record["control"]["decisions"]
+    assert decisions  # the tilted slip was recovered from, with at least one decision
+    assert replay.main([str(out), "--out", str(tmp_path / "cf"), "--counterfactual", "reasoned", "rules"]) == 0
+    rows = json.loads((tmp_path / "cf" / "counterfactual.json").read_text())["failures"]
+    assert [(r["attempt"], r["failure"], r["chosen"]) for r in rows] == [
+        (d["attempt"], d["failure"], d["action"]) for d in decisions]
+    assert all(r["rules"] == "wiggle_search" for r in rows if r["failure"] == "hover")  # the rules' hover answer
+    # the supervisor ran reasoned: asked again with its recorded first request, it answers the same
+    assert rows[0]["reasoned"] == rows[0]["chosen"]
+    assert all(r["replayed_signature"].startswith(r["failure"].upper()) for r in rows)

@@ -35,10 +35,11 @@ SCALES = ("smoke", "standard", "full")
 GRIPPERS = ("franka_hand", "robotiq_2f140")
 SELECTORS = ("supervisor", "vision_proxy", "rules", "press_harder", "none")
 LOCAL_MODEL = "smollm2-135m-local"  # the label of the local model's rows (--model of the openai backend)
-# The local model (SmolLM2-135M on llama-server, 2 CPU threads) took 30-33 s per recovery decision and
-# 17 s per budget on an idle 2-core machine (forgeplus_llm.ask, this session), past the graph's 10 s
-# decision timeout: with it, every decision was the timeout's safe default, a row of timeouts rather
-# than of the model's judgement. Its rows wait longer (the lockstep sim waits, so physics is unchanged).
+# The local model (SmolLM2-135M on llama-server, 2 CPU threads) took 3-70 s per recovery decision and
+# 17 s per budget on this 2-core machine, depending on what else ran (forgeplus_llm.ask and a sweep
+# episode, this session): past the graph's 10 s decision timeout, every decision was the timeout's safe
+# default, a row of timeouts rather than of the model's judgement. Its rows wait longer (the lockstep
+# sim waits for the decision, so the physics is the same).
 LOCAL_DECISION_TIMEOUT_S = 150.0
 LOCAL_LLM_TIMEOUT_S = 120.0
 
@@ -95,9 +96,9 @@ def _recovery(gripper: str, local: bool) -> Group:
                  "section 5.4, the recovery table (tab:sweep) and its figure (fig:sweep)",
                  {"task": ["gear"], "gripper": [gripper], "object-class": ["abs_gear"], "disturbance": ["slip_tilt"],
                   "recovery": ["supervisor"] if local else list(SELECTORS), "budget": ["supervisor"],
-                  "step-cap-s": [f"{RECOVERY_STEP_CAP_S[gripper]:g}"]}, (1, 4, 25) if local else (1, 25, 25),
+                  "step-cap-s": [f"{RECOVERY_STEP_CAP_S[gripper]:g}"]}, (1, 8, 25) if local else (1, 25, 25),
                  local_model=local,
-                 notes=(*(("the local model's rows: 4 episodes at the standard scale, since each decision takes ~30 s; "
+                 notes=(*(("the local model's rows: 8 episodes at the standard scale, since a decision takes 3-70 s; "
                           f"decision timeout {LOCAL_DECISION_TIMEOUT_S:g} s",) if local else ()),
                         "slip_tilt: the 5 mm slip with a hand-set 7.5-9.5 deg tilt; the tilt does not emerge from "
                         "MuJoCo's pads (docs/findings-skill.md section 1), so this is a labelled, drawn tilt",

@@ -22,6 +22,7 @@ import argparse
 import csv
 import json
 import math
+import subprocess
 import sys
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
@@ -32,7 +33,7 @@ from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, EpisodeFacts, cell_metric
 from .recording import PRIVATE_TOPIC
 from .tables import write_tables
 
-__all__ = ["EpisodeReplay", "facts_from_replay", "find_bags", "main", "metrics_rows", "replay_bag"]
+__all__ = ["EpisodeReplay", "facts_from_replay", "find_bags", "main", "metrics_rows", "parser", "replay_bag"]
 
 CONTACT, COMMAND, WRENCH, EVENTS, POSE = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/wrench",
                                           "/forgeplus/episode_events", "/forgeplus/part_pose")
@@ -111,17 +112,19 @@ class _BagData:
     commands: dict[int, Any] = field(default_factory=dict)
     wrenches: dict[int, Any] = field(default_factory=dict)
     poses: dict[int, float] = field(default_factory=dict)
+    pose_full: dict[int, Any] = field(default_factory=dict)  # the part's whole pose, by stamp
     private: list[dict[str, Any]] = field(default_factory=list)
     events: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
 
-def _read_bag(bag: Path) -> _BagData:
+def _read_bag(bag: Path, poses_full: bool = False, private: bool = True) -> _BagData:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     d = _BagData()
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        wanted = [c for c in reader.connections if c.topic in (CONTACT, COMMAND, WRENCH, EVENTS, POSE, PRIVATE_TOPIC)]
+        topics = (CONTACT, COMMAND, WRENCH, EVENTS, POSE, *((PRIVATE_TOPIC,) if private else ()))
+        wanted = [c for c in reader.connections if c.topic in topics]
         d.counts = {c.topic: c.msgcount for c in reader.connections}
         for conn, _, raw in reader.messages(connections=wanted):
             msg: Any = reader.deserialize(raw, conn.msgtype)
@@ -133,6 +136,8 @@ def _read_bag(bag: Path) -> _BagData:
                 d.wrenches[_stamp_ns(msg.header)] = msg.wrench.force
             elif conn.topic == POSE:
                 d.poses[_stamp_ns(msg.header)] = float(msg.pose.position.z)
+                if poses_full:
+                    d.pose_full[_stamp_ns(msg.header)] = msg.pose
             elif conn.topic == EVENTS:
                 d.events.append((str(msg.event), json.loads(msg.detail_json or "{}")))
             else:
@@ -274,13 +279,33 @@ def _row(r: EpisodeReplay) -> dict[str, Any]:
     return row
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The command line of ``replay`` (and of its counterfactual, :mod:`.counterfactual`)."""
     p = argparse.ArgumentParser(prog="python -m forgeplus_eval.replay", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folders", type=Path, nargs="+", help="a graph's out_dir, a sweep's --out, or bags")
     p.add_argument("--out", type=Path, default=None, help="where replay.{json,csv,md} go (default: the first folder)")
     p.add_argument("--series", action="store_true", help="also one per-tick CSV per episode (under --out/series)")
-    args = p.parse_args(argv)
+    cf = p.add_argument_group("counterfactual replay (forgeplus_eval.counterfactual)")
+    cf.add_argument("--counterfactual", nargs="+", default=None, metavar="SELECTOR",
+                    help="ask these selectors what they would have chosen at every recorded failure: "
+                         "reasoned, rules, vision_proxy, press_harder, openai, ollama")
+    cf.add_argument("--local-model", action="store_true",
+                    help="add the openai backend against the local llama-server (started for the run)")
+    cf.add_argument("--base-url", default=None, help="the openai/ollama backend's server")
+    cf.add_argument("--model", default=None)
+    cf.add_argument("--limit", type=int, default=0,
+                    help="ask an LLM server (openai, ollama) at most this many failures, the first ones (0: all)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser().parse_args(argv)
+    if args.counterfactual or args.local_model:
+        # the selectors (the agent stack) run in a process of their own, never beside the evaluator's
+        # records; the counterfactual reads the bags' public topics only
+        return subprocess.call([sys.executable, "-m", "forgeplus_eval.counterfactual", *argv])
     missing = [str(f) for f in args.folders if not f.exists()]
     if missing:
         print(f"error: no such folder: {', '.join(missing)}", file=sys.stderr)
