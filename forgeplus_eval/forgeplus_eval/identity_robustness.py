@@ -203,9 +203,10 @@ def outcome_of(p_break_at_overshoot: float) -> str:
     return "risky" if p_break_at_overshoot > RISKY_P else "safe"
 
 
-def overshoot_from_sweep(folder: Path, quantile: float = 0.95) -> tuple[float, str]:
+def overshoot_from_sweep(folder: Path, quantile: float = 0.95, cell: str = "") -> tuple[float, str]:
     """The ``quantile`` of ``control.peak_contact_n / control.f_max_n`` over the episodes of a
-    sweep's ``journal.jsonl`` in ``folder``, and where it came from."""
+    sweep's ``journal.jsonl`` in ``folder`` (those of cells whose name starts with ``cell``), and
+    where it came from."""
     journal = folder / "journal.jsonl"
     if not journal.is_file():
         raise EvalError(f"{folder} holds no journal.jsonl: give a sweep's --out folder")
@@ -214,7 +215,10 @@ def overshoot_from_sweep(folder: Path, quantile: float = 0.95) -> tuple[float, s
         if not line.strip():
             continue
         try:
-            control = json.loads(line).get("control", {})
+            record = json.loads(line)
+            if not str(record.get("cell", "")).startswith(cell):
+                continue
+            control = record.get("control", {})
             ratio = float(control["peak_contact_n"]) / float(control["f_max_n"])
         except (json.JSONDecodeError, AttributeError, KeyError, TypeError, ValueError, ZeroDivisionError):
             continue  # a torn last line, or an episode without a ceiling
@@ -223,7 +227,8 @@ def overshoot_from_sweep(folder: Path, quantile: float = 0.95) -> tuple[float, s
     if not ratios:
         raise EvalError(f"{journal} has no episode with control.peak_contact_n and a positive control.f_max_n")
     value = float(np.quantile(ratios, quantile))
-    return value, (f"p{100 * quantile:g} of peak_contact_n / f_max_n over {len(ratios)} episodes of {journal} "
+    return value, (f"p{100 * quantile:g} of peak_contact_n / f_max_n over {len(ratios)} episodes"
+                   f"{' of ' + cell + '*' if cell else ''} in {journal} "
                    f"(max {max(ratios):.2f})")
 
 
@@ -456,8 +461,13 @@ def local_spec(base_url: str) -> BackendSpec:
 
 
 def run_for_preset(out: Path, base_url: str | None) -> dict[str, Any]:
-    """The preset's identity table: ``reasoned``, and the local model at ``base_url`` if given."""
+    """The preset's identity table: ``reasoned``, and the local model at ``base_url`` if given; the
+    overshoot measured by the preset's own fragile-gear budget cells when they ran before it."""
     specs = [BackendSpec("reasoned", "reasoned")] + ([local_spec(base_url)] if base_url else [])
+    measured = Path(out).parent / "budget"
+    if (measured / "journal.jsonl").exists():
+        overshoot, source = overshoot_from_sweep(measured, cell="supervisor-")  # the budget setter's cell
+        return run(specs, out, overshoot=overshoot, overshoot_source=source)
     return run(specs, out)
 
 

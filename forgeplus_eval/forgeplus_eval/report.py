@@ -366,7 +366,7 @@ def _videos(chosen: list[Chosen], out: Path) -> dict[str, Path]:
     for c in chosen:
         name = re.sub(r"[^a-z0-9]+", "_", c.title.lower()).strip("_") + ".mp4"
         path = out / "videos" / name
-        if render.main([str(c.bag), "--out", str(path)]) == 0:
+        if render.main([str(c.bag), "--out", str(path), "--fps", "15"]) == 0:
             made[c.title] = path
     return made
 
@@ -402,11 +402,15 @@ def _provenance(run: Run) -> list[str]:
 
 def _extra_tables(run: Run) -> list[str]:
     lines: list[str] = []
-    for stem, title in (("identity/identity_robustness.md", "Identity robustness"),
-                        ("counterfactual/counterfactual.md", "Counterfactual replay of the recovery failures")):
+    for stem, full, title in (
+            ("identity/identity_robustness_summary.md", "identity/identity_robustness.md",
+             "Identity robustness of the budget setter"),
+            ("counterfactual/counterfactual.md", "counterfactual/counterfactual_failures.md",
+             "Counterfactual replay of the recovery failures")):
         path = run.folder / stem
         if path.exists():
-            lines += [f"## {title}", "", path.read_text().strip(), ""]
+            lines += [f"## {title}", "", path.read_text().strip(), "",
+                      f"Every row: `{run.folder / full}`.", ""]
     return lines
 
 
