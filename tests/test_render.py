@@ -18,10 +18,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from forgeplus_eval import render
+from forgeplus_eval import hud, render
+from forgeplus_eval.episode_bag import Decision, RenderError, frame_indices, read_episode
+from forgeplus_eval.hud import (CARD_BORDER_RGB, FILL_RGB, GAUGE_BG_RGB, LEARNED_RGB, OVER_F_MAX_RGB, SCRIPTED_RGB,
+                                BROKEN_RGB, HudState)
 from forgeplus_eval.recording import EpisodeRecorder, find_interface_msgs
-from forgeplus_eval.render import (CARD_BORDER_RGB, FILL_RGB, GAUGE_BG_RGB, LEARNED_RGB, OVER_F_MAX_RGB, SCRIPTED_RGB,
-                                   BROKEN_RGB, Decision, HudState, RenderError, RenderOptions)
+from forgeplus_eval.render import RenderOptions
 from forgeplus_sim import World, default_config
 
 W, H, FPS, HOLD_S = 320, 240, 4.0, 0.5
@@ -87,7 +89,7 @@ def _bag_facts(bag: Path) -> dict[str, Any]:
             "f_break_n": next(p["f_break_n"] for p in private if "f_break_n" in p and "verdict" not in p)}
 
 
-def _fill_px(frame: np.ndarray, box: render.Box) -> int:
+def _fill_px(frame: np.ndarray, box: hud.Box) -> int:
     """The length of the bright run (the fill) from the bar's left end, on its middle row."""
     row = frame[(box.y0 + box.y1) // 2, box.x0:box.x1].astype(float)
     luma = row @ np.array([0.299, 0.587, 0.114])
@@ -125,16 +127,16 @@ def test_the_gauge_badge_and_card_follow_the_recorded_episode(rendered: dict[str
     forces = np.array(car["frame_contact_n"])
     low, high = int(np.argmin(forces)), int(np.argmax(forces))
     assert forces[low] == 0.0 and forces[high] > 2.0, "the episode should start free and press on the part"
-    box = render.gauge_box(W, H)
-    episode = render.read_episode(episode_bag)
-    scale = render.gauge_scale_n(episode)
+    box = hud.gauge_box(W, H)
+    episode = read_episode(episode_bag)
+    scale = hud.gauge_scale_n(episode)
     assert episode.f_break_n == facts["f_break_n"] and scale >= facts["f_break_n"]
-    expected = render.gauge_x(float(forces[high]), scale, box) - box.x0
+    expected = hud.gauge_x(float(forces[high]), scale, box) - box.x0
     assert expected > 10
     assert _fill_px(frames[low], box) <= 2
     assert abs(_fill_px(frames[high], box) - expected) <= 3
     # the phase badge: the first frame is staging (SCRIPTED), some later frame is the learned skill
-    x, y = render.badge_corner(W, H)
+    x, y = hud.badge_corner(W, H)
     assert _near(frames[0][y + 2, x + 2], SCRIPTED_RGB)
     phase = dict(zip(episode.timeline.tick.tolist(), episode.timeline.phase))
     learned = [k for k, t in enumerate(car["frame_ticks"]) if phase[t] == "learned"]
@@ -142,7 +144,7 @@ def test_the_gauge_badge_and_card_follow_the_recorded_episode(rendered: dict[str
     # the decision card: the recorded decisions, drawn from the first one's tick on
     assert [d["action"] for d in car["decisions"]] == facts["decisions"] != []
     first = car["decisions"][0]["tick"]
-    card = render.card_box(W, H)
+    card = hud.card_box(W, H)
     border = [float(np.mean(_near(f[card.y0, card.x0 + 3:card.x1 - 3], CARD_BORDER_RGB))) for f in frames]
     before = [b for b, t in zip(border, car["frame_ticks"]) if t < first]
     after = [b for b, t in zip(border, car["frame_ticks"]) if t >= first]
@@ -157,68 +159,68 @@ def _state(**changes: Any) -> HudState:
 
 
 def _gauge_colors(frame: np.ndarray) -> list[tuple[int, int, int]]:
-    box = render.gauge_box(frame.shape[1], frame.shape[0])
+    box = hud.gauge_box(frame.shape[1], frame.shape[0])
     return [tuple(int(v) for v in p) for p in frame[(box.y0 + box.y1) // 2, box.x0:box.x1]]
 
 
 def test_the_gauge_fills_to_the_force_and_colours_the_ceilings():
     blank = np.zeros((H, W, 3), dtype=np.uint8)
-    box = render.gauge_box(W, H)
+    box = hud.gauge_box(W, H)
     for force, color in ((0.0, FILL_RGB), (6.0, FILL_RGB), (12.0, OVER_F_MAX_RGB), (30.0, BROKEN_RGB)):
-        out = render.draw_hud(blank, _state(contact_n=force, peak_n=force))
+        out = hud.draw_hud(blank, _state(contact_n=force, peak_n=force))
         row = _gauge_colors(out)
-        end = render.gauge_x(force, 32.0, box) - box.x0
+        end = hud.gauge_x(force, 32.0, box) - box.x0
         if force < 10.0:  # below the markers: the fill alone
             assert row[:end] == [color] * end
         else:  # the markers it passed drawn over it
-            assert set(row[:end]) <= {color, render.F_MAX_RGB, BROKEN_RGB} and row[:end].count(color) >= end - 6
-        assert set(row[end:]) - {render.F_MAX_RGB, render.F_BREAK_RGB, BROKEN_RGB} == {GAUGE_BG_RGB}
+            assert set(row[:end]) <= {color, hud.F_MAX_RGB, BROKEN_RGB} and row[:end].count(color) >= end - 6
+        assert set(row[end:]) - {hud.F_MAX_RGB, hud.F_BREAK_RGB, BROKEN_RGB} == {GAUGE_BG_RGB}
     assert not blank.any(), "the frame handed in is left untouched"
-    f_break_x = render.gauge_x(28.0, 32.0, box)
-    intact = render.draw_hud(blank, _state(contact_n=5.0, peak_n=20.0))
-    broken = render.draw_hud(blank, _state(contact_n=5.0, peak_n=29.0))  # the peak went over F_break earlier
+    f_break_x = hud.gauge_x(28.0, 32.0, box)
+    intact = hud.draw_hud(blank, _state(contact_n=5.0, peak_n=20.0))
+    broken = hud.draw_hud(blank, _state(contact_n=5.0, peak_n=29.0))  # the peak went over F_break earlier
     marker = (box.y0 + box.y1) // 2, f_break_x
-    assert tuple(intact[marker]) == render.F_BREAK_RGB and tuple(broken[marker]) == BROKEN_RGB
-    unknown = render.draw_hud(blank, _state(f_break_n=math.nan))  # no draw in the bag: no marker
-    assert render.F_BREAK_RGB not in _gauge_colors(unknown)
+    assert tuple(intact[marker]) == hud.F_BREAK_RGB and tuple(broken[marker]) == BROKEN_RGB
+    unknown = hud.draw_hud(blank, _state(f_break_n=math.nan))  # no draw in the bag: no marker
+    assert hud.F_BREAK_RGB not in _gauge_colors(unknown)
 
 
 @pytest.mark.parametrize("phase, rgb", [("learned", LEARNED_RGB), ("scripted", SCRIPTED_RGB), ("staging", SCRIPTED_RGB),
                                         ("await_decision", SCRIPTED_RGB), ("expert", SCRIPTED_RGB)])
 def test_the_badge_says_learned_or_scripted(phase: str, rgb: tuple[int, int, int]):
-    out = render.draw_hud(np.zeros((H, W, 3), dtype=np.uint8), _state(phase=phase))
-    x, y = render.badge_corner(W, H)
+    out = hud.draw_hud(np.zeros((H, W, 3), dtype=np.uint8), _state(phase=phase))
+    x, y = hud.badge_corner(W, H)
     assert tuple(out[y + 2, x + 2]) == rgb
-    assert render.phase_kind(phase) == ("LEARNED" if phase == "learned" else "SCRIPTED")
+    assert hud.phase_kind(phase) == ("LEARNED" if phase == "learned" else "SCRIPTED")
 
 
 def test_the_card_shows_a_decision_and_the_outcome_its_banner():
     blank = np.full((H, W, 3), 128, dtype=np.uint8)
-    card = render.card_box(W, H)
-    plain = render.draw_hud(blank, _state())
-    shown = render.draw_hud(blank, _state(decision=DECISION))
+    card = hud.card_box(W, H)
+    plain = hud.draw_hud(blank, _state())
+    shown = hud.draw_hud(blank, _state(decision=DECISION))
     top = slice(card.x0 + 3, card.x1 - 3)
     assert not _near(plain[card.y0, top], CARD_BORDER_RGB, 1).any()
     assert _near(shown[card.y0, top], CARD_BORDER_RGB, 1).all()
     assert (shown[card.y0 + 4:card.y0 + 40, card.x0 + 4:card.x1 - 4] != 128).any(axis=-1).mean() > 0.5
-    done = render.draw_hud(blank, _state(outcome="SEATED | intact", outcome_ok=True))
-    failed = render.draw_hud(blank, _state(outcome="NOT SEATED | BROKEN"))
+    done = hud.draw_hud(blank, _state(outcome="SEATED | intact", outcome_ok=True))
+    failed = hud.draw_hud(blank, _state(outcome="NOT SEATED | BROKEN"))
     assert _near(done, LEARNED_RGB, 1).sum() > _near(plain, LEARNED_RGB, 1).sum() + 200
     assert _near(failed, BROKEN_RGB, 1).sum() > 200
     with pytest.raises(RenderError, match=r"\(h, w, 3\) uint8"):
-        render.draw_hud(np.zeros((H, W), dtype=np.uint8), _state())
+        hud.draw_hud(np.zeros((H, W), dtype=np.uint8), _state())
 
 
 # ---- frames, fingers, options, errors ---------------------------------------------------------
 def test_frames_are_taken_at_the_rate_of_sim_time():
     times = np.arange(1, 1201) / 120.0  # ticks of 10 s
-    picked = render.frame_indices(times, 30.0)
+    picked = frame_indices(times, 30.0)
     assert len(picked) == math.floor((times[-1] - times[0]) * 30 + 1e-9) + 1 + 1  # the last tick added
     assert picked[0] == 0 and picked[-1] == 1199 and set(np.diff(picked[:-1])) == {4}
-    assert render.frame_indices(times, 30.0, every=100) == [*range(0, 1200, 100), 1199]
-    few = render.frame_indices(times, 30.0, max_frames=7)
+    assert frame_indices(times, 30.0, every=100) == [*range(0, 1200, 100), 1199]
+    few = frame_indices(times, 30.0, max_frames=7)
     assert len(few) == 7 and few[0] == 0 and few[-1] == 1199 and sorted(few) == few
-    assert render.frame_indices(np.array([]), 30.0) == []
+    assert frame_indices(np.array([]), 30.0) == []
 
 
 @pytest.mark.parametrize("task", ["gear", "bottle"])

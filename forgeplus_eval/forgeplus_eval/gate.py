@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from dataclasses import asdict
@@ -37,20 +36,9 @@ from forgeplus_llm.recovery import RecoverySelector
 
 from .errors import EvalError
 from .judge import judge_episode
+from .provenance import code_version
 
 __all__ = ["main", "release_totals", "run_gate"]
-
-
-def _code_version() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=5
-        )
-        if out.returncode == 0:
-            return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return "unknown"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -155,7 +143,7 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     settings = EpisodeSettings(k_max=args.k_max, step_cap_s=args.step_cap_s, kill_switch_fraction=args.kill_switch,
                                allow_force_escalation=args.recovery == "press_harder")
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-    config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": _code_version(),
+    config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": code_version(),
                    "policy_note": note})
     records: list[dict[str, Any]] = []
     report: dict[str, object] = {"config": config, "episodes": records, "totals": {}}
