@@ -125,12 +125,13 @@ def _selector(name: str, seed: int, base_url: str | None, model: str | None) -> 
 def ask_selectors(points: Sequence[FailurePoint], selectors: Sequence[str], base_url: str | None = None,
                   model: str | None = None, limit: dict[str, int] | None = None) -> list[dict[str, Any]]:
     """A row per failure point: what was chosen, and what each selector chooses now
-    (``limit``: at most that many points asked of a slow selector, the first ones; the rest '-')."""
+    (``limit``: at most that many points asked of a slow selector, spread evenly over the list; the rest '-')."""
     from forgeplus_llm.recovery import RecoveryRequest
 
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     cache: dict[tuple[str, str], str] = {}
+    picked = {name: _spread(len(points), k) for name, k in (limit or {}).items()}
     for i, p in enumerate(points):
         row: dict[str, Any] = {"bag": f"{p.cell}/{Path(p.bag).name}", "attempt": p.attempt, "failure": p.failure,
                                "f_max_n": p.f_max_n, "chosen": p.chosen, "chosen_by": p.chosen_by,
@@ -138,7 +139,7 @@ def ask_selectors(points: Sequence[FailurePoint], selectors: Sequence[str], base
                                "replayed_signature": p.signature.token(p.failure)}
         request = RecoveryRequest(p.task, p.failure, p.attempt, K_MAX, p.f_max_n, p.signature, p.previous)
         for name in selectors:
-            if limit and name in limit and i >= limit[name]:
+            if name in picked and i not in picked[name]:
                 row[name] = "-"
                 continue
             key = (name, repr((request, p.seed if name == "vision_proxy" else 0)))
@@ -151,6 +152,11 @@ def ask_selectors(points: Sequence[FailurePoint], selectors: Sequence[str], base
               f"{p.chosen}; " + ", ".join(f"{s} {row[s]}" for s in selectors) + f" | ETA {eta:.0f} s",
               file=sys.stderr, flush=True)
     return rows
+
+
+def _spread(n: int, k: int) -> set[int]:
+    """``k`` of the indices 0..n-1, evenly spaced (all of them if k >= n)."""
+    return set(range(n)) if k >= n or k <= 0 else {int(round(x)) for x in np.linspace(0, n - 1, k)}
 
 
 def summary_rows(rows: Sequence[dict[str, Any]], selectors: Sequence[str]) -> list[dict[str, Any]]:
@@ -212,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                                                  "same_as_chosen"], summary,
                          preamble=f"{len(rows)} recorded failure(s) in {len(bags)} bag(s); each re-encoded from the "
                                   "recorded wrench and part pose and put to each selector"
-                                  + (f" (an LLM server asked the first {args.limit})" if args.limit else "")
+                                  + (f" (an LLM server asked {args.limit} of them, spread evenly)" if args.limit else "")
                                   + ". Per failure: counterfactual_failures.md.")
     print("\n".join(lines))
     return 0

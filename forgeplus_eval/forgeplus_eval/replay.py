@@ -295,7 +295,7 @@ def parser() -> argparse.ArgumentParser:
     cf.add_argument("--base-url", default=None, help="the openai/ollama backend's server")
     cf.add_argument("--model", default=None)
     cf.add_argument("--limit", type=int, default=0,
-                    help="ask an LLM server (openai, ollama) at most this many failures, the first ones (0: all)")
+                    help="ask an LLM server (openai, ollama) at most this many failures, spread evenly (0: all)")
     return p
 
 
