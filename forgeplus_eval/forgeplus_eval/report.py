@@ -318,6 +318,11 @@ def _choose(run: Run) -> list[Chosen]:
          lambda r: r["verdict"]["broken"]),
         ("a press-harder episode (slip, 2F-140)", "recovery-2f140", {"recovery": "press_harder"}, lambda r: True),
         ("an oracle-budget break", "budget", {"budget": "oracle"}, lambda r: r["verdict"]["broken"]),
+        ("a physical-slip break (Franka hand)", "recovery-physical-slip",
+         {"gripper": "franka_hand", "recovery": "none"}, lambda r: r["verdict"]["broken"]),
+        ("a rim-wedge recovery (glass bottle)", "bottle-recovery",
+         {"object_class": "glass_bottle", "recovery": "supervisor"},
+         lambda r: r["control"]["success"] and not r["verdict"]["broken"] and r["control"]["decisions"]),
     ]
     out = []
     for title, group, part, want in picks:
