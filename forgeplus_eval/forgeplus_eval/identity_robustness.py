@@ -497,7 +497,16 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    logging.getLogger("forgeplus_llm.budget").setLevel(logging.ERROR)  # the tables record every reason
+    budget_log = logging.getLogger("forgeplus_llm.budget")
+    level = budget_log.level
+    budget_log.setLevel(logging.ERROR)  # the tables record every reason; restored after (main may run in-process)
+    try:
+        return _main(args)
+    finally:
+        budget_log.setLevel(level)
+
+
+def _main(args: argparse.Namespace) -> int:
     names = args.backend if args.backend is not None else ([] if args.local_model else ["reasoned"])
     specs: list[BackendSpec] = []
     try:
