@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import base64
 import json
+import os
 import re
+import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -364,14 +366,17 @@ def _fig_traces(chosen: list[Chosen], out: Path) -> Path | None:
 
 
 def _videos(chosen: list[Chosen], out: Path) -> dict[str, Path]:
-    from . import render
-
+    """Each chosen episode rendered by ``python -m forgeplus_eval.render`` (a process of its own:
+    MuJoCo's GL backend is chosen when it is imported, and this process imported it already)."""
     made: dict[str, Path] = {}
     (out / "videos").mkdir(parents=True, exist_ok=True)
-    for c in chosen:
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    for i, c in enumerate(chosen, 1):
         name = re.sub(r"[^a-z0-9]+", "_", c.title.lower()).strip("_") + ".mp4"
         path = out / "videos" / name
-        if render.main([str(c.bag), "--out", str(path), "--fps", "15"]) == 0:
+        print(f"report: rendering [{i}/{len(chosen)}] {c.title} -> {path}", file=sys.stderr, flush=True)
+        cmd = [sys.executable, "-m", "forgeplus_eval.render", str(c.bag), "--out", str(path), "--fps", "15"]
+        if subprocess.run(cmd, env=env, check=False).returncode == 0:
             made[c.title] = path
     return made
 
