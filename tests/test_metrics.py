@@ -72,21 +72,36 @@ def test_replay_recomputes_the_sweeps_table_from_the_bags(tmp_path: Path):
     assert replayed == sorted(rows, key=lambda r: r["cell"])
 
 
-def test_counterfactual_asks_every_selector_at_every_recorded_failure(tmp_path: Path):
+def test_counterfactual_and_report_of_a_recovery(tmp_path: Path):
+    """One recovered slip as a preset's recovery group: the counterfactual asks every selector at
+    every recorded failure, and the report sets the run beside the paper, with its figures."""
     pytest.importorskip("rclpy")
-    from forgeplus_eval import replay, sweep
+    from forgeplus_eval import replay, report, sweep
 
-    out = tmp_path / "sweep"
+    run = tmp_path / "run"
+    out = run / "recovery-franka"
     assert sweep.main(["--recovery", "supervisor", "--disturbance", "slip_tilt", "--episodes", "1", "--seed", "1",
                        "--step-cap-s", "25", "--workers", "1", "--out", str(out)]) == 0
+    (run / "preset.json").write_text(json.dumps({"preset": "recovery", "scale": "smoke", "wall_s": 1.0,
+                                                 "groups": {"recovery-franka": {}}}))
     record = json.loads((out / "journal.jsonl").read_text().splitlines()[0])
     decisions = record["control"]["decisions"]
-    assert decisions  # the tilted slip was recovered from, with at least one decision
-    assert replay.main([str(out), "--out", str(tmp_path / "cf"), "--counterfactual", "reasoned", "rules"]) == 0
-    rows = json.loads((tmp_path / "cf" / "counterfactual.json").read_text())["failures"]
+    assert record["control"]["success"] and "regrasp" in [d["action"] for d in decisions]
+    assert replay.main([str(out), "--out", str(run / "counterfactual"), "--counterfactual", "reasoned", "rules"]) == 0
+    rows = json.loads((run / "counterfactual" / "counterfactual.json").read_text())["failures"]
     assert [(r["attempt"], r["failure"], r["chosen"]) for r in rows] == [
         (d["attempt"], d["failure"], d["action"]) for d in decisions]
     assert all(r["rules"] == "wiggle_search" for r in rows if r["failure"] == "hover")  # the rules' hover answer
     # the supervisor ran reasoned: asked again with its recorded first request, it answers the same
     assert rows[0]["reasoned"] == rows[0]["chosen"]
     assert all(r["replayed_signature"].startswith(r["failure"].upper()) for r in rows)
+
+    assert report.main([str(run), "--out", str(tmp_path / "report")]) == 0
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "## Recovery sweep: franka_hand (step cap 25 s)" in md
+    assert "| supervisor | 100% (1/1) | 0 | 0 |" in md and "16/25, 3 br, 6 to" in md  # ours beside the paper's
+    assert "## Counterfactual replay of the recovery failures" in md and "a regrasp recovery (slip, Franka hand)" in md
+    for fig in ("fig_recovery.png", "fig_traces.png"):
+        assert (tmp_path / "report" / fig).stat().st_size > 10_000 and f"]({fig})" in md
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert html.count('src="data:image/png;base64,') == 2 and "<table>" in html  # self-contained

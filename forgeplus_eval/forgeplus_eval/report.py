@@ -150,13 +150,13 @@ def _budget_section(run: Run, paper: dict[str, Any]) -> list[str]:
             continue
         for r in sorted(s.rows, key=lambda r: BUDGET_ORDER.index(split_cell(r["cell"])["budget"])):
             budget = split_cell(r["cell"])["budget"]
-            p = paper["budget"]["rows"].get(budget, {})
+            p = paper["budget"]["rows"].get(budget, {}) if g == "budget" else {}  # the paper has no local model
             label = s.label(budget)
             rows.append([label, _pm(r["f_max_mean_n"]), f"{r['success_rate']:.3f}", f"{r['breakage_rate']:.3f}",
                          _trio(r), f"{r['over_budget']}/{r['episodes']}", _pm(r["overshoot_p95_n"]),
                          f"{r['peak_over_f_max_p95']:.2f}",
-                         f"{p.get('f_max_n', '-')} N: {p.get('success_rate', '-')} / {p.get('breakage_rate', '-')}; "
-                         f"peak {_trio(p) if 'peak_mean_n' in p else '-'}; over {p.get('over_budget', '-')}"])
+                         f"{p['f_max_n']} N: {p['success_rate']} / {p['breakage_rate']}; peak "
+                         f"{_trio(p) if 'peak_mean_n' in p else '-'}; over {p['over_budget']}" if p else "-"])
     if not rows:
         return []
     return ["## Budget baselines (fragile ABS gear, Franka hand)", "",
@@ -374,6 +374,10 @@ def _videos(chosen: list[Chosen], out: Path) -> dict[str, Path]:
     for i, c in enumerate(chosen, 1):
         name = re.sub(r"[^a-z0-9]+", "_", c.title.lower()).strip("_") + ".mp4"
         path = out / "videos" / name
+        sidecar = path.with_suffix(".json")
+        if path.exists() and sidecar.exists() and json.loads(sidecar.read_text()).get("bag") == str(c.bag):
+            made[c.title] = path  # rendered from this bag by an earlier report: kept
+            continue
         print(f"report: rendering [{i}/{len(chosen)}] {c.title} -> {path}", file=sys.stderr, flush=True)
         cmd = [sys.executable, "-m", "forgeplus_eval.render", str(c.bag), "--out", str(path), "--fps", "15"]
         if subprocess.run(cmd, env=env, check=False).returncode == 0:
