@@ -263,23 +263,30 @@ def _fig_recovery(run: Run, paper: dict[str, Any], out: Path) -> Path | None:
 
 
 def _fig_overshoot(run: Run, out: Path) -> Path | None:
+    """Per budget cell: the contact overshoot above F_max [N], and the peak as a multiple of F_max."""
     groups = [s for s in (run.group("budget"), run.group("budget-local")) if s is not None]
     if not groups:
         return None
     plt = _plt()
-    data, labels = [], []
+    over, ratio, labels = [], [], []
     for s in groups:
         for cell in sorted({r["cell"] for r in s.records},
                            key=lambda c: BUDGET_ORDER.index(split_cell(c)["budget"])):
             recs = [r for r in s.records if r["cell"] == cell]
-            data.append([float(r["verdict"]["peak_contact_n"]) - float(r["f_max_n"]) for r in recs])
-            labels.append(f"{s.label(split_cell(cell)['budget'])}\nF_max {sum(r['f_max_n'] for r in recs) / len(recs):.0f} N")
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    ax.boxplot(data, showfliers=True)
-    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
-    ax.axhline(0.0, color="black", lw=0.8)
-    ax.set_ylabel("peak contact - F_max [N]")
-    ax.set_title("clamp fidelity: contact overshoot above the budget, per budget (fragile ABS gear, Franka)")
+            peaks = [(float(r["verdict"]["peak_contact_n"]), float(r["f_max_n"])) for r in recs]
+            over.append([p - f for p, f in peaks])
+            ratio.append([p / f for p, f in peaks])
+            mean_f = sum(f for _, f in peaks) / len(peaks)
+            name = "budget setter\n(local model)" if s.name == "budget-local" else split_cell(cell)["budget"]
+            labels.append(f"{name}\nF_max {mean_f:.0f} N")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4))
+    for ax, data, ylabel, ref in ((axes[0], over, "peak contact - F_max [N]", 0.0),
+                                  (axes[1], ratio, "peak contact / F_max", 1.0)):
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
+        ax.axhline(ref, color="black", lw=0.8)
+        ax.set_ylabel(ylabel)
+    fig.suptitle("clamp fidelity per budget (fragile ABS gear, Franka hand): the contact against the ceiling")
     fig.tight_layout()
     path = out / "fig_overshoot.png"
     fig.savefig(path, dpi=110)
