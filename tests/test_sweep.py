@@ -21,6 +21,7 @@ pytestmark = pytest.mark.xdist_group("ros_graph")
     (["--recovery", "pray"], "unknown recovery 'pray'; valid: supervisor, none"),
     (["--gripper", "suction"], "suction"),
     (["--policy", "missing.pt"], "no policy checkpoint at missing.pt; valid policies: learned"),
+    (["--preset", "all", "--gripper", "franka_hand"], "--preset all sets the cells itself; drop --gripper"),
 ])
 def test_bad_cells_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str):
     assert sweep.main([*args, "--out", str(tmp_path / "out")]) == 2
