@@ -109,16 +109,14 @@ def failure_points(bag: Path) -> list[FailurePoint]:
     return out
 
 
-def _selector(name: str, seed: int, base_url: str | None, model: str | None) -> Any:
+def _llm_selector(name: str, base_url: str | None, model: str | None) -> Any:
+    """An LLM backend's selector (stateless: one serves every question of the run)."""
     from forgeplus_llm.backends import make_backend
-    from forgeplus_llm.baselines import SELECTOR_BASELINES, make_baseline
     from forgeplus_llm.recovery import RecoverySelector
 
-    if name in SELECTOR_BASELINES:
-        return make_baseline(name, seed)
     options: dict[str, Any] = {k: v for k, v in (("base_url", base_url), ("model", model)) if v}
     if name == "openai":
-        options["timeout_s"] = 120.0  # the local model takes ~30 s a decision on 2 cores (presets.py)
+        options["timeout_s"] = 120.0  # the local model takes 3-70 s a decision on 2 cores (presets.py)
     return RecoverySelector(make_backend(name, **options))
 
 
@@ -126,8 +124,10 @@ def ask_selectors(points: Sequence[FailurePoint], selectors: Sequence[str], base
                   model: str | None = None, limit: dict[str, int] | None = None) -> list[dict[str, Any]]:
     """A row per failure point: what was chosen, and what each selector chooses now
     (``limit``: at most that many points asked of a slow selector, spread evenly over the list; the rest '-')."""
+    from forgeplus_llm.baselines import SELECTOR_BASELINES, make_baseline
     from forgeplus_llm.recovery import RecoveryRequest
 
+    llm = {name: _llm_selector(name, base_url, model) for name in selectors if name not in SELECTOR_BASELINES}
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     cache: dict[tuple[str, str], str] = {}
@@ -144,7 +144,8 @@ def ask_selectors(points: Sequence[FailurePoint], selectors: Sequence[str], base
                 continue
             key = (name, repr((request, p.seed if name == "vision_proxy" else 0)))
             if key not in cache:  # the same request asked again: the same answer (a local model is slow)
-                cache[key] = str(_selector(name, p.seed, base_url, model).select(request).action)
+                selector = llm[name] if name in llm else make_baseline(name, p.seed)  # a baseline: drawn afresh
+                cache[key] = str(selector.select(request).action)
             row[name] = cache[key]
         rows.append(row)
         eta = (time.perf_counter() - t0) / (i + 1) * (len(points) - i - 1)
@@ -199,9 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         return ask_selectors(points, selectors, base_url, model, limit)
 
     if args.local_model:
-        from forgeplus_llm.local_server import LocalServer, ensure_installed
+        from forgeplus_llm.local_server import LocalServer
 
-        ensure_installed()
         selectors.append("openai")
         with LocalServer() as server:
             rows = run(server.base_url, LOCAL_MODEL)

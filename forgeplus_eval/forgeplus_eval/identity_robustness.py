@@ -62,6 +62,7 @@ from forgeplus_sim.identity import IdentityError, ObjectIdentity, parse_identity
 from .errors import EvalError
 from .fragility import draw_f_break, load_fragility
 from .presets import LOCAL_MODEL
+from .sweep_results import read_journal
 from .tables import write_tables
 
 __all__ = ["DEFAULT_DRAWS", "DEFAULT_OVERSHOOT", "KINDS", "LOCAL_MODEL", "BackendSpec", "IdentityCase",
@@ -211,17 +212,14 @@ def overshoot_from_sweep(folder: Path, quantile: float = 0.95, cell: str = "") -
     if not journal.is_file():
         raise EvalError(f"{folder} holds no journal.jsonl: give a sweep's --out folder")
     ratios: list[float] = []
-    for line in journal.read_text(encoding="utf-8").splitlines():
-        if not line.strip():
+    for record in read_journal(journal):
+        if not str(record.get("cell", "")).startswith(cell):
             continue
         try:
-            record = json.loads(line)
-            if not str(record.get("cell", "")).startswith(cell):
-                continue
             control = record.get("control", {})
             ratio = float(control["peak_contact_n"]) / float(control["f_max_n"])
-        except (json.JSONDecodeError, AttributeError, KeyError, TypeError, ValueError, ZeroDivisionError):
-            continue  # a torn last line, or an episode without a ceiling
+        except (AttributeError, KeyError, TypeError, ValueError, ZeroDivisionError):
+            continue  # an episode without a ceiling
         if math.isfinite(ratio) and ratio > 0.0:
             ratios.append(ratio)
     if not ratios:

@@ -28,12 +28,15 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .tables import write_tables
+
 __all__ = ["EpisodeFacts", "METRIC_COLUMNS", "TRANSFER_COLUMNS", "cell_metrics", "facts_from_record", "split_cell",
-           "transfer_rows"]
+           "transfer_rows", "write_metric_tables"]
 
 CELL_KEYS = ("budget", "recovery", "gripper", "object_class", "disturbance")
 METRIC_COLUMNS = (
@@ -145,3 +148,13 @@ def transfer_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
                         "success_ratio_2f140_to_franka": _r(rq["success_rate"] / fr["success_rate"])
                         if fr["success_rate"] else None})
     return out
+
+
+def write_metric_tables(out: Path, stem: str, rows: Sequence[Mapping[str, Any]], preamble: str) -> list[dict[str, Any]]:
+    """``<stem>.{csv,md}`` (a row per cell) and, when cells ran on both grippers, ``transfer.{csv,md}``
+    (metric 7) in ``out``; the transfer rows."""
+    write_tables(out, stem, METRIC_COLUMNS, rows, preamble=preamble)
+    transfer = transfer_rows(rows)
+    if transfer:
+        write_tables(out, "transfer", TRANSFER_COLUMNS, transfer, preamble="Cross-gripper transfer (metric 7).")
+    return transfer

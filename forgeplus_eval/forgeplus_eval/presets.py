@@ -173,10 +173,9 @@ def _local_model(needed: bool) -> Iterator[str | None]:
     if not needed:
         yield None
         return
-    from forgeplus_llm.local_server import LocalServer, ensure_installed
+    from forgeplus_llm.local_server import LocalServer
 
-    ensure_installed()
-    with LocalServer() as server:
+    with LocalServer() as server:  # installs llama-server and the model first if needed
         print(f"preset: local model server at {server.base_url} ({server.model.name})", file=sys.stderr, flush=True)
         yield server.base_url
 

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, EpisodeFacts, cell_metrics, transfer_rows
+from .metrics import EpisodeFacts, cell_metrics, write_metric_tables
 from .recording import PRIVATE_TOPIC
 from .tables import write_tables
 
@@ -327,10 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     (out / "replay.json").write_text(json.dumps([asdict(r) | {"ok": r.ok} for r in replays], indent=1))
     print("\n".join(write_tables(out, "replay", TABLE_COLUMNS, [_row(r) for r in replays])))
     rows = metrics_rows(replays)
-    (out / "metrics.json").write_text(json.dumps({"cells": rows, "transfer": transfer_rows(rows)}, indent=1))
-    write_tables(out, "metrics", METRIC_COLUMNS, rows, preamble="The seven metrics per cell, from the bags alone.")
-    if transfer_rows(rows):
-        write_tables(out, "transfer", TRANSFER_COLUMNS, transfer_rows(rows), preamble="Cross-gripper transfer.")
+    transfer = write_metric_tables(out, "metrics", rows, "The seven metrics per cell, from the bags alone.")
+    (out / "metrics.json").write_text(json.dumps({"cells": rows, "transfer": transfer}, indent=1))
     failed = sum(not r.ok for r in replays)
     print(f"replay: {len(replays)} episode(s), {failed} with a failed check; results in {out}/replay.{{json,csv,md}}, "
           f"the metrics per cell in {out}/metrics.{{json,csv,md}}"

@@ -35,6 +35,7 @@ from typing import Any
 import yaml
 
 from .errors import EvalError
+from .sweep_results import read_journal
 from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, split_cell, transfer_rows
 
 __all__ = ["Run", "load_run", "main", "write_report"]
@@ -77,14 +78,7 @@ class Run:
 
 def _load_sweep(name: str, folder: Path) -> Sweep:
     doc = json.loads((folder / "sweep.json").read_text())
-    journal = folder / "journal.jsonl"
-    records = []
-    if journal.exists():
-        for line in journal.read_text().splitlines():
-            try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:  # a torn last line of a crash
-                continue
+    records = read_journal(folder / "journal.jsonl")
     prov = folder / "provenance.json"
     return Sweep(name, folder, doc, records, json.loads(prov.read_text())["runs"] if prov.exists() else [])
 

@@ -41,14 +41,13 @@ from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGET_BASELINES
 from .errors import EvalError
-from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, cell_metrics, facts_from_record, transfer_rows
+from .metrics import cell_metrics, facts_from_record, write_metric_tables
 from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
 from .provenance import append_run
 from .runners import PoolRunner, Runner, SerialRunner
 from .shards import GRAPH_MODES, Cell, Shard, SweepSpec, ask_budgets, cell_name, plan_shards
 from .sweep_results import SweepResults
-from .tables import write_tables
 
 __all__ = ["main", "BUDGETS"]
 
@@ -60,7 +59,6 @@ PRESET_SEED = 7200  # a preset's first seed: no training run used it (training s
 RECOVERY_BASELINES = SELECTOR_BASELINES  # served by the supervisor node, labelled ("none" is a recovery of its own here)
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["supervisor"], "episodes": 2}
-COLUMNS = METRIC_COLUMNS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -126,15 +124,6 @@ def _row(name: str, records: list[dict[str, Any]]) -> dict[str, Any]:
     return cell_metrics(name, [facts_from_record(name, r) for r in records])
 
 
-def _write_tables(out: Path, rows: list[dict[str, Any]], note: str) -> None:
-    """``sweep.{csv,md}`` (a row per cell: the seven metrics) and, when cells ran on both grippers,
-    ``transfer.{csv,md}`` (metric 7)."""
-    write_tables(out, "sweep", COLUMNS, rows, preamble=f"Policy: {note}.")
-    transfer = transfer_rows(rows)
-    if transfer:
-        write_tables(out, "transfer", TRANSFER_COLUMNS, transfer, preamble="Cross-gripper transfer (metric 7).")
-
-
 def _check(args: argparse.Namespace) -> str:
     """What is wrong with the requested cells ("" if nothing), naming the valid choices."""
     from forgeplus_bringup.config import GRAPH_RECOVERIES
@@ -198,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     config["policy_note"] = note
     cells: list[Cell] = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
                                                args.disturbance))
-    results = SweepResults(args.out, config, cells, _row, lambda out, rows: _write_tables(out, rows, note))
+    results = SweepResults(args.out, config, cells, _row,
+                           lambda out, rows: write_metric_tables(out, "sweep", rows, f"Policy: {note}."))
     try:
         already = results.open(args.resume, args.overwrite)
     except EvalError as err:
@@ -297,7 +287,7 @@ def _auto_shard_size(args: argparse.Namespace, n_cells: int, runner: Runner) -> 
         return 0
     cap = 4 if isinstance(runner, PoolRunner) else 8
     per_cell = max(1, math.ceil(4 * args.workers / max(n_cells, 1)))
-    return max(1, min(cap, math.ceil(int(args.episodes) / per_cell)))
+    return max(1, min(cap, math.ceil(args.episodes / per_cell)))
 
 
 _REWRITE_S = 5.0

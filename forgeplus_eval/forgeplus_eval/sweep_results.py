@@ -23,13 +23,25 @@ from typing import Any
 from .errors import EvalError
 from .shards import Cell, cell_name, summary
 
-__all__ = ["RUNNER_KEYS", "SweepResults"]
+__all__ = ["RUNNER_KEYS", "SweepResults", "read_journal"]
 
 # how a sweep is run, not what it measures: may differ between a run and its --resume (base_url: where
 # the backend's server listens, e.g. a local model server on a new port each run; --model names what it serves;
 # preset and scale: a preset's group is a sweep of its own cells)
 RUNNER_KEYS = frozenset({"out", "resume", "overwrite", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts",
                          "quick", "episodes", "base_url", "preset", "scale"})
+
+
+def read_journal(journal: Path) -> list[dict[str, Any]]:
+    """The records of a sweep's ``journal.jsonl`` in order (none if it does not exist); a line
+    that does not parse (the last line of a run killed while writing it) is skipped."""
+    records = []
+    for line in (journal.read_text().splitlines() if journal.exists() else []):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return records
 
 
 class SweepResults:
@@ -77,15 +89,10 @@ class SweepResults:
         self.lost = list(before.get("lost_to_infrastructure", []))
         self.budgets = dict(before.get("budgets", {}))  # a resumed sweep keeps the budgets it ran with
         names = {cell_name(c) for c in self.cells}
-        if self.journal.exists():
-            for line in self.journal.read_text().splitlines():
-                try:
-                    record = json.loads(line)
-                except json.JSONDecodeError:  # the last line of a run killed while writing it
-                    continue
-                bag = self.out / record["cell"] / record["verdict"]["bag"]
-                if record["cell"] in names and (bag / "metadata.yaml").exists():
-                    self.records[(record["cell"], int(record["seed"]))] = record
+        for record in read_journal(self.journal):
+            bag = self.out / record["cell"] / record["verdict"]["bag"]
+            if record["cell"] in names and (bag / "metadata.yaml").exists():
+                self.records[(record["cell"], int(record["seed"]))] = record
         return len(self.records)
 
     def done_seeds(self, cell: Cell) -> set[int]:
