@@ -171,16 +171,16 @@ def test_the_sim_node_killed_mid_episode_is_rerun_and_the_sweep_goes_on(tmp_path
     _kill_descendant(run.proc.pid, "forgeplus_sim.sim_node")
     assert run.finish() == 0, "".join(run.lines)
     body = _every_episode_once(out, [7200, 7201, 7202])
-    first, *again = body["lost_to_infrastructure"]  # type: ignore[misc]
-    assert (first["seed"], first["graph"]) == (7201, "graph0")
-    # noticed as the process that died, not as a timeout waiting for its answer
-    assert "sim (exit code -9) died during episode seed 7201" in first["error"]
-    # a restarted graph that does not come up is lost too and started again (seen once in CI: its nodes
-    # were up within 3 s of the restart, the driver's discovery did not see them for 90 s; cause open)
-    assert all(x["seed"] == 7201 and "did not come up" in x["error"] for x in again)
+    lost: list[dict[str, str]] = body["lost_to_infrastructure"]  # type: ignore[assignment]
+    # the kill: noticed as the process that died, not as a timeout waiting for its answer, once
+    killed = [x for x in lost if "sim (exit code -9) died" in x["error"]]
+    assert [x["seed"] for x in killed] == [7201] and "died during episode seed 7201" in killed[0]["error"]
+    # a graph that does not come up is lost too and started again (seen twice in CI, once for the first
+    # graph: its nodes were up within 3 s, the driver's discovery did not see them for 90 s; cause open)
+    assert all("did not come up" in x["error"] for x in lost if x not in killed)
     assert any("seed 7201 LOST to the infrastructure" in line for line in run.lines)
     graphs = sorted(p.parent.parent.name for p in (out / "shards").glob("serial.*/graph*/logs/sim.log"))
-    assert graphs == [f"graph{k}" for k in range(len(again) + 2)]  # every graph's logs kept
+    assert graphs == [f"graph{k}" for k in range(len(lost) + 1)]  # every graph's logs kept
 
 
 def test_a_shard_that_fails_for_good_is_named_and_the_rest_finish(tmp_path: Path):
