@@ -17,6 +17,7 @@ from forgeplus_control.model import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, Re
 from forgeplus_control.policy import LearnedSkill
 from forgeplus_train.release_head import (ORACLE_HOLD_TICKS, HeadData, choose_threshold, collect_head_data,
                                             fit_logistic, fold, train_head)
+from forgeplus_train.errors import TrainError
 from forgeplus_train.plan import TrainingPlan
 from forgeplus_sim import World, default_config
 
@@ -96,6 +97,32 @@ def test_the_threshold_sits_above_every_window_before_the_seat():
     # no gap: just above the floor, and the episodes that would then not fire are counted
     t = choose_threshold(np.where(logit == 6.0, 3.0, logit), y, seated, episode, window=3)
     assert not t["separable"] and t["threshold"] > 4.0 and t["would_not_fire"] == 1
+    # a margin lifts the threshold above the middle of the gap, and past the ceiling the
+    # episodes that would not fire are counted
+    t = choose_threshold(logit, y, seated, episode, window=3, margin=1.5)
+    assert t["threshold"] == 5.5 and t["would_not_fire"] == 0 and t["margin"] == 1.5
+    t = choose_threshold(logit, y, seated, episode, window=3, margin=2.5)
+    assert t["threshold"] == 6.5 and t["would_not_fire"] == 1  # episode 0 tops out at 6; episode 1 at 8
+    assert choose_threshold(logit, y, seated, episode, window=3, margin=0.5)["threshold"] == 5.0
+
+
+def test_a_height_margin_is_the_height_weights_share_of_logit():
+    # the logit falls 1000 per metre of height and rises with F_cmd: a 0.2 mm margin of height is
+    # 0.2 of logit above the floor, whatever F_cmd weighs
+    rng = np.random.default_rng(3)
+    n = 600
+    height_m = np.r_[rng.uniform(0.0008, 0.004, n // 2), rng.uniform(-0.0002, 0.0004, n // 2)]
+    x = np.zeros((n, HEAD_DIM))
+    x[:, 32], x[:, 33] = height_m + rng.normal(0, 2e-4, n), rng.uniform(5, 120, n)
+    seated = height_m < 0.0006
+    y, episode = seated.copy(), np.repeat(np.arange(n // 20), 20)
+    plain, _ = train_head(x, y, seated, episode)
+    lifted, fit = train_head(x, y, seated, episode, margin_m=0.0002)
+    assert np.array_equal(plain.weight, lifted.weight) and plain.bias == lifted.bias
+    assert fit["margin"] == pytest.approx(0.0002 * abs(lifted.weight[0]))
+    assert lifted.threshold == pytest.approx(max(plain.threshold, fit["floor"] + fit["margin"]))
+    with pytest.raises(TrainError, match="feature 32"):
+        train_head(x, y, seated, episode, inputs=(33,), margin_m=0.0002)
 
 
 def test_head_data_stop_where_the_gripper_opens():

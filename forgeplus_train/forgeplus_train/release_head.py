@@ -32,7 +32,11 @@ trained on is what it will see (the paper's traps are the requirements here):
   deployed rule (the logit's mean over the last
   :data:`~forgeplus_control.policy.HEAD_WINDOW_TICKS` ticks above it): above every window
   ending before the seat of every episode, at the middle of the gap up to the lowest window
-  that still fires after the label turned positive.
+  that still fires after the label turned positive, and at least
+  ``--threshold-margin-sigmas`` standard deviations of the head's height estimate above the
+  highest pre-seat window (the floor). Without the margin, a new episode's highest pre-seat
+  window tops the floor of n training episodes with a chance of about 1/n, and the ABS gear
+  opened early 9 times in 256 (findings section 15).
 
 Episodes follow :class:`HeadPlan`: the training plan (both classes, both flows, ``F_cmd``
 over 5-120 N, a quarter disturbed with seeded primitives) with half of them at the class
@@ -60,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from forgeplus_sim import GRIPPERS, TASKS, World, WorldConfig, classes_for_task
+from forgeplus_sim import GRIPPERS, TASKS, World, WorldConfig, classes_for_task, default_config
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.outcome import task_outcome
 
@@ -79,6 +83,8 @@ LABEL_DELAY_TICKS = 5
 ORACLE_HOLD_TICKS = 10  # round 0: the label opens this many ticks after it turned positive
 FALLBACK_TICKS = 40  # later rounds: the label opens if the head has not by then
 HEAD_SEED = 500_000
+HEIGHT_INPUT = 32  # the feature of the part's height over its believed target [m]
+THRESHOLD_MARGIN_SIGMAS = 3.0  # benchmarks/probe_release_rule.py on seeds 600000 on (findings section 15)
 
 
 def label_margin_m(config: WorldConfig, window_ticks: int, belief_ticks: int, sigmas: float) -> float:
@@ -99,6 +105,7 @@ class HeadData:
     y: list[bool] = field(default_factory=list)
     seated: list[bool] = field(default_factory=list)
     episode: list[int] = field(default_factory=list)
+    belief_ticks: list[int] = field(default_factory=list)  # observations of the target in its belief so far
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return (np.asarray(self.x).reshape(-1, HEAD_DIM), np.asarray(self.y, dtype=bool),
@@ -148,6 +155,7 @@ class _HeadCollector(LearnedSkill):
         d.y.append(label)
         d.seated.append(seated)
         d.episode.append(self.episode)
+        d.belief_ticks.append(self._belief.n)
         if self.head is not None and self.head_says(self.head, features):
             self.opened_by = "head"
             return True
@@ -229,13 +237,16 @@ def _fire_levels(logit: np.ndarray, mask: np.ndarray, window: int) -> np.ndarray
 
 
 def choose_threshold(logit: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.ndarray,
-                     window: int = HEAD_WINDOW_TICKS) -> dict[str, Any]:
+                     window: int = HEAD_WINDOW_TICKS, margin: float = 0.0) -> dict[str, Any]:
     """The operating threshold of the rule "the mean of the last ``window`` logits above
     it" on per-tick ``logit`` s: above every level at which some episode would fire on a
     tick it is not at its seat (``floor``), at the middle of the gap up to the lowest level
     at which every episode with a positive tick still fires on one (``ceiling``, over the
-    recorded ticks); just above ``floor`` if there is no gap (and the episodes that would
-    then not fire within their recorded ticks are counted)."""
+    recorded ticks); just above ``floor`` if there is no gap; and at least ``margin`` above
+    ``floor`` (the episodes that would then not fire within their recorded ticks are
+    counted). The floor is the highest of the training episodes' pre-seat levels, and a new
+    episode's own highest is above it with a chance of about one in the number of episodes,
+    whatever the noise: the margin is what keeps new episodes shut (findings section 15)."""
     floor, fire = -np.inf, []
     for e in np.unique(episode):
         m = episode == e
@@ -249,14 +260,18 @@ def choose_threshold(logit: np.ndarray, y: np.ndarray, seated: np.ndarray, episo
         floor = float(logit.min()) - 1.0
     gap = ceiling > floor
     threshold = 0.5 * (floor + ceiling) if gap and np.isfinite(ceiling) else floor + 1e-3 * max(1.0, abs(floor))
+    threshold = max(threshold, floor + margin)
     return {"threshold": float(threshold), "floor": floor, "ceiling": ceiling, "separable": bool(gap),
+            "margin": float(margin),
             "episodes_with_positives": len(fire), "would_not_fire": int((fire_a <= threshold).sum())}
 
 
 def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.ndarray, ridge: float = 1e-3,
-               inputs: tuple[int, ...] = HEAD_INPUTS,
-               window_ticks: int = HEAD_WINDOW_TICKS) -> tuple[ReleaseHead, dict[str, Any]]:
-    """Fit, fold, and set the threshold on the folded weights (see the module docstring).
+               inputs: tuple[int, ...] = HEAD_INPUTS, window_ticks: int = HEAD_WINDOW_TICKS,
+               margin_m: float = 0.0) -> tuple[ReleaseHead, dict[str, Any]]:
+    """Fit, fold, and set the threshold on the folded weights (see the module docstring),
+    at least ``margin_m`` of the part's believed height below the floor's (:func:`choose_threshold`;
+    in logit, the margin times the folded weight on the height over the believed target).
     The fit leaves out the ticks between the seat and the label (at the seat, not yet
     labelled: neither a release to learn nor one to avoid); the threshold sees every tick."""
     if not y.any() or y.all():
@@ -268,11 +283,16 @@ def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.nda
     w_z = fit_logistic((z[fit_on] - mean) / std, y[fit_on], ridge=ridge, balanced=True)
     weight, bias = fold(w_z, mean, std)
     head = ReleaseHead(weight, bias, 0.0, inputs=inputs, window_ticks=window_ticks)
+    if margin_m > 0.0 and HEIGHT_INPUT not in inputs:
+        raise TrainError(f"a threshold margin in metres needs the head to read the part's height (feature "
+                         f"{HEIGHT_INPUT}); its inputs are {list(inputs)}")
+    # the logit falls as the part sinks: a margin of height below the floor's is this much logit above it
+    margin = margin_m * abs(float(weight[inputs.index(HEIGHT_INPUT)])) if margin_m > 0.0 else 0.0
     logit = head.logits(x)  # on the folded numbers, as deployed
-    chosen = choose_threshold(logit, y, seated, episode, window_ticks)
+    chosen = choose_threshold(logit, y, seated, episode, window_ticks, margin)
     head.threshold = chosen["threshold"]
     fit = {**chosen, "ticks": len(y), "positives": int(y.sum()), "ridge": ridge, "inputs": list(inputs),
-           "window_ticks": window_ticks}
+           "window_ticks": window_ticks, "margin_m": margin_m}
     head.meta = {"fit": fit}
     return head, fit
 
@@ -297,8 +317,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--label-margin-sigmas", type=float, default=0.0,
                    help="start the label this many standard deviations of the head's height estimate below the "
                         "seat tolerance (0: at it, as the registered heads)")
+    p.add_argument("--threshold-margin-sigmas", type=float, default=THRESHOLD_MARGIN_SIGMAS,
+                   help="set the threshold at least this many standard deviations of the head's height estimate "
+                        "above the highest pre-seat level of the training episodes (0: at it, as the heads "
+                        f"registered before findings section 15; default {THRESHOLD_MARGIN_SIGMAS:g})")
     p.add_argument("--out", type=Path, required=True)
     return p
+
+
+def window_sigma_m(config: WorldConfig, data: HeadData, window_ticks: int) -> float:
+    """One standard deviation of the height the head reads where it decides: its window's
+    mean of the part's position over the believed target, at the median number of target
+    observations in the belief on the labelled ticks (:func:`label_margin_m`)."""
+    _, y, _, _ = data.arrays()
+    belief = np.asarray(data.belief_ticks)
+    return label_margin_m(config, window_ticks, int(np.median(belief[y] if y.any() else belief)), 1.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -318,7 +351,9 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {"trunk": trunk.path, "trunk_sha256": trunk.sha256, "plan": asdict(plan),
                               "inputs": list(args.inputs), "ridge": args.ridge, "window_ticks": args.window_ticks,
                               "label_delay_ticks": LABEL_DELAY_TICKS,
-                              "label_margin_sigmas": args.label_margin_sigmas, "oracle_hold_ticks": ORACLE_HOLD_TICKS,
+                              "label_margin_sigmas": args.label_margin_sigmas,
+                              "threshold_margin_sigmas": args.threshold_margin_sigmas,
+                              "oracle_hold_ticks": ORACLE_HOLD_TICKS,
                               "fallback_ticks": FALLBACK_TICKS, "rounds": rounds}
     t0 = time.perf_counter()
     for r in range(args.rounds):
@@ -326,8 +361,10 @@ def main(argv: list[str] | None = None) -> int:
         records = collect_head_data(trunk, plan, r, data, head, first_episode=r * args.episodes, progress=True,
                                     label_margin_sigmas=args.label_margin_sigmas)
         x, y, seated, episode = data.arrays()
+        margin_m = args.threshold_margin_sigmas * window_sigma_m(default_config(args.task, args.gripper), data,
+                                                                 args.window_ticks)
         head, fit = train_head(x, y, seated, episode, ridge=args.ridge, inputs=tuple(args.inputs),
-                               window_ticks=args.window_ticks)
+                               window_ticks=args.window_ticks, margin_m=margin_m)
         rounds.append({"round": r, "episodes": records, "fit": fit,
                        "bad_releases": sum(bool(e["bad_release"]) for e in records),
                        "seated": sum(bool(e["seated"]) for e in records),
@@ -335,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"round {r}: {rounds[-1]['seated']}/{len(records)} seated, {rounds[-1]['bad_releases']} bad releases, "
               f"{rounds[-1]['opened_by_head']} opened by the head; "
               f"fit on {fit['ticks']} ticks ({fit['positives']} positive): threshold {fit['threshold']:.3f} "
-              f"(floor {fit['floor']:.3f}, ceiling {fit['ceiling']:.3f}), {fit['would_not_fire']} would not fire; "
+              f"(floor {fit['floor']:.3f}, ceiling {fit['ceiling']:.3f}, margin {fit['margin']:.3f} = "
+              f"{margin_m * 1000:.3f} mm), {fit['would_not_fire']} would not fire; "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
         _save(trunk, head, args, report, time.perf_counter() - t0, r)
         # the ticks, to look into (not a checkpoint)
