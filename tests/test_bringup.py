@@ -155,3 +155,21 @@ def test_a_partial_graph_names_the_nodes_it_may_start(tmp_path: Path):
     graph = Graph(GraphConfig(out_dir=str(tmp_path)), only=("supervisor",))
     graph.stop()
     assert list(graph.nodes) == ["supervisor"]
+
+
+def test_a_graph_not_discovered_in_time_has_the_bringup_node_rejoin_and_then_works(tmp_path: Path):
+    # a service no node serves keeps the graph from coming up: the bringup node rejoins the
+    # domain every rejoin_after_s until the timeout, which names the rejoins; once the graph's
+    # own services are all that is waited for, the rejoined node finds them and calls them
+    from forgeplus_bringup.config import GraphConfig
+    from forgeplus_bringup.graph import Graph
+
+    with Graph(GraphConfig(out_dir=str(tmp_path)), only=("supervisor",)) as graph:
+        served = graph._services
+        graph._services = (*served, "/forgeplus/never_served")
+        with pytest.raises(TimeoutError, match=r"within 3 s \([23] rejoin\(s\) of the bringup node\)"):
+            graph.wait_until_up(timeout_s=3.0, rejoin_after_s=1.0)
+        assert graph.rejoins in (2, 3)
+        graph._services = served
+        graph.wait_until_up(timeout_s=30.0)
+        assert graph.set_budget("abs_gear")["f_max_n"] > 0

@@ -43,6 +43,9 @@ SERVED_BY = {RUN_EPISODE: "control", ENCODE_SIGNATURE: "encoder", SET_BUDGET: "s
 # them): their death ends the episode at once. The slow layer's may not: the control node
 # takes the safe default when a decision does not come (the episode says so, ``infrastructure``).
 FAST_NODES = ("sim", "control", "evaluator", "fast")
+# a graph whose services are not all discovered this long after its start, every node running,
+# has the bringup node rejoin the domain (Graph.wait_until_up); nodes start within 3-15 s here
+REJOIN_AFTER_S = 30.0
 
 __all__ = ["Graph", "EpisodeCall", "main"]
 
@@ -106,6 +109,7 @@ class Graph:
         self._node: Any = None
         self._executor: Any = None
         self._episodes_seen = 0
+        self.rejoins = 0  # times the bringup node left the domain and joined again (wait_until_up)
 
     def _supervisor(self, backend: str, options: dict[str, Any], scheduling: str = "normal") -> NodeProcess:
         params = {"backend": backend, **{k: v for k, v in options.items() if v not in (None, "")}}
@@ -114,27 +118,47 @@ class Graph:
 
     # ---- life cycle -----------------------------------------------------------------
     def start(self, timeout_s: float = 90.0) -> Graph:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
         self._saved_env = dict(os.environ)
         os.environ.clear()
         os.environ.update(self.env)  # this process joins the graph's confined domain
         try:
             for node in self.nodes.values():
                 node.start()
-            self._context = rclpy.Context()
-            rclpy.init(context=self._context)
-            self._node = rclpy.create_node("bringup", context=self._context)
-            self._executor = SingleThreadedExecutor(context=self._context)
-            self._executor.add_node(self._node)
+            self._join()
             self.wait_until_up(timeout_s)
         except BaseException:
             self.stop()  # nothing of a graph that failed to start is left running
             raise
         return self
 
-    def wait_until_up(self, timeout_s: float = 90.0) -> None:
+    def _join(self) -> None:
+        """This process's own participant in the graph's domain: the bringup node."""
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context)
+        self._node = rclpy.create_node("bringup", context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    def _leave(self) -> None:
+        import rclpy
+
+        if self._node is not None:
+            self._executor.shutdown()
+            self._node.destroy_node()
+            self._node = None
+        if self._context is not None:
+            rclpy.try_shutdown(context=self._context)
+            self._context = None
+
+    def wait_until_up(self, timeout_s: float = 90.0, rejoin_after_s: float = REJOIN_AFTER_S) -> None:
+        """Until every service and recorded topic of the graph is discovered. If that takes
+        ``rejoin_after_s`` while every node runs, the bringup node leaves the domain and
+        joins it again (counted in :attr:`rejoins`): a split graph started from a driver
+        that had run graphs before sometimes had its nodes up in 3 s and this process's
+        participant never discovering them, until the 90 s ran out (seen twice in sweeps)."""
         def up() -> bool:
             dead = self.dead_nodes()
             if dead:
@@ -142,8 +166,15 @@ class Graph:
             services = {name for name, _ in self._node.get_service_names_and_types()}
             return all(s in services for s in self._services) and self._recorded_topics_discovered()
 
-        if not wait_until(up, timeout_s, lambda: self._executor.spin_once(timeout_sec=0.1)):
-            raise TimeoutError(f"the graph did not come up within {timeout_s:g} s; logs in {self.log_dir}")
+        deadline = time.monotonic() + timeout_s
+        while not wait_until(up, max(0.0, min(rejoin_after_s, deadline - time.monotonic())),
+                             lambda: self._executor.spin_once(timeout_sec=0.1)):
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"the graph did not come up within {timeout_s:g} s "
+                                   f"({self.rejoins} rejoin(s) of the bringup node); logs in {self.log_dir}")
+            self._leave()
+            self._join()
+            self.rejoins += 1
 
     def _recorded_topics_discovered(self) -> bool:
         """Split graph: every recorded topic's publisher and the evaluator's subscription are
@@ -168,16 +199,8 @@ class Graph:
         return {name: scheduling_of(n.pid) for name, n in self.nodes.items() if n.running()}
 
     def stop(self) -> dict[str, int | None]:
-        import rclpy
-
         codes = {name: node.stop() for name, node in reversed(list(self.nodes.items()))}
-        if self._node is not None:
-            self._executor.shutdown()
-            self._node.destroy_node()
-            self._node = None
-        if self._context is not None:
-            rclpy.try_shutdown(context=self._context)
-            self._context = None
+        self._leave()
         if self._saved_env is not None:
             os.environ.clear()
             os.environ.update(self._saved_env)
