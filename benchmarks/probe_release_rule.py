@@ -108,28 +108,32 @@ def analyse(path: Path, shifts: list[float], persists: list[int]) -> None:
     sums = [np.r_[0.0, np.cumsum(a[:, 0])] for a in eps]
     top = np.array([max(((s[window:] - s[:-window]) / window)[a[window - 1:, 2] <= 0], default=-np.inf)
                     for s, a in zip(sums, eps)]) - base
-    print("the episodes' highest pre-seat level over the head's threshold: "
+    print("the episodes' highest window mean on a tick not at the seat (before it, or back over the line after it), "
+          "over the head's threshold: "
           f"p50 {np.median(top):+.3f}, p90 {np.percentile(top, 90):+.3f}, p99 {np.percentile(top, 99):+.3f}; "
           f"the 8 highest {np.round(np.sort(top)[-8:], 3).tolist()}")
-    print("| threshold | persist | early | no fire | delay past seat p50 / p95 / max [ticks] | height at fire p99 [mm] |")
-    print("|---|---|---|---|---|---|")
+    print("| threshold | persist | early | no fire | delay past seat p50 / p95 / max [ticks] | height at fire p99 [mm] "
+          "| peak contact to the fire p95 / max [N] |")
+    print("|---|---|---|---|---|---|---|")
     for s in shifts:
         for p in persists:
             early = never = 0
-            delays, heights = [], []
+            delays, heights, peaks = [], [], []
             for a in eps:
                 t = fire_tick(a[:, 0], base + s, window, p)
                 if t < 0:
                     never += 1
                     continue
                 heights.append(a[t, 1])
+                peaks.append(a[: t + 1, 3].max())
                 if a[t, 2] <= 0:
                     early += 1
                 else:
                     delays.append(t - int(np.argmax(a[:, 2] > 0)))
             d = np.array(delays) if delays else np.array([np.nan])
             print(f"| {base + s:.3f} ({s:+.2f}) | {p} | {early} | {never} | {np.median(d):.0f} / "
-                  f"{np.percentile(d, 95):.0f} / {d.max():.0f} | {np.percentile(heights, 99) if heights else float('nan'):.3f} |")
+                  f"{np.percentile(d, 95):.0f} / {d.max():.0f} | {np.percentile(heights, 99) if heights else float('nan'):.3f} | "
+                  f"{np.percentile(peaks, 95) if peaks else float('nan'):.1f} / {max(peaks, default=float('nan')):.1f} |")
 
 
 def main() -> None:

@@ -260,10 +260,10 @@ def choose_threshold(logit: np.ndarray, y: np.ndarray, seated: np.ndarray, episo
         floor = float(logit.min()) - 1.0
     gap = ceiling > floor
     threshold = 0.5 * (floor + ceiling) if gap and np.isfinite(ceiling) else floor + 1e-3 * max(1.0, abs(floor))
-    threshold = max(threshold, floor + margin)
-    return {"threshold": float(threshold), "floor": floor, "ceiling": ceiling, "separable": bool(gap),
-            "margin": float(margin),
-            "episodes_with_positives": len(fire), "would_not_fire": int((fire_a <= threshold).sum())}
+    final = max(threshold, floor + margin)
+    return {"threshold": float(final), "threshold_without_margin": float(threshold),
+            "floor": floor, "ceiling": ceiling, "separable": bool(gap), "margin": float(margin),
+            "episodes_with_positives": len(fire), "would_not_fire": int((fire_a <= final).sum())}
 
 
 def train_head(x: np.ndarray, y: np.ndarray, seated: np.ndarray, episode: np.ndarray, ridge: float = 1e-3,
@@ -347,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     plan = HeadPlan(task=args.task, gripper=args.gripper, object_classes=classes_for_task(args.task),
                     episodes=args.episodes, seed=args.seed, budget_share=args.budget_share)
-    data, head, rounds = HeadData(), None, list[dict[str, Any]]()
+    data, deployed, rounds = HeadData(), None, list[dict[str, Any]]()
     report: dict[str, Any] = {"trunk": trunk.path, "trunk_sha256": trunk.sha256, "plan": asdict(plan),
                               "inputs": list(args.inputs), "ridge": args.ridge, "window_ticks": args.window_ticks,
                               "label_delay_ticks": LABEL_DELAY_TICKS,
@@ -357,14 +357,18 @@ def main(argv: list[str] | None = None) -> int:
                               "fallback_ticks": FALLBACK_TICKS, "rounds": rounds}
     t0 = time.perf_counter()
     for r in range(args.rounds):
-        print(f"round {r}: {'the label opens' if head is None else 'the head opens'}", flush=True)
-        records = collect_head_data(trunk, plan, r, data, head, first_episode=r * args.episodes, progress=True,
+        print(f"round {r}: {'the label opens' if deployed is None else 'the head opens'}", flush=True)
+        records = collect_head_data(trunk, plan, r, data, deployed, first_episode=r * args.episodes, progress=True,
                                     label_margin_sigmas=args.label_margin_sigmas)
         x, y, seated, episode = data.arrays()
         margin_m = args.threshold_margin_sigmas * window_sigma_m(default_config(args.task, args.gripper), data,
                                                                  args.window_ticks)
         head, fit = train_head(x, y, seated, episode, ridge=args.ridge, inputs=tuple(args.inputs),
                                window_ticks=args.window_ticks, margin_m=margin_m)
+        # the next round opens at the threshold without the margin: held longer in the rounds,
+        # gears flickering at the line raised the floor and turned the fit's F_cmd weight
+        # negative, and the steel gear was then pressed until it broke (findings section 15)
+        deployed = replace(head, threshold=fit["threshold_without_margin"])
         rounds.append({"round": r, "episodes": records, "fit": fit,
                        "bad_releases": sum(bool(e["bad_release"]) for e in records),
                        "seated": sum(bool(e["seated"]) for e in records),
@@ -373,7 +377,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{rounds[-1]['opened_by_head']} opened by the head; "
               f"fit on {fit['ticks']} ticks ({fit['positives']} positive): threshold {fit['threshold']:.3f} "
               f"(floor {fit['floor']:.3f}, ceiling {fit['ceiling']:.3f}, margin {fit['margin']:.3f} = "
-              f"{margin_m * 1000:.3f} mm), {fit['would_not_fire']} would not fire; "
+              f"{margin_m * 1000:.3f} mm), {fit['would_not_fire']} would not fire within their recorded ticks "
+              f"(which end where the head without the margin opened); "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
         _save(trunk, head, args, report, time.perf_counter() - t0, r)
         # the ticks, to look into (not a checkpoint)
