@@ -184,3 +184,25 @@ def test_gate_totals_count_each_kind_of_bad_release():
     assert (t["releases"], t["bad_releases"], t["early_releases"], t["releases_not_seated_after"]) == (3, 2, 1, 1)
     assert t["release_contact_n"]["mean"] == pytest.approx(8.0 / 3) and t["release_contact_n"]["max"] == 6.0
     assert release_totals(records[3:])["release_contact_n"] is None
+
+
+def test_only_the_saved_head_carries_the_threshold_margin(tmp_path: Path):
+    # the rounds open the gripper at the threshold without the margin, so a run with the margin
+    # records the same ticks and fits the same weights as one without; only the saved threshold
+    # is lifted, to at least the margin above the floor. 30 standard deviations (some 3 mm):
+    # a round that opened at the lifted threshold would wait for the label's fallback and
+    # record other ticks (with 3, two episodes a round happened to record the same)
+    from forgeplus_train.release_head import main
+
+    heads = {}
+    for sigmas in ("0", "30"):
+        out = tmp_path / f"m{sigmas}.pt"
+        assert main(["--task", "gear", "--gripper", "franka_hand", "--rounds", "2", "--episodes", "2",
+                     "--threshold-margin-sigmas", sigmas, "--out", str(out)]) == 0
+        heads[sigmas] = load_checkpoint(out).release_head
+    plain, lifted = heads["0"], heads["30"]
+    assert plain is not None and lifted is not None
+    assert np.array_equal(plain.weight, lifted.weight) and plain.bias == lifted.bias
+    fit = lifted.meta["fit"]
+    assert fit["margin"] > 0 and fit["threshold_without_margin"] == plain.threshold
+    assert lifted.threshold == max(plain.threshold, fit["floor"] + fit["margin"]) > plain.threshold
