@@ -10,27 +10,22 @@ thresholds. A cell the run has not written yet is named.
 from __future__ import annotations
 
 import argparse
-import hashlib
 from pathlib import Path
-from typing import Any
 
-import torch
+import numpy as np
 
+from forgeplus_control.checkpoint import load_checkpoint
 from forgeplus_control.checkpoints import checkpoint_for
+from forgeplus_control.model import MlpPolicy
 
 CELLS = (("gear", "franka_hand"), ("gear", "robotiq_2f140"), ("bottle", "franka_hand"), ("bottle", "robotiq_2f140"))
-TRUNK_KEYS = ("weights", "biases", "obs_mean", "obs_std", "act_mean", "act_std")
 
 
-def same(a: Any, b: Any) -> bool:
-    """Bit for bit, through the checkpoint's lists and dicts of tensors."""
-    if isinstance(a, torch.Tensor):
-        return isinstance(b, torch.Tensor) and torch.equal(a, b)
-    if isinstance(a, (list, tuple)):
-        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
-    return bool(a == b)
+def same_trunk(a: MlpPolicy, b: MlpPolicy) -> bool:
+    """Every layer and standardization bit for bit."""
+    arrays = [(x, y) for xs, ys in ((a.weights, b.weights), (a.biases, b.biases)) for x, y in zip(xs, ys)]
+    arrays += [(getattr(a, k), getattr(b, k)) for k in ("obs_mean", "obs_std", "act_mean", "act_std")]
+    return len(a.weights) == len(b.weights) and all(np.array_equal(x, y) for x, y in arrays)
 
 
 def main() -> None:
@@ -42,16 +37,14 @@ def main() -> None:
         if not path.is_file():
             print(f"{task} x {gripper}: not written yet ({path})")
             continue
-        registered = torch.load(checkpoint_for(task, gripper), weights_only=False)
-        new = torch.load(path, weights_only=False)
-        trunk = all(same(registered[k], new[k]) for k in TRUNK_KEYS)
-        line = (f"{task} x {gripper}: sha256 {hashlib.sha256(path.read_bytes()).hexdigest()[:12]}, "
-                f"trunk {'bit for bit the registered one' if trunk else 'DIFFERS from the registered one'}")
-        ha, hb = registered.get("release_head"), new.get("release_head")
+        registered, new = load_checkpoint(checkpoint_for(task, gripper)), load_checkpoint(path)
+        line = (f"{task} x {gripper}: sha256 {new.sha256[:12]}, trunk "
+                f"{'bit for bit the registered one' if same_trunk(registered, new) else 'DIFFERS from the registered one'}")
+        ha, hb = registered.release_head, new.release_head
         if ha is not None and hb is not None:
-            dw = float((torch.as_tensor(ha["weight"]) - torch.as_tensor(hb["weight"])).abs().max())
-            line += (f"; head weights differ by at most {dw:.3g}, bias by {abs(ha['bias'] - hb['bias']):.3g}, "
-                     f"thresholds {ha['threshold']:.4f} (registered) and {hb['threshold']:.4f}")
+            line += (f"; head weights differ by at most {float(np.abs(ha.weight - hb.weight).max()):.3g}, "
+                     f"bias by {abs(ha.bias - hb.bias):.3g}, thresholds {ha.threshold:.4f} (registered) and "
+                     f"{hb.threshold:.4f}")
         print(line)
 
 

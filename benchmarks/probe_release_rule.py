@@ -34,6 +34,7 @@ from forgeplus_control.model import ReleaseHead
 from forgeplus_control.policy import LearnedSkill, load_policy
 from forgeplus_sim import World, default_config
 from forgeplus_sim.outcome import task_outcome
+from forgeplus_train.release_head import fire_levels
 
 PROBE_SEED = 600_000
 
@@ -86,15 +87,11 @@ def record(args: argparse.Namespace) -> None:
 def fire_tick(logit: np.ndarray, threshold: float, window: int, persist: int) -> int:
     """The first tick at which the mean of the last ``window`` logits has been above
     ``threshold`` on each of the last ``persist`` ticks; -1 if none."""
-    if len(logit) < window:
-        return -1
-    sums = np.r_[0.0, np.cumsum(logit)]
-    above = (sums[window:] - sums[:-window]) / window > threshold  # the window ending at tick window-1+k
     run = 0
-    for k, a in enumerate(above):
-        run = run + 1 if a else 0
+    for t, level in enumerate(fire_levels(logit, np.ones(len(logit), dtype=bool), window)):
+        run = run + 1 if level > threshold else 0
         if run >= persist:
-            return window - 1 + k
+            return t
     return -1
 
 
@@ -105,9 +102,7 @@ def analyse(path: Path, shifts: list[float], persists: list[int]) -> None:
     print(f"{z['cell']}: {len(eps)} episodes, head threshold {base:.3f}, window {window}, F_max {float(z['f_max'])}")
     # each episode's highest window mean on a tick the part is not at its seat: a rule without
     # persistence fires early exactly where this is above its threshold
-    sums = [np.r_[0.0, np.cumsum(a[:, 0])] for a in eps]
-    top = np.array([max(((s[window:] - s[:-window]) / window)[a[window - 1:, 2] <= 0], default=-np.inf)
-                    for s, a in zip(sums, eps)]) - base
+    top = np.array([fire_levels(a[:, 0], a[:, 2] <= 0, window).max(initial=-np.inf) for a in eps]) - base
     print("the episodes' highest window mean on a tick not at the seat (before it, or back over the line after it), "
           "over the head's threshold: "
           f"p50 {np.median(top):+.3f}, p90 {np.percentile(top, 90):+.3f}, p99 {np.percentile(top, 99):+.3f}; "

@@ -77,7 +77,8 @@ from forgeplus_control.policy import POLICY_CHOICES, LearnedSkill, load_policy
 from .errors import TrainError
 from .plan import EpisodeSpec, TrainingPlan, episode_setup
 
-__all__ = ["HeadData", "HeadPlan", "choose_threshold", "collect_head_data", "fit_logistic", "fold", "main", "train_head"]
+__all__ = ["HeadData", "HeadPlan", "choose_threshold", "collect_head_data", "fire_levels", "fit_logistic", "fold", "main",
+           "train_head"]
 
 LABEL_DELAY_TICKS = 5
 ORACLE_HOLD_TICKS = 10  # round 0: the label opens this many ticks after it turned positive
@@ -227,7 +228,7 @@ def fold(w_z: np.ndarray, mean: np.ndarray, std: np.ndarray) -> tuple[np.ndarray
     return w, float(w_z[-1] - w @ mean)
 
 
-def _fire_levels(logit: np.ndarray, mask: np.ndarray, window: int) -> np.ndarray:
+def fire_levels(logit: np.ndarray, mask: np.ndarray, window: int) -> np.ndarray:
     """For each tick t with ``mask[t]``, the mean logit over the ``window`` ticks ending at
     t (the highest threshold at which the release would fire at t); -inf where fewer ticks."""
     out = np.full(len(logit), -np.inf)
@@ -251,9 +252,9 @@ def choose_threshold(logit: np.ndarray, y: np.ndarray, seated: np.ndarray, episo
     for e in np.unique(episode):
         m = episode == e
         s, lab, seat = logit[m], y[m], seated[m]
-        floor = max(floor, float(_fire_levels(s, ~seat, window).max(initial=-np.inf)))
+        floor = max(floor, float(fire_levels(s, ~seat, window).max(initial=-np.inf)))
         if lab.any():
-            fire.append(float(_fire_levels(s, lab, window).max(initial=-np.inf)))
+            fire.append(float(fire_levels(s, lab, window).max(initial=-np.inf)))
     fire_a = np.array(fire)
     ceiling = float(fire_a.min()) if fire else np.inf
     if not np.isfinite(floor):
@@ -325,13 +326,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def window_sigma_m(config: WorldConfig, data: HeadData, window_ticks: int) -> float:
+def window_sigma_m(config: WorldConfig, belief_ticks: np.ndarray, y: np.ndarray, window_ticks: int) -> float:
     """One standard deviation of the height the head reads where it decides: its window's
     mean of the part's position over the believed target, at the median number of target
-    observations in the belief on the labelled ticks (:func:`label_margin_m`)."""
-    _, y, _, _ = data.arrays()
-    belief = np.asarray(data.belief_ticks)
-    return label_margin_m(config, window_ticks, int(np.median(belief[y] if y.any() else belief)), 1.0)
+    observations in the belief (``belief_ticks``, per tick) on the labelled ticks ``y``
+    (:func:`label_margin_m`)."""
+    return label_margin_m(config, window_ticks, int(np.median(belief_ticks[y] if y.any() else belief_ticks)), 1.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -355,13 +355,14 @@ def main(argv: list[str] | None = None) -> int:
                               "threshold_margin_sigmas": args.threshold_margin_sigmas,
                               "oracle_hold_ticks": ORACLE_HOLD_TICKS,
                               "fallback_ticks": FALLBACK_TICKS, "rounds": rounds}
+    config = default_config(args.task, args.gripper)  # the observation noise the margin is measured in
     t0 = time.perf_counter()
     for r in range(args.rounds):
         print(f"round {r}: {'the label opens' if deployed is None else 'the head opens'}", flush=True)
         records = collect_head_data(trunk, plan, r, data, deployed, first_episode=r * args.episodes, progress=True,
                                     label_margin_sigmas=args.label_margin_sigmas)
         x, y, seated, episode = data.arrays()
-        margin_m = args.threshold_margin_sigmas * window_sigma_m(default_config(args.task, args.gripper), data,
+        margin_m = args.threshold_margin_sigmas * window_sigma_m(config, np.asarray(data.belief_ticks), y,
                                                                  args.window_ticks)
         head, fit = train_head(x, y, seated, episode, ridge=args.ridge, inputs=tuple(args.inputs),
                                window_ticks=args.window_ticks, margin_m=margin_m)
