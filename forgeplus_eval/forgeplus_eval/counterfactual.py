@@ -71,9 +71,10 @@ def failure_points(bag: Path) -> list[FailurePoint]:
     """Every recovery decision of one bag, its window re-encoded from the recorded topics."""
     from forgeplus_llm.signature import SignalHistory, SignatureEncoder
 
-    from .replay import _read_bag, _stamp_ns
+    from .bag_read import stamp_ns
+    from .replay import read_bag
 
-    d = _read_bag(bag, poses_full=True, private=False)  # never the evaluator's records
+    d = read_bag(bag, poses_full=True, private=False)  # never the evaluator's records
     started = next((e for name, e in d.events if name == "started"), {})
     result = next((e for name, e in d.events if name == "ended"), {}).get("result", {})
     staging = int(result.get("staging_ticks", 0))
@@ -90,7 +91,7 @@ def failure_points(bag: Path) -> list[FailurePoint]:
         rows = [t for t in range(max(window_floor, at - n + 1), at + 1) if t in d.contacts]
         force, height, tilt = [], [], []
         for t in rows:
-            stamp = _stamp_ns(d.contacts[t].header)
+            stamp = stamp_ns(d.contacts[t].header)
             f = d.wrenches.get(stamp)
             pose = d.pose_full.get(stamp)
             force.append([f.x, f.y, f.z] if f is not None else [0.0, 0.0, 0.0])

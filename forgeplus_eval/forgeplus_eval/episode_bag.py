@@ -2,8 +2,8 @@
 timeline per recorded joint state, its recovery decisions, the outcome) and which ticks
 become frames.
 
-The bag (a folder with ``metadata.yaml``, :mod:`.recording`) is read with ``rosbags`` alone;
-:class:`RenderError` names what a bag lacks.
+The bag is read by :func:`.bag_read.read_messages`; :class:`RenderError` names what a bag
+lacks.
 """
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ import numpy as np
 from forgeplus_sim.models.panda import JOINT_NAMES
 from forgeplus_sim.transport.names import COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE
 
+from .bag_read import BagError, read_messages, stamp_ns
 from .errors import EvalError
 from .recording import PRIVATE_TOPIC
 
@@ -93,31 +94,6 @@ class Episode:
 
 
 # ---- reading the bag -----------------------------------------------------------------
-class _Decoder:
-    """Deserialises with the bag's types. The sim's JointState writer aligns the empty effort
-    sequence to 8 (``forgeplus_sim.transport.cdr``): 4 bytes more than ``rosbags`` accepts
-    after a message, so such a type is read again without that length check."""
-
-    def __init__(self, reader: Any) -> None:
-        self.reader = reader
-        self.lenient: set[str] = set()
-
-    def __call__(self, raw: bytes, msgtype: str) -> Any:
-        from rosbags.highlevel import AnyReaderError
-
-        if msgtype not in self.lenient:
-            try:
-                return self.reader.deserialize(raw, msgtype)
-            except AnyReaderError as err:
-                if "size mismatch" not in str(err):
-                    raise
-                self.lenient.add(msgtype)
-        store = self.reader.typestore
-        msgdef = store.get_msgdef(msgtype)
-        read = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
-        return read(raw[4:], 0, msgdef.cls, store)[0]
-
-
 @dataclass
 class _Raw:
     joints: list[tuple[int, list[float]]]  # stamp [ns], positions in JOINT_NAMES order
@@ -126,10 +102,6 @@ class _Raw:
     commands: list[tuple[int, int, str, int, bool, float]]  # stamp, tick, phase, attempt, grip_closed, f_max_n
     events: list[tuple[str, int, int, dict[str, Any]]]  # event, tick, seed, detail
     private: list[dict[str, Any]]
-
-
-def _stamp_ns(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def _arm_order(names: Sequence[str]) -> list[int]:
@@ -143,14 +115,14 @@ def _add(raw: _Raw, topic: str, msg: Any, orders: dict[tuple[str, ...], list[int
     if topic == JOINT_STATES:
         names = tuple(msg.name)
         order = orders.get(names) or orders.setdefault(names, _arm_order(names))
-        raw.joints.append((_stamp_ns(msg), [float(msg.position[i]) for i in order]))
+        raw.joints.append((stamp_ns(msg.header), [float(msg.position[i]) for i in order]))
     elif topic == PART_POSE:
         p, q = msg.pose.position, msg.pose.orientation
-        raw.poses.append((_stamp_ns(msg), [p.x, p.y, p.z, q.w, q.x, q.y, q.z]))
+        raw.poses.append((stamp_ns(msg.header), [p.x, p.y, p.z, q.w, q.x, q.y, q.z]))
     elif topic == CONTACT:
-        raw.contacts.append((_stamp_ns(msg), int(msg.tick), float(msg.peak_env_normal_n)))
+        raw.contacts.append((stamp_ns(msg.header), int(msg.tick), float(msg.peak_env_normal_n)))
     elif topic == COMMAND:
-        raw.commands.append((_stamp_ns(msg), int(msg.tick), str(msg.phase), int(msg.attempt), bool(msg.grip_closed),
+        raw.commands.append((stamp_ns(msg.header), int(msg.tick), str(msg.phase), int(msg.attempt), bool(msg.grip_closed),
                              float(msg.f_max_n)))
     elif topic == EPISODE_EVENTS:
         raw.events.append((str(msg.event), int(msg.tick), int(msg.seed), json.loads(msg.detail_json or "{}")))
@@ -159,29 +131,14 @@ def _add(raw: _Raw, topic: str, msg: Any, orders: dict[tuple[str, ...], list[int
 
 
 def _read_raw(bag: Path) -> _Raw:
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.typesys import Stores, get_typestore
-
-    if not bag.exists():
-        raise RenderError(f"no such bag: {bag}")
-    if not (bag / "metadata.yaml").is_file():
-        inside = sorted(str(p.parent) for p in bag.rglob("metadata.yaml"))[:5]
-        raise RenderError(f"{bag} is not an episode bag (no metadata.yaml)" +
-                          (f"; bags under it: {', '.join(inside)}" if inside else ""))
     raw = _Raw([], [], [], [], [], [])
     try:
-        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-            counts = {c.topic: c.msgcount for c in reader.connections}
-            missing = [t for t in REQUIRED_TOPICS if not counts.get(t)]
-            if missing:
-                raise RenderError(f"bag {bag} has no {', '.join(missing)} messages (it has: "
-                                  f"{', '.join(f'{t} x{n}' for t, n in sorted(counts.items())) or 'nothing'})")
-            decode, orders = _Decoder(reader), dict[tuple[str, ...], list[int]]()
-            wanted = [c for c in reader.connections if c.topic in (*REQUIRED_TOPICS, PRIVATE_TOPIC)]
-            for conn, _, data in reader.messages(connections=wanted):
-                _add(raw, conn.topic, decode(data, conn.msgtype), orders)
-    except AnyReaderError as err:
-        raise RenderError(f"bag {bag} cannot be read: {err}") from err
+        read = read_messages(bag, (*REQUIRED_TOPICS, PRIVATE_TOPIC), required=REQUIRED_TOPICS)
+    except BagError as err:
+        raise RenderError(str(err)) from err
+    orders = dict[tuple[str, ...], list[int]]()
+    for topic, msg in read.messages:
+        _add(raw, topic, msg, orders)
     return raw
 
 

@@ -29,11 +29,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .bag_read import read_messages, stamp_ns
 from .metrics import EpisodeFacts, cell_metrics, write_metric_tables
 from .recording import PRIVATE_TOPIC
 from .tables import write_tables
 
-__all__ = ["EpisodeReplay", "facts_from_replay", "find_bags", "main", "metrics_rows", "parser", "replay_bag"]
+__all__ = ["BagData", "EpisodeReplay", "facts_from_replay", "find_bags", "main", "metrics_rows", "parser", "read_bag",
+           "replay_bag"]
 
 CONTACT, COMMAND, WRENCH, EVENTS, POSE = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/wrench",
                                           "/forgeplus/episode_events", "/forgeplus/part_pose")
@@ -95,16 +97,12 @@ def find_bags(folders: Iterable[Path]) -> list[Path]:
     return sorted(bags)
 
 
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
 def _norm(v: Any) -> float:
     return math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
 
 
 @dataclass
-class _BagData:
+class BagData:
     """What one bag holds, by tick (contacts, commands) or stamp [ns] (wrenches, poses)."""
 
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
@@ -117,37 +115,33 @@ class _BagData:
     events: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
 
-def _read_bag(bag: Path, poses_full: bool = False, private: bool = True) -> _BagData:
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    d = _BagData()
-    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        topics = (CONTACT, COMMAND, WRENCH, EVENTS, POSE, *((PRIVATE_TOPIC,) if private else ()))
-        wanted = [c for c in reader.connections if c.topic in topics]
-        d.counts = {c.topic: c.msgcount for c in reader.connections}
-        for conn, _, raw in reader.messages(connections=wanted):
-            msg: Any = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == CONTACT:
-                d.contacts[int(msg.tick)] = msg
-            elif conn.topic == COMMAND:
-                d.commands[int(msg.tick)] = msg
-            elif conn.topic == WRENCH:
-                d.wrenches[_stamp_ns(msg.header)] = msg.wrench.force
-            elif conn.topic == POSE:
-                d.poses[_stamp_ns(msg.header)] = float(msg.pose.position.z)
-                if poses_full:
-                    d.pose_full[_stamp_ns(msg.header)] = msg.pose
-            elif conn.topic == EVENTS:
-                d.events.append((str(msg.event), json.loads(msg.detail_json or "{}")))
-            else:
-                d.private.append(json.loads(msg.data))
+def read_bag(bag: Path, poses_full: bool = False, private: bool = True) -> BagData:
+    """What ``bag`` holds of the replayed topics (with ``private``, the evaluator's records too;
+    with ``poses_full``, the part's whole pose and not only its height)."""
+    d = BagData()
+    read = read_messages(bag, (CONTACT, COMMAND, WRENCH, EVENTS, POSE, *((PRIVATE_TOPIC,) if private else ())))
+    d.counts = read.counts
+    for topic, msg in read.messages:
+        if topic == CONTACT:
+            d.contacts[int(msg.tick)] = msg
+        elif topic == COMMAND:
+            d.commands[int(msg.tick)] = msg
+        elif topic == WRENCH:
+            d.wrenches[stamp_ns(msg.header)] = msg.wrench.force
+        elif topic == POSE:
+            d.poses[stamp_ns(msg.header)] = float(msg.pose.position.z)
+            if poses_full:
+                d.pose_full[stamp_ns(msg.header)] = msg.pose
+        elif topic == EVENTS:
+            d.events.append((str(msg.event), json.loads(msg.detail_json or "{}")))
+        else:
+            d.private.append(json.loads(msg.data))
     return d
 
 
 def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
     """Replay one bag; with ``series``, write its per-tick CSV there."""
-    d = _read_bag(bag)
+    d = read_bag(bag)
     r = EpisodeReplay(bag=str(bag))
     started = next((e for name, e in d.events if name == "started"), {})
     ended = next((e for name, e in d.events if name == "ended"), None)
@@ -163,7 +157,7 @@ def replay_bag(bag: Path, series: Path | None = None) -> EpisodeReplay:
     return r
 
 
-def _fill_record(r: EpisodeReplay, d: _BagData, started: dict[str, Any], result: dict[str, Any],
+def _fill_record(r: EpisodeReplay, d: BagData, started: dict[str, Any], result: dict[str, Any],
                  verdict: dict[str, Any] | None) -> None:
     """The episode as the bag's events and the evaluator's private records tell it."""
     draw = next((p for p in d.private if "f_break_n" in p and "verdict" not in p), {})
@@ -183,11 +177,11 @@ def _fill_record(r: EpisodeReplay, d: _BagData, started: dict[str, Any], result:
     r.decisions = [str(x.get("action")) for x in result.get("decisions", [])]
 
 
-def _replay_ticks(r: EpisodeReplay, d: _BagData, ticks: list[int], started: dict[str, Any]) -> None:
+def _replay_ticks(r: EpisodeReplay, d: BagData, ticks: list[int], started: dict[str, Any]) -> None:
     """Peaks, ticks over the ceiling, saturations and phases, from the per-tick messages alone."""
     r.ticks = len(ticks)
     if ticks:
-        r.duration_s = (_stamp_ns(d.contacts[ticks[-1]].header) - _stamp_ns(d.contacts[ticks[0]].header)) / 1e9
+        r.duration_s = (stamp_ns(d.contacts[ticks[-1]].header) - stamp_ns(d.contacts[ticks[0]].header)) / 1e9
     f_max_by_tick = {t: float(c.f_max_n) for t, c in d.commands.items()}
     r.f_max_n = max(f_max_by_tick.values(), default=float(started.get("f_max_n", 0.0)))
     default_f_max = float(started.get("f_max_n", r.f_max_n))
@@ -203,7 +197,7 @@ def _replay_ticks(r: EpisodeReplay, d: _BagData, ticks: list[int], started: dict
     r.peak_wrist_n = max((_norm(f) for f in d.wrenches.values()), default=0.0)
 
 
-def _check(r: EpisodeReplay, d: _BagData, ticks: list[int], ended: dict[str, Any] | None, result: dict[str, Any],
+def _check(r: EpisodeReplay, d: BagData, ticks: list[int], ended: dict[str, Any] | None, result: dict[str, Any],
            verdict: dict[str, Any] | None) -> None:
     """The bag's own consistency: complete, the verdict re-judged, every command under its ceiling."""
     if ended is None:
@@ -233,7 +227,7 @@ def _write_series(path: Path, ticks: list[int], contacts: dict[int, Any], comman
         w.writerow(SERIES_COLUMNS)
         for t in ticks:
             c, cmd = contacts[t], commands.get(t)
-            stamp = _stamp_ns(c.header)
+            stamp = stamp_ns(c.header)
             force = wrenches.get(stamp)
             w.writerow([t, f"{stamp / 1e9:.6f}", cmd.phase if cmd else "", cmd.attempt if cmd else "",
                         c.peak_env_normal_n, c.peak_single_env_normal_n, c.grip_normal_n,

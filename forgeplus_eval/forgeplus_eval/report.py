@@ -339,12 +339,12 @@ def _choose(run: Run) -> list[Chosen]:
 def _fig_traces(chosen: list[Chosen], out: Path) -> Path | None:
     if not chosen:
         return None
-    from .replay import _read_bag
+    from .replay import read_bag
 
     plt = _plt()
     fig, axes = plt.subplots(len(chosen), 1, figsize=(9, 2.3 * len(chosen)), squeeze=False)
     for ax, c in zip(axes[:, 0], chosen, strict=True):
-        d = _read_bag(c.bag)
+        d = read_bag(c.bag)
         ticks = sorted(d.contacts)
         t0 = ticks[0] if ticks else 0
         ax.plot([(t - t0) / 120.0 for t in ticks], [d.contacts[t].peak_env_normal_n for t in ticks], lw=0.8,
