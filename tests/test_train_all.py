@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import pytest
+import torch
 
 from forgeplus_train import train_all
 from forgeplus_control.checkpoints import registered
@@ -49,3 +50,7 @@ def test_train_all_trains_every_cell_in_parallel_with_its_recipe(tmp_path: Path,
         recipe = train_all.RECIPES[(task, gripper)]
         assert meta["args"]["dagger_epochs"] == int(recipe[recipe.index("--dagger-epochs") + 1])  # the recipe's own
         assert meta["code"]  # the commit it was trained at
+        # and the machine: its bits depend on the CPU's vector width (findings-skill section 16)
+        for manifest in (meta, meta["soup"]):
+            assert manifest["machine"]["cpu"] and manifest["machine"]["torch_cpu_capability"]
+            assert manifest["code"] == meta["code"] and manifest["machine"]["torch"] == torch.__version__

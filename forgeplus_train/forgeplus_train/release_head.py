@@ -74,6 +74,9 @@ from forgeplus_control.episode import run_episode
 from forgeplus_control.impedance import ImpedanceController
 from forgeplus_control.model import HEAD_DIM, HEAD_INPUTS, HEAD_WINDOW_TICKS, MlpPolicy, ReleaseHead
 from forgeplus_control.policy import POLICY_CHOICES, LearnedSkill, load_policy
+
+from forgeplus_eval.provenance import code_version, machine
+
 from .errors import TrainError
 from .plan import EpisodeSpec, TrainingPlan, episode_setup
 
@@ -395,7 +398,7 @@ def _save(trunk: MlpPolicy, head: ReleaseHead, args: argparse.Namespace, report:
     extended = replace(trunk, release_head=head, meta={**trunk.meta, "release_head": "input-skip"})
     save_checkpoint(extended, args.out)
     shutil.copyfile(args.out, args.out.with_suffix(f".round{round_}.pt"))
-    report["wall_s"] = round(wall_s, 1)
+    report.update(wall_s=round(wall_s, 1), code=code_version(), machine=machine())
     side = Path(trunk.path).with_suffix(".json")  # the trunk's manifest (its training), with the head's
     base = json.loads(side.read_text()) if side.is_file() else {}
     args.out.with_suffix(".json").write_text(json.dumps({**base, "release_head": report}, indent=1))

@@ -37,6 +37,8 @@ from forgeplus_control.checkpoint import load_checkpoint, save_checkpoint
 from forgeplus_control.errors import PolicyError
 from forgeplus_control.model import MlpPolicy
 
+from forgeplus_eval.provenance import code_version, machine
+
 __all__ = ["main", "soup"]
 
 
@@ -114,7 +116,8 @@ def _sweep(a: MlpPolicy, b: MlpPolicy, args: argparse.Namespace) -> int:
     best = max(rows, key=lambda r: (r["score"], -_force_tails(r["validation"])))
     chosen = load_checkpoint(best["checkpoint"])
     target = save_checkpoint(chosen, args.out / f"{plan.task}_{plan.gripper}.pt")
-    meta["soup"] = {"a": str(args.a), "b": str(args.b), "sweep": rows, "alpha": best["alpha"],
+    meta["soup"] = {"a": str(args.a), "b": str(args.b), "sweep": rows, "alpha": best["alpha"], "code": code_version(),
+                    "machine": machine(),
                     "chosen_by": "seats - 3 x breaks on the validation seeds; ties: the lowest joint force "
                                  "tails (sum over classes of peak p95 / F_max)"}
     meta["sha256"] = hashlib.sha256(target.read_bytes()).hexdigest()

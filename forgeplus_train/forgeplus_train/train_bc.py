@@ -68,6 +68,8 @@ from forgeplus_control.model import MlpPolicy
 from forgeplus_control.policy import LearnedSkill
 from forgeplus_control.skill import SkillAction
 
+from forgeplus_eval.provenance import code_version, machine
+
 from .plan import TrainingPlan, episode_setup
 from .validation import describe, score, validate
 
@@ -306,21 +308,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _code_version() -> str:
-    """The repository's commit (with ``+dirty`` if its tracked files differ), or why it is unknown."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError) as err:
-        return f"unknown ({err.__class__.__name__})"
-    return head + ("+dirty" if dirty else "")
-
-
 def expert_params(overrides: list[str]) -> ExpertParams:
     """The teacher's parameters with ``NAME=VALUE`` overrides; the error names the valid names."""
     valid = {f.name: f for f in fields(ExpertParams)}
@@ -369,7 +356,7 @@ def _train(plan: TrainingPlan, args: argparse.Namespace) -> int:
         sha = hashlib.sha256(args.out.read_bytes()).hexdigest()
         args.out.with_suffix(".json").write_text(json.dumps(
             {"args": vars(args) | {"out": str(args.out)}, "plan": asdict(plan), "sha256": sha,
-             "expert_params": asdict(plan.expert), "obs_dim": OBS_DIM, "code": _code_version(),
+             "expert_params": asdict(plan.expert), "obs_dim": OBS_DIM, "code": code_version(), "machine": machine(),
              "selected_round": best, "rounds": rounds}, indent=1))
         elapsed = time.perf_counter() - start
         eta = elapsed / (r + 1) * (args.dagger_rounds - r)
