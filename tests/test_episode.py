@@ -65,6 +65,7 @@ def test_gate_is_deterministic(tmp_path: Path) -> None:
         assert key in totals
     assert set(totals["peak_contact_n"]) == {"mean", "p95", "max"}
     assert reports[0]["config"]["policy_note"].startswith("registered learned policy")  # the default
+    assert reports[0]["config"]["machine"]["torch_cpu_capability"]  # episodes differ by CPU (findings-skill 16)
     assert gate_main([*args, "--policy", "expert", "--json", str(tmp_path / "expert.json")]) == 0
     assert "training-only" in json.loads((tmp_path / "expert.json").read_text())["config"]["policy_note"]
 

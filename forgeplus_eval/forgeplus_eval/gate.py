@@ -36,7 +36,7 @@ from forgeplus_llm.recovery import RecoverySelector
 
 from .errors import EvalError
 from .judge import judge_episode
-from .provenance import code_version
+from .provenance import code_version, machine
 
 __all__ = ["main", "release_totals", "run_gate"]
 
@@ -144,7 +144,7 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
                                allow_force_escalation=args.recovery == "press_harder")
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": code_version(),
-                   "policy_note": note})
+                   "machine": machine(), "policy_note": note})
     records: list[dict[str, Any]] = []
     report: dict[str, object] = {"config": config, "episodes": records, "totals": {}}
     t0, ticks = time.perf_counter(), 0
