@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 GRIPPERS = ("franka_hand", "robotiq_2f140")
-VOLATILE = {"wall_s", "ticks_per_s", "bag", "code_version", "started", "elapsed_s", "out", "json", "time_s",
+VOLATILE = {"run_id", "graph_id", "wall_s", "ticks_per_s", "bag", "code_version", "started", "elapsed_s", "out", "json", "time_s",
             "created", "host", "latency_s"}
 BAG_TOPICS = ("/forgeplus/contact", "/forgeplus/command", "/forgeplus/joint_states", "/forgeplus/part_pose")
 # the in-process runner's module (it moved from forgeplus_control to forgeplus_eval)

@@ -1,6 +1,7 @@
 """A real HTTP chat server on 127.0.0.1 for the backend tests: it answers
 ``/chat/completions`` (OpenAI-compatible) and ``/api/chat`` (Ollama) with scripted
-replies, and records every request it was sent."""
+replies, and records every request it was sent (with ``t``, its arrival on the
+machine-wide ``time.monotonic()`` clock [s])."""
 from __future__ import annotations
 
 import json
@@ -30,9 +31,10 @@ class ChatServer:
                 pass
 
             def do_POST(self) -> None:  # noqa: N802
+                arrived = time.monotonic()
                 length = int(self.headers.get("Content-Length", 0))
                 body = json.loads(self.rfile.read(length) or b"{}")
-                server.requests.append({"path": self.path, "body": body, "headers": dict(self.headers)})
+                server.requests.append({"path": self.path, "body": body, "headers": dict(self.headers), "t": arrived})
                 answer = server.script.pop(0) if len(server.script) > 1 else server.script[0]
                 if answer.delay_s:
                     time.sleep(answer.delay_s)

@@ -165,8 +165,9 @@ class _AsksFor:
     def __init__(self, f_max: float) -> None:
         self.f_max = f_max
 
-    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str) -> str:
-        del prompt, schema, schema_name
+    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str, *,
+                 deadline: float | None = None) -> str:
+        del prompt, schema, schema_name, deadline
         return json.dumps({"F_max_N": self.f_max, "confidence": 1.0, "rationale": "as asked"})
 
 

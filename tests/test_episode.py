@@ -61,7 +61,7 @@ def test_gate_is_deterministic(tmp_path: Path) -> None:
                 "overshoot_n", "final_tilt_deg", "decisions"):
         assert key in rec
     totals = reports[0]["totals"]
-    for key in ("episodes", "successes", "breaks", "timeouts", "over_budget", "peak_contact_n", "wall_s", "ticks_per_s"):
+    for key in ("episodes", "success", "seated", "breaks", "timeouts", "over_budget", "peak_contact_n", "wall_s", "ticks_per_s"):
         assert key in totals
     assert set(totals["peak_contact_n"]) == {"mean", "p95", "max"}
     assert reports[0]["config"]["policy_note"].startswith("registered learned policy")  # the default

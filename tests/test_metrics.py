@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from forgeplus_eval.metrics import EpisodeFacts, cell_metrics, transfer_rows
+from forgeplus_eval.metrics import (TRANSFER_COLUMNS, UNUSED, EpisodeFacts, cell_metrics, completed, transfer_rows,
+                                    uses_backend, with_run)
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -45,9 +46,54 @@ def test_transfer_pairs_the_grippers():
     rows = [cell_metrics(f"supervisor-none-{g}-abs_gear-none", [_facts(seated=s)])
             for g, s in (("franka_hand", True), ("robotiq_2f140", False))]
     rows.append(cell_metrics("supervisor-none-franka_hand-steel_gear-none", [_facts()]))  # one gripper only
-    assert transfer_rows(rows) == [{"cell": "supervisor-none-abs_gear-none", "franka_hand_success_rate": 1.0,
+    assert transfer_rows(rows) == [{"cell": "supervisor-none-abs_gear-none", "flow": None, "backend": None,
+                                    "model": None, "franka_hand_episodes": 1, "robotiq_2f140_episodes": 1,
+                                    "franka_hand_success_rate": 1.0,
                                     "robotiq_2f140_success_rate": 0.0, "franka_hand_breakage_rate": 0.0,
                                     "robotiq_2f140_breakage_rate": 0.0, "success_ratio_2f140_to_franka": 0.0}]
+    assert list(transfer_rows(rows)[0]) == list(TRANSFER_COLUMNS)
+
+
+def _sweep_rows(cells: dict[str, list[bool]], config: dict[str, object]) -> list[dict[str, object]]:
+    """A sweep's rows (a cell per name, an episode per success flag), labelled with its config."""
+    return with_run([cell_metrics(c, [_facts(seed=i, seated=ok) for i, ok in enumerate(oks)])
+                     for c, oks in cells.items()], config)
+
+
+def test_transfer_keeps_two_backends_of_one_cell_apart():
+    """The same cell on two backends (a preset's reasoned group and its local-model group, each a sweep
+    per gripper) gives a transfer row per backend, never one backend's gripper paired with the other's."""
+    slip = "supervisor-supervisor-{}-abs_gear-slip_tilt"
+    reasoned, local = {"backend": "reasoned", "model": None}, {"backend": "openai", "model": "smollm2-135m-local"}
+    rows = [*_sweep_rows({slip.format("franka_hand"): [True, True]}, reasoned),
+            *_sweep_rows({slip.format("robotiq_2f140"): [True, True]}, reasoned),
+            *_sweep_rows({slip.format("franka_hand"): [False]}, local),  # after the reasoned ones, as in a preset
+            *_sweep_rows({slip.format("robotiq_2f140"): [False]}, local)]
+    got = {(r["backend"], r["model"]): r for r in transfer_rows(rows)}
+    assert set(got) == {("reasoned", None), ("openai", "smollm2-135m-local")}
+    assert all(r["cell"] == "supervisor-supervisor-abs_gear-slip_tilt" and r["flow"] == "pinned" for r in got.values())
+    r, o = got["reasoned", None], got["openai", "smollm2-135m-local"]
+    assert (r["franka_hand_success_rate"], r["robotiq_2f140_success_rate"], r["franka_hand_episodes"]) == (1.0, 1.0, 2)
+    assert (o["franka_hand_success_rate"], o["robotiq_2f140_success_rate"], o["franka_hand_episodes"]) == (0.0, 0.0, 1)
+    # one gripper on each backend: nothing to pair
+    assert transfer_rows([rows[0], rows[3]]) == []
+    # another flow is another cell too (the pinned and the table-pick gates share their cell names)
+    table = {"backend": "reasoned", "flow": "table_pick"}
+    assert len(transfer_rows([*rows[:2], *_sweep_rows({slip.format("robotiq_2f140"): [False]}, table)])) == 1
+
+
+def test_transfer_of_a_cell_that_asks_no_supervisor():
+    """A baseline cell (fixed budget, a menu action) runs the same whatever backend its sweep names: its
+    backend is ``unused``, so its grippers pair across sweeps of two backends, and both runs pool."""
+    cell = "fixed-regrasp-{}-abs_gear-slip_tilt"
+    assert not uses_backend(cell.format("franka_hand")) and uses_backend("fixed-supervisor-franka_hand-abs_gear-none")
+    rows = [*_sweep_rows({cell.format("franka_hand"): [True, False]}, {"backend": "reasoned"}),
+            *_sweep_rows({cell.format("robotiq_2f140"): [True]}, {"backend": "openai", "model": "m"}),
+            *_sweep_rows({cell.format("franka_hand"): [True, True]}, {"backend": "openai", "model": "m"})]
+    (row,) = transfer_rows(rows)
+    assert (row["backend"], row["model"]) == (UNUSED, UNUSED)
+    assert (row["franka_hand_episodes"], row["franka_hand_success_rate"]) == (4, 0.75)  # 3 of the 4 pooled
+    assert row["success_ratio_2f140_to_franka"] == round(1.0 / 0.75, 3)
 
 
 def test_replay_recomputes_the_sweeps_table_from_the_bags(tmp_path: Path):
@@ -76,7 +122,7 @@ def test_counterfactual_and_report_of_a_recovery(tmp_path: Path):
     """One recovered slip as a preset's recovery group: the counterfactual asks every selector at
     every recorded failure, and the report sets the run beside the paper, with its figures."""
     pytest.importorskip("rclpy")
-    from forgeplus_eval import replay, report, sweep
+    from forgeplus_eval import figures, replay, report, sweep
 
     run = tmp_path / "run"
     out = run / "recovery-franka"
@@ -86,7 +132,7 @@ def test_counterfactual_and_report_of_a_recovery(tmp_path: Path):
                                                  "groups": {"recovery-franka": {}}}))
     record = json.loads((out / "journal.jsonl").read_text().splitlines()[0])
     decisions = record["control"]["decisions"]
-    assert record["control"]["success"] and "regrasp" in [d["action"] for d in decisions]
+    assert completed(record["control"]) and "regrasp" in [d["action"] for d in decisions]
     assert replay.main([str(out), "--out", str(run / "counterfactual"), "--counterfactual", "reasoned", "rules"]) == 0
     rows = json.loads((run / "counterfactual" / "counterfactual.json").read_text())["failures"]
     assert [(r["attempt"], r["failure"], r["chosen"]) for r in rows] == [
@@ -104,4 +150,25 @@ def test_counterfactual_and_report_of_a_recovery(tmp_path: Path):
     for fig in ("fig_recovery.png", "fig_traces.png"):
         assert (tmp_path / "report" / fig).stat().st_size > 10_000 and f"]({fig})" in md
     html = (tmp_path / "report" / "report.html").read_text()
-    assert html.count('src="data:image/png;base64,') == 2 and "<table>" in html  # self-contained
+    assert html.count('src="data:image/png;base64,') == len(list((tmp_path / "report").glob("*.png")))  # self-contained
+    assert "<table>" in html
+
+    # the recovered episode's force trace, as the figure draws it: its bag's contact and ceiling, the
+    # evaluator's F_break, a shaded recovery per decision
+    trace = figures.read_force_trace(out / record["bag"], record, "a recovery")
+    assert float(trace.contact_n.max()) == record["verdict"]["peak_contact_n"]
+    assert float(trace.f_max_n.max()) == pytest.approx(record["f_max_n"]) and trace.f_break_n == record["verdict"]["f_break_n"]
+    assert [a for _, a in trace.decisions] == [d["action"] for d in decisions] and len(trace.recoveries) == len(decisions)
+    assert trace.handoff_s is not None and 0 < trace.handoff_s < trace.recoveries[0][0] < trace.time_s[-1]
+
+    # the same sweep, not a preset (a folder no group is named after): its figures are drawn all the same
+    plain = tmp_path / "plain"
+    shutil.copytree(out, plain)
+    assert report.main([str(plain), "--out", str(tmp_path / "plain_report")]) == 0
+    md = (tmp_path / "plain_report" / "report.md").read_text()
+    pngs = sorted(p.name for p in (tmp_path / "plain_report").glob("*.png"))
+    assert pngs == ["fig_outcomes.png", "fig_peaks.png", "fig_traces.png"]
+    for fig in pngs:
+        assert (tmp_path / "plain_report" / fig).stat().st_size > 10_000 and f"]({fig})" in md
+    assert "| 1 | 1/1 (0.21-1.00) | 0/1 (0.00-0.79) | 0/1 (0.00-0.79) |" in md  # outcomes, Wilson 95 %
+    assert "- a recovery in supervisor-supervisor-franka_hand-abs_gear-slip_tilt:" in md  # the episode traced

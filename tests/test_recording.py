@@ -108,7 +108,8 @@ def test_replay_flags_a_bag_whose_record_disagrees(tmp_path: Path, capsys: pytes
     rec.begin("ep_0001_seed4")
     rec.write_message("/forgeplus/episode_events", "forgeplus_interfaces/msg/EpisodeEvent", 0,
                       Event(header=ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](
-                          sec=0, nanosec=0), frame_id=""), episode=1, seed=4, event="started", tick=0, attempt=0,
+                          sec=0, nanosec=0), frame_id=""), episode=1, seed=4, run_id="r4", event="started", tick=0,
+                          attempt=0,
                           detail_json=json.dumps({"object_class": "abs_gear", "f_max_n": 10.0})))
     rec.write_private(1, {"seed": 4, "object_class": "abs_gear", "f_break_n": 3.5})
     rec.end()  # no contact reports, no end event, no verdict

@@ -125,3 +125,42 @@ def test_progress_counts_per_cell_and_a_retried_shard_from_its_new_run():
 def test_a_shard_names_its_cell_and_seeds():
     shard = Shard(cell=CELL_A, seeds=(7, 8, 9))
     assert shard.name == "default-none-franka_hand-abs_gear-none" and shard.shard_id.endswith(".seeds7-9")
+
+
+def test_an_episode_of_another_cell_or_seed_is_never_taken():
+    """What the graph answered must be the cell's configuration and the seed asked for: a
+    clean episode answered by a slip graph (issue 24's cross-talk) is an EpisodeMismatch."""
+    pytest.importorskip("pydantic")
+    from forgeplus_bringup.errors import EpisodeMismatch
+    from forgeplus_eval.shards import SweepSpec, _check_cell
+
+    spec = SweepSpec(task="gear", flow="pinned", policy="learned", backend="reasoned", step_cap_s=30.0, seed=7500)
+    cell = ("supervisor", "supervisor", "franka_hand", "abs_gear", "none")
+    started = {"task": "gear", "gripper": "franka_hand", "object_class": "abs_gear", "flow": "pinned",
+               "disturbance": "none", "recovery": "supervisor"}
+    control = {"seed": 7500, "policy": "learned"}
+    _check_cell(spec, cell, 7500, control, {"seed": 7500, "config": started})  # the episode asked for
+    with pytest.raises(EpisodeMismatch, match="disturbance 'slip_tilt' where 'none' was asked"):
+        _check_cell(spec, cell, 7500, control, {"seed": 7500, "config": {**started, "disturbance": "slip_tilt"}})
+    with pytest.raises(EpisodeMismatch, match="seed"):
+        _check_cell(spec, cell, 7500, {**control, "seed": 3}, {"seed": 3, "config": started})
+    with pytest.raises(EpisodeMismatch, match="policy 'expert'"):
+        _check_cell(spec, cell, 7500, {**control, "policy": "expert"}, {"seed": 7500, "config": started})
+
+
+def test_a_moved_bag_keeps_its_folder_and_file_names_in_step(tmp_path: Path):
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from forgeplus_eval.bag_files import move_bag
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    src = tmp_path / "graph0" / "ep_0003_seed3"
+    src.parent.mkdir()
+    with Writer(src, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/x", "std_msgs/msg/String", typestore=store)
+        writer.write(conn, 1, store.serialize_cdr(store.types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"))
+    dest = move_bag(src, tmp_path / "ep_0001_seed7500")
+    assert sorted(f.name for f in dest.iterdir()) == ["ep_0001_seed7500.mcap", "metadata.yaml"]
+    with Reader(dest) as reader:
+        assert [c.topic for c in reader.connections] == ["/x"] and reader.message_count == 1

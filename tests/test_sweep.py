@@ -36,7 +36,7 @@ def test_a_small_sweep_writes_its_table_and_bags(tmp_path: Path, capsys: pytest.
     assert code == 0
     printed = capsys.readouterr()
     assert "supervisor-none-franka_hand-abs_gear-none" in printed.out
-    assert "[supervisor-none-franka_hand-abs_gear-none 1/1] seed 3: SEATED" in printed.err  # progress, per cell
+    assert "[supervisor-none-franka_hand-abs_gear-none 1/1] seed 3: success" in printed.err  # progress, per cell
     result = json.loads((out / "sweep.json").read_text())
     assert [c["cell"] for c in result["cells"]] == ["supervisor-none-franka_hand-abs_gear-none",
                                                     "supervisor-none-franka_hand-abs_gear-slip_tilt"]

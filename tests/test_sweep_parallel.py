@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
+from records import measured
 
 pytest.importorskip("rclpy")
 pytest.importorskip("ray")
@@ -40,7 +41,7 @@ SMALL = ["--recovery", "supervisor", "--disturbance", "none", "slip_tilt", "--ep
 def _stable(out: Path) -> dict[str, object]:
     """What must not depend on who ran the shards: every episode, every row, the tables."""
     body = json.loads((out / "sweep.json").read_text())
-    return {"episodes": body["episodes"], "cells": body["cells"], "md": (out / "sweep.md").read_text(),
+    return {"episodes": measured(body["episodes"]), "cells": body["cells"], "md": (out / "sweep.md").read_text(),
             "csv": (out / "sweep.csv").read_text(), "lost": body["lost_to_infrastructure"],
             "failed": body["failed_shards"]}
 

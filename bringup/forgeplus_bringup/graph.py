@@ -17,22 +17,25 @@ DDS environment of :mod:`.ros_env` with a per-run domain id, and keeps its log u
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import sys
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
 from forgeplus_sim.identity import parse_identity
 from forgeplus_sim.transport.matching import wait_until
-from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, ENCODE_SIGNATURE, GRAPH_SERVICES, JOINT_STATES,
-                                           PART_POSE, RUN_EPISODE, SELECT_RECOVERY, SET_BUDGET, WRENCH)
+from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, ENCODE_SIGNATURE, EPISODE_EVENTS, GRAPH_SERVICES,
+                                           JOINT_STATES, PART_POSE, RUN_EPISODE, SELECT_RECOVERY, SET_BUDGET, WRENCH)
 
 from .config import GraphConfig, load_config
-from .errors import BringupError, NodeDied
+from .errors import BringupError, EpisodeMismatch, NodeDied, SharedDomain
 from .process import NodeProcess, scheduling_of
-from .ros_env import confined_env, domain_id_for_run, release_domain
+from .ros_env import claim_domain, confined_env, domain_id_for_run, release_domain
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
 NODES_SPLIT = ("evaluator", "sim", "encoder", "supervisor", "control")
@@ -46,6 +49,11 @@ FAST_NODES = ("sim", "control", "evaluator", "fast")
 # a graph whose services are not all discovered this long after its start, every node running,
 # has the bringup node rejoin the domain (Graph.wait_until_up); nodes start within 3-15 s here
 REJOIN_AFTER_S = 30.0
+# how long the bringup node listens on a domain for nodes that are not the graph's own before the
+# graph's nodes start there (Fast DDS over shared memory discovers a running graph within ~0.1 s here)
+PROBE_S = 1.0
+PROBE_TRIES = 8  # automatic domains skipped for foreign nodes before giving up
+STOP_S = 4.0  # a node's clean stop takes well under a second here; then it is killed
 
 __all__ = ["Graph", "EpisodeCall", "main"]
 
@@ -63,13 +71,26 @@ class Graph:
         c = config
         self.out_dir = Path(c.out_dir)
         self.log_dir = Path(c.log_dir) if c.log_dir else self.out_dir / "logs"
-        self._claimed_domain = c.domain_id < 0
-        self.domain_id = c.domain_id if c.domain_id >= 0 else domain_id_for_run()
+        # every graph holds the machine-wide claim of its domain, an explicit one included (a
+        # second graph on it is a BringupError naming the holder); an automatic one that turns out
+        # to have foreign nodes on it (a graph that took no claim) is given up for another at start
+        self._automatic_domain = c.domain_id < 0
+        if self._automatic_domain:
+            self.domain_id = domain_id_for_run()
+        else:
+            claim_domain(c.domain_id)
+            self.domain_id = c.domain_id
+        self._claimed_domain = True
         self.env = confined_env(self.domain_id)
+        # this graph's id: its control node and evaluator carry it in every episode event and
+        # record, and an answer that does not carry it is not this graph's (EpisodeMismatch)
+        self.graph_id = uuid.uuid4().hex[:12]
+        self.skipped_domains: list[tuple[int, list[str]]] = []  # (domain, foreign nodes seen there)
         cell = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
                 "disturbance": c.disturbance, "clock": c.clock}
-        evaluator = {"out_dir": str(self.out_dir.resolve())}
-        control = {**cell, "policy": c.policy, "recovery": c.recovery, "f_max": float(c.f_max), "k_max": int(c.k_max),
+        evaluator = {"out_dir": str(self.out_dir.resolve()), "graph_id": self.graph_id}
+        control = {**cell, "graph_id": self.graph_id, "policy": c.policy, "recovery": c.recovery,
+                   "f_max": float(c.f_max), "k_max": int(c.k_max),
                    "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s),
                    "allow_force_escalation": bool(c.allow_force_escalation)}
         self.nodes: dict[str, NodeProcess]
@@ -119,17 +140,60 @@ class Graph:
     # ---- life cycle -----------------------------------------------------------------
     def start(self, timeout_s: float = 90.0) -> Graph:
         self._saved_env = dict(os.environ)
-        os.environ.clear()
-        os.environ.update(self.env)  # this process joins the graph's confined domain
         try:
+            self._join_free_domain()
             for node in self.nodes.values():
                 node.start()
-            self._join()
             self.wait_until_up(timeout_s)
         except BaseException:
             self.stop()  # nothing of a graph that failed to start is left running
             raise
         return self
+
+    def _join_free_domain(self) -> None:
+        """Join the graph's domain with the bringup node and listen for :data:`PROBE_S` for
+        nodes that are not the graph's own (its nodes are not started yet: any node there is
+        foreign). An automatic domain with foreign nodes is given up for another claimed one
+        (:attr:`skipped_domains`); on an explicit one the graph says so on stderr and stays (a
+        user's own ROS tools may be listening there on purpose)."""
+        for _ in range(PROBE_TRIES):
+            os.environ.clear()
+            os.environ.update(self.env)  # this process joins the graph's confined domain
+            self._join()
+            foreign = self.foreign_nodes(PROBE_S)
+            if not foreign:
+                return
+            if not self._automatic_domain:
+                print(f"warning: ROS domain {self.domain_id} (domain_id of the configuration) has nodes that are not "
+                      f"this graph's: {', '.join(foreign)}", file=sys.stderr, flush=True)
+                return
+            self.skipped_domains.append((self.domain_id, foreign))
+            self._leave()
+            old = self.domain_id
+            self.domain_id = domain_id_for_run()  # the next free one (the old is still held: not it)
+            release_domain(old)
+            self.env = confined_env(self.domain_id, base=self._saved_env)
+            for node in self.nodes.values():
+                node.env = dict(self.env)
+        seen = "; ".join(f"{d}: {', '.join(n)}" for d, n in self.skipped_domains)
+        raise BringupError(f"no free ROS domain: {PROBE_TRIES} claimed domains had foreign nodes on them ({seen})")
+
+    def foreign_nodes(self, listen_s: float = 0.0) -> list[str]:
+        """The nodes on the graph's domain, discovered within ``listen_s``, that are not this
+        graph's: any but the bringup node's before the graph's nodes start."""
+        deadline = time.monotonic() + listen_s
+        while True:
+            self._executor.spin_once(timeout_sec=0.02)
+            names = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in self._node.get_node_names_and_namespaces()
+                           if not (n == "bringup" and ns == "/"))
+            if names or time.monotonic() >= deadline:
+                return names
+
+    def shared_topics(self) -> dict[str, int]:
+        """The graph's own topics that more than one publisher writes on this domain (a topic
+        the graph publishes once: another graph is on the domain), with their publisher counts."""
+        counts = {t: self._node.count_publishers(t) for t in (*RECORDED, EPISODE_EVENTS)}
+        return {t: n for t, n in counts.items() if n > 1}
 
     def _join(self) -> None:
         """This process's own participant in the graph's domain: the bringup node."""
@@ -198,8 +262,14 @@ class Graph:
         """How the OS schedules each running node (``fifo 50``, ``idle``, ``other nice 0``)."""
         return {name: scheduling_of(n.pid) for name, n in self.nodes.items() if n.running()}
 
-    def stop(self) -> dict[str, int | None]:
-        codes = {name: node.stop() for name, node in reversed(list(self.nodes.items()))}
+    def stop(self, timeout_s: float = STOP_S) -> dict[str, int | None]:
+        """Stop every node at once (SIGINT to each, their clean stops in parallel; SIGKILL to a
+        node still there after ``timeout_s``), leave the domain and give its claim back; each
+        node's exit code."""
+        for node in reversed(list(self.nodes.values())):
+            node.request_stop()
+        deadline = time.monotonic() + timeout_s
+        codes = {name: node.wait_stopped(deadline) for name, node in reversed(list(self.nodes.items()))}
         self._leave()
         if self._saved_env is not None:
             os.environ.clear()
@@ -224,15 +294,17 @@ class Graph:
 
     def start_episode(self, seed: int, f_max_n: float = 0.0) -> EpisodeCall:
         """Ask the control node for an episode and return at once (poll or wait on it;
-        meanwhile the graph can be changed, e.g. the supervisor swapped)."""
+        meanwhile the graph can be changed, e.g. the supervisor swapped). The request carries a
+        new ``run_id``, which the answer, every episode event and the evaluator's record must carry."""
         from forgeplus_interfaces.srv import RunEpisode
 
         client = self._node.create_client(RunEpisode, RUN_EPISODE)
         if not client.wait_for_service(timeout_sec=30.0):
             self._node.destroy_client(client)
             raise TimeoutError(f"no {RUN_EPISODE} service")
-        future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n)))
-        return EpisodeCall(self, client, future, int(seed), set(self.dead_nodes()))
+        run_id = uuid.uuid4().hex
+        future = client.call_async(RunEpisode.Request(seed=int(seed), f_max_n=float(f_max_n), run_id=run_id))
+        return EpisodeCall(self, client, future, int(seed), run_id, set(self.dead_nodes()))
 
     def set_budget(self, object_class: str = "", identity: dict[str, Any] | None = None,
                    timeout_s: float = 60.0) -> dict[str, Any]:
@@ -249,7 +321,8 @@ class Graph:
             identity_json = json.dumps(identity)
         r = self._call(SetBudget, SET_BUDGET,
                        SetBudget.Request(task=self.config.task, object_class=object_class,
-                                         identity_json=identity_json), timeout_s, "set_budget")
+                                         identity_json=identity_json, answer_within_s=float(timeout_s)),
+                       timeout_s, "set_budget")
         if not r.ok:
             raise ValueError(f"set_budget refused: {r.error}")
         return {"f_max_n": r.f_max_n, "valid": r.valid, "backend": r.backend, "fallback_reason": r.fallback_reason,
@@ -271,18 +344,22 @@ class Graph:
         finally:
             self._node.destroy_client(client)
 
-    def _verdict(self, count: int, timeout_s: float) -> dict[str, Any]:
+    def _verdict(self, run_id: str, timeout_s: float) -> dict[str, Any]:
+        """The evaluator's record of the episode asked for with ``run_id`` (its line of
+        ``episodes.jsonl``)."""
         index = self.out_dir / "episodes.jsonl"
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            lines = index.read_text().splitlines() if index.exists() else []
-            if len(lines) >= count:
-                return json.loads(lines[count - 1])
+            for line in (index.read_text().splitlines() if index.exists() else []):
+                with contextlib.suppress(json.JSONDecodeError):  # a line being written
+                    record = json.loads(line)
+                    if record.get("run_id") == run_id:
+                        return dict(record)
             dead = self.dead_nodes(("evaluator", "fast"))
             if dead:
                 raise NodeDied(dead, str(self.log_dir), "before it recorded the episode's verdict")
             time.sleep(0.05)
-        raise TimeoutError(f"the evaluator recorded no verdict within {timeout_s:g} s")
+        raise TimeoutError(f"the evaluator recorded no verdict of run {run_id} within {timeout_s:g} s")
 
     def swap_supervisor(self, backend: str, options: dict[str, Any] | None = None, timeout_s: float = 60.0) -> None:
         """Stop the running supervisor and start one with ``backend``, the rest of the graph up."""
@@ -298,8 +375,8 @@ class EpisodeCall:
     meanwhile raises :class:`NodeDied` at the next poll (its process is gone: no waiting for a
     timeout); a slow-layer node that dies is named in the result's ``infrastructure``."""
 
-    def __init__(self, graph: Graph, client: Any, future: Any, seed: int, dead_before: set[str]) -> None:
-        self.graph, self._client, self._future, self.seed = graph, client, future, seed
+    def __init__(self, graph: Graph, client: Any, future: Any, seed: int, run_id: str, dead_before: set[str]) -> None:
+        self.graph, self._client, self._future, self.seed, self.run_id = graph, client, future, seed, run_id
         self._dead_before = dead_before  # e.g. a supervisor killed on purpose before this episode
         self._start = time.perf_counter()
         self._wall_s: float | None = None
@@ -321,7 +398,10 @@ class EpisodeCall:
         return self._future.done()
 
     def wait(self, timeout_s: float = 600.0) -> dict[str, Any]:
-        """The control node's record, the evaluator's verdict and ``episode_wall_s``."""
+        """The control node's record, the evaluator's verdict and ``episode_wall_s``, once each
+        is known to be this episode's: the answer, the control node's record and the verdict
+        carry this request's ``run_id`` and seed and this graph's id, and no other graph publishes
+        on the domain; else :class:`EpisodeMismatch` (the episode is not a result)."""
         deadline = time.monotonic() + timeout_s
         try:
             while not self.poll():
@@ -333,9 +413,40 @@ class EpisodeCall:
         if not answer.ok:
             raise RuntimeError(f"episode seed {self.seed} failed on the graph: {answer.message}")
         self.graph._episodes_seen += 1
-        return {"control": json.loads(answer.result_json), "verdict": self.graph._verdict(self.graph._episodes_seen, 30.0),
-                "episode_wall_s": self._wall_s,
+        control = json.loads(answer.result_json)
+        self._check("the control node's answer", answer.run_id, control.get("seed"), control.get("graph_id"))
+        verdict = self.graph._verdict(self.run_id, 30.0)
+        self._check("the evaluator's record", verdict.get("run_id"), verdict.get("seed"), verdict.get("graph_id"))
+        shared = self.graph.shared_topics()
+        if shared:
+            raise SharedDomain(self.graph.domain_id, shared, self.graph.foreign_nodes())
+        return {"control": control, "verdict": verdict, "episode_wall_s": self._wall_s,
                 "infrastructure": [f"{n} died (exit code {c})" for n, c in self.died().items()]}
+
+    def _check(self, what: str, run_id: object, seed: object, graph_id: object) -> None:
+        want = (self.run_id, self.seed, self.graph.graph_id)
+        got = (run_id, seed, graph_id)
+        if got != want:
+            raise EpisodeMismatch(f"{what} is not the episode asked for: run {got[0]!r}, seed {got[1]!r}, graph "
+                                  f"{got[2]!r} where run {want[0]!r}, seed {want[1]!r}, graph {want[2]!r} were asked "
+                                  f"(ROS domain {self.graph.domain_id})")
+
+
+class _Stop(KeyboardInterrupt):
+    """A stop asked by a signal (SIGTERM, SIGINT, SIGHUP): the graph's orderly stop follows."""
+
+
+def _stop_on_signals() -> None:
+    """SIGTERM (a supervisor, a container runtime, ``timeout``), SIGINT (a terminal's Ctrl-C; also
+    when it came in ignored, as a non-interactive shell's background job has it) and SIGHUP all
+    raise :class:`_Stop` in the main thread, once: the next one is ignored while the graph stops."""
+    def handler(signum: int, _frame: object) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)
+        raise _Stop(signal.Signals(signum).name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -345,23 +456,27 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         config = load_config(args.config) if args.config else GraphConfig()
+        graph = Graph(config)  # a domain_id another graph holds: a BringupError naming the holder
     except (OSError, BringupError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    graph = Graph(config)
+    _stop_on_signals()
     try:
         graph.start()
         print(f"graph up (ROS_DOMAIN_ID={graph.domain_id}, logs in {graph.log_dir}): {graph.status()}", flush=True)
         while all(s == "running" for s in graph.status().values()):
-            time.sleep(1.0)
+            time.sleep(0.2)
         print(f"a node stopped: {graph.status()}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
+        print(f"stopping ({stop or 'SIGINT'})", file=sys.stderr, flush=True)
         return 0
-    except (RuntimeError, TimeoutError) as err:
+    except (RuntimeError, TimeoutError, BringupError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)  # nothing interrupts the stop itself
         print(f"stopped: {graph.stop()}", flush=True)
 
 

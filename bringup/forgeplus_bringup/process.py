@@ -75,18 +75,26 @@ class NodeProcess:
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
         """SIGINT (rclpy shuts down cleanly), then SIGKILL after ``timeout_s``; the exit code."""
-        if self._proc is None:
-            return None
-        if self._proc.poll() is None:
+        self.request_stop()
+        return self.wait_stopped(time.monotonic() + timeout_s)
+
+    def request_stop(self) -> None:
+        """SIGINT to the node's process group (its clean stop), without waiting for it."""
+        if self._proc is not None and self._proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(self._proc.pid, signal.SIGINT)
-            deadline = time.monotonic() + timeout_s
-            while self._proc.poll() is None and time.monotonic() < deadline:
-                time.sleep(0.05)
-            if self._proc.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(self._proc.pid, signal.SIGKILL)
-                self._proc.wait()
+
+    def wait_stopped(self, deadline: float) -> int | None:
+        """Wait for a stop asked by :meth:`request_stop` until ``deadline`` (``time.monotonic``),
+        then SIGKILL its process group; the exit code (None: never started)."""
+        if self._proc is None:
+            return None
+        while self._proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if self._proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self._proc.pid, signal.SIGKILL)
+            self._proc.wait()
         code = self._proc.returncode
         self._proc = None
         return code

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Callable
 from typing import Literal
 from dataclasses import asdict
@@ -63,19 +64,25 @@ class _PendingAnswer:
 
     Each request goes out only once its client has matched the server (``service_is_ready``):
     a request sent before discovery has matched both directions is dropped by DDS and its
-    answer never comes, which under load cost whole decisions to the timeout."""
+    answer never comes, which under load cost whole decisions to the timeout.
+
+    ``due_s`` (time.monotonic() [s]) is when the episode stops waiting: the supervisor's request
+    says how long that still is (``answer_within_s``), so that it asks its backend nothing after
+    it; :meth:`cancel` drops an answer that came too late for the episode."""
 
     def __init__(self, encode: rclpy.client.Client, encode_request: EncodeSignature.Request,
                  ask: SelectRecovery.Request, select: rclpy.client.Client,
-                 executor: SingleThreadedExecutor, wait_s: float) -> None:
+                 executor: SingleThreadedExecutor, wait_s: float, due_s: float) -> None:
         self._encode, self._encode_request, self._ask, self._select = encode, encode_request, ask, select
-        self._executor, self._wait_s = executor, wait_s
+        self._executor, self._wait_s, self._due_s = executor, wait_s, due_s
         self._future: rclpy.task.Future | None = None
         self._selecting = False
 
     def _send(self) -> None:
         client = self._select if self._selecting else self._encode
         if client.service_is_ready():
+            if self._selecting:
+                self._ask.answer_within_s = max(self._due_s - time.monotonic(), 1e-3)  # 0 would be no limit
             self._future = client.call_async(self._ask if self._selecting else self._encode_request)
         else:
             self._executor.spin_once(timeout_sec=max(self._wait_s, 0.001))  # discovery goes on
@@ -103,6 +110,12 @@ class _PendingAnswer:
                                 escalate_f_max_n=float(r.escalate_f_max_n) if r.escalate_f_max_n > 0 else None,
                                 record=record)
 
+    def cancel(self) -> None:
+        """Forget a request still in flight: its answer, if it comes, is dropped."""
+        if self._future is not None and not self._future.done():
+            (self._select if self._selecting else self._encode).remove_pending_request(self._future)
+            self._future.cancel()
+
 
 def _encode_request(task: str, request: DecisionRequest) -> EncodeSignature.Request:
     raw = request.raw
@@ -124,6 +137,7 @@ class ControlParameters(CellParameters):
     decision_timeout_s: float = Field(default=10.0, gt=0.0)
     clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]
     allow_force_escalation: bool = False  # the press_harder baseline alone
+    graph_id: str = ""  # the graph this node is part of: carried by every episode event and record
 
 
 class ControlNode(Node):
@@ -140,6 +154,7 @@ class ControlNode(Node):
         self.config = default_config(p.task, p.gripper, p.object_class or None, flow=p.flow, disturbance=p.disturbance)
         self.f_max_n = p.f_max or default_budget_n(self.config.object_class)
         self.recovery = p.recovery
+        self.graph_id = p.graph_id
         self.settings = EpisodeSettings(k_max=p.k_max, step_cap_s=p.step_cap_s, decision_timeout_s=p.decision_timeout_s,
                                         decision_clock=p.clock, allow_force_escalation=p.allow_force_escalation)
         # The lockstep link and the supervisor client live on a second node with its own
@@ -161,15 +176,20 @@ class ControlNode(Node):
             return None
         if self.recovery in MENU:
             return fixed_decision(self.recovery)
-        task, k_max = self.config.task, self.settings.k_max
+        task, k_max, timeout_s = self.config.task, self.settings.k_max, self.settings.decision_timeout_s
         wait_s = 0.0 if self.settings.decision_clock == "realtime" else 0.005  # in real time the next tick is due
+        asked: list[_PendingAnswer] = []  # the episode's last decision asked
 
         def hook(request: DecisionRequest) -> _PendingAnswer:
+            if asked:
+                asked.pop().cancel()  # answered, or given up on by the episode
             ask = SelectRecovery.Request(task=task, episode_seed=seed, attempt=request.attempt, k_max=k_max,
                                          f_max_n=request.f_max_n, previous_failures=[f for f, _ in request.previous],
                                          previous_actions=[a for _, a in request.previous])
+            # the episode's wait starts as the hook returns (episode._await): this deadline is a little earlier
             answer = _PendingAnswer(self._encode, _encode_request(task, request), ask, self._select,
-                                    self.link.executor, wait_s)
+                                    self.link.executor, wait_s, time.monotonic() + timeout_s)
+            asked.append(answer)
             answer.poll()  # sends the encoding request now if the encoder is matched
             return answer
 
@@ -193,22 +213,24 @@ class ControlNode(Node):
         wait_until(lambda: self._events.get_subscription_count() > 0 and self._commands.get_subscription_count() > 0,
                    timeout_s, lambda: self.link.executor.spin_once(timeout_sec=0.05))
 
-    def _event(self, seed: int, event: str, detail: dict[str, object]) -> None:
-        msg = EpisodeEvent(episode=self._episodes, seed=seed, event=event, tick=self.link.last_tick)
-        msg.detail_json = json.dumps(detail)
+    def _event(self, seed: int, run_id: str, event: str, detail: dict[str, object]) -> None:
+        msg = EpisodeEvent(episode=self._episodes, seed=seed, run_id=run_id, event=event, tick=self.link.last_tick)
+        msg.detail_json = json.dumps({**detail, "graph_id": self.graph_id})
         publish(self.bus, self._events, msg)
 
     def _on_run(self, request: RunEpisode.Request, response: RunEpisode.Response) -> RunEpisode.Response:
         self._episodes += 1
         c = self.config
         f_max = float(request.f_max_n) if request.f_max_n > 0 else self.f_max_n
+        run_id = str(request.run_id)
+        response.run_id = run_id
         started = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
                    "disturbance": c.disturbance, "f_max_n": f_max, "recovery": self.recovery,
                    "allow_force_escalation": self.settings.allow_force_escalation}
         try:
             self.link.wait_for_sim(timeout_s=30.0)
             self._wait_for_listener(10.0)
-            self._event(int(request.seed), "started", started)
+            self._event(int(request.seed), run_id, "started", started)
             world = self.link.make_world(self.config)
             self.link.begin_episode()
             realtime = self.settings.decision_clock == "realtime"
@@ -223,15 +245,16 @@ class ControlNode(Node):
                     timing["gc_collected_after"] = resume_gc()
         except (ForgeplusError, TimeoutError, RuntimeError) as err:
             response.ok, response.message = False, f"{type(err).__name__}: {err}"
-            self._event(int(request.seed), "ended", {"error": response.message})
+            self._event(int(request.seed), run_id, "ended", {"error": response.message})
             self.get_logger().error(response.message)
             return response
         record = asdict(result)
-        record.update({"f_max_n": f_max, "policy": self.policy, "policy_note": self.policy_note,
+        record.update({"run_id": run_id, "graph_id": self.graph_id, "f_max_n": f_max, "policy": self.policy,
+                       "policy_note": self.policy_note,
                        "clock": self.settings.decision_clock, "realtime": timing})
-        self._event(int(request.seed), "ended", {"result": record})
+        self._event(int(request.seed), run_id, "ended", {"result": record})
         response.ok, response.message, response.result_json = True, "", json.dumps(record)
-        self.get_logger().info(f"episode seed {request.seed}: {'seated' if result.success else 'failed'}, "
+        self.get_logger().info(f"episode seed {request.seed}: {'task done' if result.completed else 'failed'}, "
                                f"{result.attempts} attempt(s), peak {result.peak_contact_n:.1f} N")
         return response
 

@@ -124,8 +124,10 @@ class EpisodeResult:
     """One episode as the loop saw it (no F_break here: that is the evaluator's)."""
 
     seed: int
-    seated: bool
-    success: bool
+    seated: bool  # the part in its seat at the end (the strict true seat, forgeplus_sim.outcome)
+    # the task's criterion at the end, broken or not (gear: seated; bottle: seated, released, the hand
+    # clear): the loop cannot tell a break, only the evaluator, whose success is completed and not broken
+    completed: bool
     timed_out: bool
     aborted: bool
     attempts: int
@@ -345,7 +347,7 @@ class _Run:
         return EpisodeResult(
             seed=self.seed,
             seated=outcome.seated,
-            success=outcome.success,
+            completed=outcome.success,
             timed_out=(not outcome.success and not self.aborted and log.ticks >= self.cap),
             aborted=self.aborted,
             attempts=self.attempts,

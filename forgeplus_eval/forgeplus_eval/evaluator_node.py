@@ -68,6 +68,7 @@ class EvaluatorParameters(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     out_dir: str = Field(default="", min_length=1)  # where the bags and episodes.jsonl go (required)
+    graph_id: str = ""  # the graph this node judges: episode events of another graph's are not recorded
 
 
 class EvaluatorNode(Node):
@@ -76,8 +77,10 @@ class EvaluatorNode(Node):
 
     def __init__(self, bus: IntraProcessBus | None = None) -> None:
         super().__init__("evaluator")
-        out_dir = declare_parameters(self, EvaluatorParameters).out_dir
+        params = declare_parameters(self, EvaluatorParameters)
+        out_dir, self.graph_id = params.out_dir, params.graph_id
         self.recorder = EpisodeRecorder(Path(out_dir))
+        self.foreign_events = 0  # episode events of another graph heard on this domain (never recorded)
         self._episode: dict[str, object] | None = None
         self._ending: tuple[EpisodeEvent, float] | None = None
         # Written before the episode's start reached this node: (written, received [ns], topic, type, CDR). A
@@ -115,6 +118,8 @@ class EvaluatorNode(Node):
             if written_ns < self._up_ns:
                 return  # a writer's history replayed: an episode from before this evaluator came up
             event = msg if msg is not None else deserialize_message(data, cls)
+            if not self._own(event):
+                return
             self._on_event(event)
             if event.event == "started":
                 self._started_ns = written_ns
@@ -126,6 +131,18 @@ class EvaluatorNode(Node):
                 self._record(topic, type_name, now, data)
         else:
             self._early.append((written_ns, now, topic, type_name, data))
+
+    def _own(self, event: EpisodeEvent) -> bool:
+        """Whether ``event`` is of this evaluator's graph (any, when the node was given no graph id)."""
+        if not self.graph_id:
+            return True
+        theirs = str(json.loads(event.detail_json or "{}").get("graph_id", ""))
+        if theirs == self.graph_id:
+            return True
+        self.foreign_events += 1
+        self.get_logger().error(f"an episode event of another graph ({theirs or 'no graph id'}, run {event.run_id}, "
+                                f"seed {event.seed}) on this domain: not recorded; graphs must not share a domain")
+        return False
 
     def _record_early(self) -> None:
         """Record what was written after the episode's start but arrived before it."""
@@ -155,12 +172,12 @@ class EvaluatorNode(Node):
                 self._finish(None, "superseded by a new episode")
             object_class = str(detail.get("object_class", ""))
             self.recorder.begin(f"ep_{event.episode:04d}_seed{event.seed}")
-            self._episode = {"seed": int(event.seed), "object_class": object_class,
+            self._episode = {"seed": int(event.seed), "run_id": str(event.run_id), "object_class": object_class,
                              "f_max_n": float(detail.get("f_max_n", 0.0)), "peak_contact_n": 0.0, "last_tick": 0,
                              "last_stamp_ns": {}, "config": detail}
             self.recorder.write_private(time.time_ns(), {"seed": int(event.seed), "object_class": object_class,
                                                          "f_break_n": draw_f_break(object_class, int(event.seed))})
-        elif event.event == "ended" and self._episode is not None:
+        elif event.event == "ended" and self._episode is not None and str(event.run_id) == self._episode["run_id"]:
             self._ending = (event, time.monotonic() + _END_WAIT_S)
 
     def _check_end(self) -> None:
@@ -184,7 +201,10 @@ class EvaluatorNode(Node):
                   "peak_contact_n": ep["peak_contact_n"], "broken": verdict.broken, "margin_n": verdict.margin_n,
                   "over_budget": verdict.over_budget, "note": note or detail.get("error", "")}
         self.recorder.write_private(time.time_ns(), {"verdict": record})
-        summary = {**record, "seated": result.get("seated"), "success": result.get("success"),
+        completed = bool(result.get("completed"))
+        summary = {**record, "run_id": ep["run_id"], "graph_id": ep["config"].get("graph_id", ""),
+                   # the evaluator's success: the task done (the control node's ``completed``) and not broken
+                   "success": completed and not verdict.broken, "completed": completed, "seated": result.get("seated"),
                    "timed_out": result.get("timed_out"), "attempts": result.get("attempts"),
                    "bad_release": result.get("bad_release"), "release_contact_n": result.get("release_contact_n"),
                    "decisions": [d.get("action") for d in result.get("decisions", [])],

@@ -96,8 +96,8 @@ def _totals(records: list[dict[str, Any]], wall_s: float, ticks: int) -> dict[st
     peaks = np.array([float(r["peak_contact_n"]) for r in records]) if records else np.zeros(1)
     return {
         "episodes": len(records),
-        "successes": sum(bool(r["success"]) for r in records),
-        "seated": sum(bool(r["seated"]) for r in records),
+        "success": sum(bool(r["success"]) for r in records),  # the task done and the part not broken
+        "seated": sum(bool(r["seated"]) for r in records),  # in the seat at the end, broken or not
         "breaks": sum(bool(r["broken"]) for r in records),
         "timeouts": sum(bool(r["timed_out"]) for r in records),
         "over_budget": sum(bool(r["over_budget"]) for r in records),
@@ -154,15 +154,17 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
         result = run_episode(world, seed, f_max, hook, settings, skill=skill)
         verdict = judge_episode(cfg.object_class, seed, result.peak_contact_n, f_max)
         rec = asdict(result)
-        rec.update({"broken": verdict.broken, "f_break_n": verdict.f_break_n, "over_budget": verdict.over_budget})
+        rec.update({"success": result.completed and not verdict.broken, "broken": verdict.broken,
+                    "f_break_n": verdict.f_break_n, "over_budget": verdict.over_budget})
         del rec["phase_log"]
         rec["phases"] = [list(p) for p in result.phase_log]
         records.append(rec)
         ticks += result.ticks
         report["totals"] = _totals(records, time.perf_counter() - t0, ticks)
         if progress:
-            print(f"[{i + 1}/{args.episodes}] seed {seed}: {'SEATED' if result.success else 'fail'}"
-                  f"{' BROKEN' if verdict.broken else ''}{' timeout' if result.timed_out else ''}"
+            print(f"[{i + 1}/{args.episodes}] seed {seed}: {'SUCCESS' if rec['success'] else 'fail'}"
+                  f"{' seated' if result.seated else ''}{' BROKEN' if verdict.broken else ''}"
+                  f"{' timeout' if result.timed_out else ''}"
                   f"{' BAD-RELEASE' if result.bad_release else ''} "
                   f"attempts {result.attempts} peak {result.peak_contact_n:.1f} N "
                   f"decisions {[d['action'] for d in result.decisions]}", file=sys.stderr, flush=True)

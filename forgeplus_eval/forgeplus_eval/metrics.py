@@ -18,7 +18,12 @@ agree exactly (``tests/test_metrics.py``). Forces [N].
    (``peak_per_success_n``);
 6. clamp fidelity: the contact overshoot above the episode's budget, ``max(0, peak - F_max)``, as a
    distribution (mean, p95, max, how many episodes overshot) and the ratio ``peak / F_max`` (p95);
-7. cross-gripper transfer: the same cell on both grippers (:func:`transfer_rows`).
+7. cross-gripper transfer: the same cell on both grippers (:func:`transfer_rows`), the same cell being its
+   name and the flow, backend and model it ran with (:func:`with_run`).
+
+Beside them, ``backend_failures``: the recovery decisions whose slow layer gave no usable
+answer (:func:`backend_failures`); a sweep adds its budget setter's failed answer to every
+cell that ran on it (``forgeplus_eval.sweep``).
 
 ``F_max`` is the budget the episode started with (press-harder raises its ceiling later: the
 overshoot is measured against what the budget setter gave).
@@ -35,20 +40,24 @@ import numpy as np
 
 from .tables import write_tables
 
-__all__ = ["EpisodeFacts", "METRIC_COLUMNS", "TRANSFER_COLUMNS", "cell_metrics", "facts_from_record", "split_cell",
-           "transfer_rows", "write_metric_tables"]
+__all__ = ["backend_failures", "completed", "EpisodeFacts", "METRIC_COLUMNS", "RUN_KEYS", "TRANSFER_COLUMNS", "UNUSED",
+           "cell_metrics", "facts_from_record", "split_cell", "transfer_rows", "uses_backend", "with_run", "write_metric_tables"]
 
 CELL_KEYS = ("budget", "recovery", "gripper", "object_class", "disturbance")
 METRIC_COLUMNS = (
     "cell", "episodes", "success", "success_rate", "seated", "breaks", "breakage_rate", "timeouts",
     "f_max_mean_n", "margin_mean_n", "margin_min_n", "over_budget", "under_budget",
-    "with_recovery", "recovered", "recovery_efficacy", "attempts_mean", "decisions",
+    "with_recovery", "recovered", "recovery_efficacy", "attempts_mean", "decisions", "backend_failures",
     "peak_mean_n", "peak_p95_n", "peak_max_n", "peak_per_success_n",
     "overshoot_mean_n", "overshoot_p95_n", "overshoot_max_n", "overshoot_episodes", "peak_over_f_max_p95",
     "bad_releases", "release_mean_n",
 )
-TRANSFER_COLUMNS = ("cell", "franka_hand_success_rate", "robotiq_2f140_success_rate", "franka_hand_breakage_rate",
+TRANSFER_COLUMNS = ("cell", "flow", "backend", "model", "franka_hand_episodes", "robotiq_2f140_episodes",
+                    "franka_hand_success_rate", "robotiq_2f140_success_rate", "franka_hand_breakage_rate",
                     "robotiq_2f140_breakage_rate", "success_ratio_2f140_to_franka")
+# what of a sweep's config is part of a cell for the transfer metric, beside its name
+RUN_KEYS = ("flow", "backend", "model")
+UNUSED = "unused"  # the backend (and model) of a cell that asks no supervisor
 
 
 @dataclass(frozen=True)
@@ -68,6 +77,7 @@ class EpisodeFacts:
     actions: tuple[str, ...]
     bad_release: bool
     release_contact_n: float | None
+    backend_failures: int = 0  # decisions the slow layer's backend gave no usable answer to (backend_failures)
 
 
 def facts_from_record(cell: str, record: Mapping[str, Any]) -> EpisodeFacts:
@@ -75,11 +85,31 @@ def facts_from_record(cell: str, record: Mapping[str, Any]) -> EpisodeFacts:
     control, verdict = record["control"], record["verdict"]
     release = control.get("release_contact_n")
     return EpisodeFacts(
-        cell=cell, seed=int(record["seed"]), seated=bool(control["success"]), timed_out=bool(control["timed_out"]),
+        cell=cell, seed=int(record["seed"]), seated=completed(control), timed_out=bool(control["timed_out"]),
         broken=bool(verdict["broken"]), f_max_n=float(record["f_max_n"]), f_break_n=float(verdict["f_break_n"]),
         peak_contact_n=float(verdict["peak_contact_n"]), saturated_ticks=int(control.get("saturations", 0)),
         attempts=int(control["attempts"]), actions=tuple(str(d["action"]) for d in control.get("decisions", [])),
-        bad_release=bool(control.get("bad_release")), release_contact_n=None if release is None else float(release))
+        bad_release=bool(control.get("bad_release")), release_contact_n=None if release is None else float(release),
+        backend_failures=backend_failures(control.get("decisions", [])))
+
+
+def backend_failures(decisions: Iterable[Mapping[str, Any]]) -> int:
+    """How many of an episode's decisions (the control node's record's ``decisions``) are a
+    backend failure: a decision asked of the supervisor whose backend gave no usable answer, so
+    that the safe default was taken in its place, because the backend failed (an HTTP or
+    connection error, a timeout, a refusal, a reply cut off or empty), its reply was unusable
+    (not JSON, off the schema or the menu) or no time was left to ask it (the slow layer's
+    record holds ``backend_failure``), or because the answer did not come within the control
+    node's decision timeout (``source`` ``timeout``). A valid reply the selector clamped or
+    overwrote, an encoder error and a fixed menu action are none."""
+    return sum(d.get("source") == "timeout" or bool((d.get("slow_layer") or {}).get("backend_failure"))
+               for d in decisions)
+
+
+def completed(control: Mapping[str, Any]) -> bool:
+    """The control node's record's task done (gear seated; bottle seated, released, hand clear),
+    broken or not; records written before it was named ``completed`` call it ``success``."""
+    return bool(control["completed"] if "completed" in control else control.get("success"))
 
 
 def split_cell(cell: str) -> dict[str, str]:
@@ -119,6 +149,7 @@ def cell_metrics(cell: str, facts: Sequence[EpisodeFacts]) -> dict[str, Any]:
         "recovery_efficacy": _r(recovered / len(recovering)) if recovering else None,
         "attempts_mean": _r(np.mean([f.attempts for f in facts]), 2),
         "decisions": " ".join(f"{a}:{k}" for a, k in sorted(actions.items())) or "-",
+        "backend_failures": sum(f.backend_failures for f in facts),
         "peak_mean_n": _r(peak.mean(), 2), "peak_p95_n": _r(np.percentile(peak, 95), 2), "peak_max_n": _r(peak.max(), 2),
         "peak_per_success_n": _r(seated_peaks.mean(), 2) if seated_peaks.size else None,
         "overshoot_mean_n": _r(over.mean(), 2), "overshoot_p95_n": _r(np.percentile(over, 95), 2),
@@ -129,32 +160,64 @@ def cell_metrics(cell: str, facts: Sequence[EpisodeFacts]) -> dict[str, Any]:
     }
 
 
+def uses_backend(cell: str) -> bool:
+    """Whether a cell asks the supervisor's backend: its budget or its recovery is the supervisor's.
+    A fixed, oracle, class-table or no-ceiling budget with a baseline selector, a menu action or no
+    recovery runs the same episodes whichever ``--backend`` its sweep names."""
+    parts = split_cell(cell)
+    return parts.get("budget") == "supervisor" or parts.get("recovery") == "supervisor"
+
+
+def with_run(rows: Iterable[Mapping[str, Any]], config: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """``rows`` of one sweep labelled with its config's :data:`RUN_KEYS` (the sweep's ``flow``,
+    ``backend`` and ``model``); a cell that asks no supervisor has the backend and model
+    :data:`UNUSED`, so the same baseline cell of two sweeps on other backends is one cell."""
+    out = []
+    for row in rows:
+        used = uses_backend(str(row["cell"]))
+        out.append({**row, "flow": config.get("flow", "pinned"),
+                    "backend": config.get("backend", "reasoned") if used else UNUSED,
+                    "model": config.get("model") if used else UNUSED})
+    return out
+
+
 def transfer_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Metric 7: each cell run on both grippers, its success and breakage on each."""
-    by_rest: dict[str, dict[str, Mapping[str, Any]]] = {}
+    """Metric 7: each cell run on both grippers, its success and breakage on each.
+
+    A cell is its name without the gripper and, when the row carries them (:func:`with_run`), the
+    flow, backend and model it ran with: the rows of a preset's groups share cell names across
+    backends and flows, and only the same cell is paired. Rows of the same cell and gripper (the
+    cell measured by two sweeps) are pooled: their episodes, successes and breaks add up."""
+    by_cell: dict[tuple[Any, ...], dict[str, dict[str, int]]] = {}
     for row in rows:
         parts = split_cell(str(row["cell"]))
         if parts and row["episodes"]:
             rest = "-".join(parts[k] for k in CELL_KEYS if k != "gripper")
-            by_rest.setdefault(rest, {})[parts["gripper"]] = row
+            counts = by_cell.setdefault((rest, *(row.get(k) for k in RUN_KEYS)), {}).setdefault(
+                parts["gripper"], {"episodes": 0, "success": 0, "breaks": 0})
+            for k in counts:
+                counts[k] += int(row[k])
     out = []
-    for rest, grippers in sorted(by_rest.items()):
+    for key, grippers in sorted(by_cell.items(), key=lambda kv: tuple("" if v is None else str(v) for v in kv[0])):
         if set(grippers) >= {"franka_hand", "robotiq_2f140"}:
             fr, rq = grippers["franka_hand"], grippers["robotiq_2f140"]
-            out.append({"cell": rest, "franka_hand_success_rate": fr["success_rate"],
-                        "robotiq_2f140_success_rate": rq["success_rate"],
-                        "franka_hand_breakage_rate": fr["breakage_rate"],
-                        "robotiq_2f140_breakage_rate": rq["breakage_rate"],
-                        "success_ratio_2f140_to_franka": _r(rq["success_rate"] / fr["success_rate"])
-                        if fr["success_rate"] else None})
+            fr_rate, rq_rate = fr["success"] / fr["episodes"], rq["success"] / rq["episodes"]
+            out.append({**dict(zip(("cell", *RUN_KEYS), key, strict=True)),
+                        "franka_hand_episodes": fr["episodes"], "robotiq_2f140_episodes": rq["episodes"],
+                        "franka_hand_success_rate": _r(fr_rate), "robotiq_2f140_success_rate": _r(rq_rate),
+                        "franka_hand_breakage_rate": _r(fr["breaks"] / fr["episodes"]),
+                        "robotiq_2f140_breakage_rate": _r(rq["breaks"] / rq["episodes"]),
+                        "success_ratio_2f140_to_franka": _r(rq_rate / fr_rate) if fr_rate else None})
     return out
 
 
-def write_metric_tables(out: Path, stem: str, rows: Sequence[Mapping[str, Any]], preamble: str) -> list[dict[str, Any]]:
+def write_metric_tables(out: Path, stem: str, rows: Sequence[Mapping[str, Any]], preamble: str, *,
+                        config: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """``<stem>.{csv,md}`` (a row per cell) and, when cells ran on both grippers, ``transfer.{csv,md}``
-    (metric 7) in ``out``; the transfer rows."""
+    (metric 7) in ``out``; the transfer rows. ``config``: the sweep's, whose flow, backend and model
+    the transfer table names (without it they are unknown: ``-``)."""
     write_tables(out, stem, METRIC_COLUMNS, rows, preamble=preamble)
-    transfer = transfer_rows(rows)
+    transfer = transfer_rows(rows if config is None else with_run(rows, config))
     if transfer:
         write_tables(out, "transfer", TRANSFER_COLUMNS, transfer, preamble="Cross-gripper transfer (metric 7).")
     return transfer

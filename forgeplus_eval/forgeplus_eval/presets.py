@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import EvalError
+from .files import write_atomic
 
 __all__ = ["PRESETS", "SCALES", "Group", "RECOVERY_STEP_CAP_S", "LOCAL_MODEL", "describe", "run_preset"]
 
@@ -251,6 +252,4 @@ class _PresetState:
     def write(self) -> None:
         doc = {"preset": self.preset, "scale": self.scale, "wall_s": round(self.wall_s(), 1),
                "recovery_step_cap_s": RECOVERY_STEP_CAP_S, "groups": self.groups}
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(doc, indent=1))
-        tmp.replace(self.path)
+        write_atomic(self.path, json.dumps(doc, indent=1))

@@ -56,7 +56,7 @@ class SweepProgress:
             ep = event["episode"]
             verdict = ep["verdict"]
             self._say(f"[{cell} {self.done(cell)}/{self.totals.get(cell, '?')}] seed {ep['seed']}: "
-                      f"{'SEATED' if ep['success'] else 'fail'}{' BROKEN' if verdict['broken'] else ''} "
+                      f"{'success' if ep['success'] else 'fail'}{' BROKEN' if verdict['broken'] else ''} "
                       f"peak {verdict['peak_contact_n']:.1f} N, decisions {ep['decisions']} | {self.status()}")
         elif "lost" in event:
             lost = event["lost"]

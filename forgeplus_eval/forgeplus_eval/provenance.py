@@ -14,6 +14,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+from .files import write_atomic
+
 __all__ = ["append_run", "code_version", "machine"]
 
 _REPO = Path(__file__).resolve().parents[2]
@@ -61,5 +63,5 @@ def append_run(out: Path, argv: list[str]) -> dict[str, Any]:
     runs: list[dict[str, Any]] = json.loads(path.read_text())["runs"] if path.exists() else []
     entry = {"started_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), "argv": list(argv),
              "code_version": code_version(), **machine()}
-    path.write_text(json.dumps({"runs": [*runs, entry]}, indent=1))
+    write_atomic(path, json.dumps({"runs": [*runs, entry]}, indent=1))
     return entry

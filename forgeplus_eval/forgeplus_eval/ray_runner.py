@@ -12,9 +12,11 @@ one lost) reach the driver through a small actor as they happen.
 Confinement: ``--ray local`` starts a head for the run on 127.0.0.1 (no dashboard) and stops
 it after. Ray left alone reports usage statistics off the machine and resolves a loopback
 node address to the machine's external one (binding its servers there): both are switched
-off in the environment before Ray is imported (:data:`RAY_ENV`); ``tests/test_sweep_ray.py``
-lists every socket the run opens. ``--ray ADDRESS`` joins a running cluster, whose nodes must
-have this workspace installed (``./dev setup``) at the same path.
+off in the environment before Ray is imported (:data:`RAY_ENV`); ``tests/test_sweep_parallel.py``
+lists every socket the run opens. ``--ray ADDRESS`` joins a running cluster (one started by
+``ray start``, with its token: :mod:`.ray_connect`), whose nodes must have this workspace
+installed (``./dev setup``) at the same path; ``tests/test_sweep_ray_cluster.py`` runs a sweep
+on a head and a second node on this machine's loopback.
 """
 from __future__ import annotations
 
@@ -29,17 +31,13 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from .errors import EvalError, StorageError
+from .ray_connect import RAY_ENV, cluster_problem
 from .runners import Handlers, shard_dir
 from .shards import Event, GraphCache, Shard, ShardFailed, SweepSpec, run_shard
 
 __all__ = ["RAY_ENV", "RayRunner"]
 
-RAY_ENV = {
-    "RAY_USAGE_STATS_ENABLED": "0",  # no usage report sent off the machine
-    # Ray's switch for clusters on Windows and macOS; off, a node's address stays the loopback
-    # one it is given (on, 127.0.0.1 is replaced by the external address and servers bind there)
-    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
-}
 _TMP = Path(tempfile.gettempdir()) / "forgeplus-ray-shards"  # on each worker's machine
 _TASK_NAME = "forgeplus_shard"  # the worker's process title while it runs a shard: ray::forgeplus_shard
 
@@ -64,6 +62,9 @@ class RayRunner:
                      object_store_memory=256 * 1024 * 1024, log_to_driver=False, logging_level=logging.WARNING)
             started = True
         elif not ray.is_initialized():
+            problem = cluster_problem(self.address, self.node_ip)  # in seconds, not Ray's 20 s of retries
+            if problem:
+                raise EvalError(problem)
             ray.init(address=self.address, _node_ip_address=self.node_ip, log_to_driver=False,
                      logging_level=logging.WARNING)
         sweep_id = uuid.uuid4().hex[:12]
@@ -88,6 +89,9 @@ class RayRunner:
                 try:
                     out = ray.get(ref)
                 except ray.exceptions.RayError as err:  # the task died more often than it may be retried
+                    cause = getattr(err, "cause", None)
+                    if isinstance(cause, StorageError):  # a worker's disk is full: the sweep stops, as on a pool
+                        raise cause from err
                     on.failed(shard, f"{type(err).__name__}: {str(err).splitlines()[0]}")
                     continue
                 work = shard_dir(root, shard)

@@ -7,12 +7,19 @@ the bag under :data:`PRIVATE_TOPIC` and never published. A bag is closed, and it
 gains a line: a crash of any node loses at most the episode in flight, and every
 finished one stays readable by ``rosbags`` and by the ``mcap`` reader with
 ``mcap-ros2-support``.
+
+A write that fails (a full disk) drops the bag in flight at once, its folder removed and its
+space freed, and the error goes on to the node: an episode is in a run's folder whole, or
+not at all.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +27,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from .errors import EvalError
+from .files import append_line
 
 __all__ = ["PRIVATE_TOPIC", "INTERFACES_PACKAGE", "EpisodeRecorder", "find_interface_msgs"]
 
@@ -67,10 +75,11 @@ class EpisodeRecorder:
         if path.exists():
             raise EvalError(f"a recording {path} exists already; choose another run directory")
         self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
         self._episode = episode
         self._connections = {}
         self._counts = {}
+        with self._dropped_on_failure():
+            self._writer.open()
         return path
 
     def write_cdr(self, topic: str, msgtype: str, time_ns: int, data: bytes | memoryview) -> None:
@@ -80,11 +89,15 @@ class EpisodeRecorder:
         if conn is None:
             if msgtype not in self.typestore.fielddefs:
                 raise EvalError(f"unknown message type {msgtype!r} for {topic}; is {INTERFACES_PACKAGE} installed?")
-            conn = writer.add_connection(topic, msgtype, typestore=self.typestore)
+            with self._dropped_on_failure():
+                conn = writer.add_connection(topic, msgtype, typestore=self.typestore)
             self._connections[topic] = conn
         elif conn.msgtype != msgtype:
             raise EvalError(f"topic {topic} carries {conn.msgtype}, not {msgtype}")
-        writer.write(conn, int(time_ns), bytes(data))
+        try:  # per message: no context manager's cost
+            writer.write(conn, int(time_ns), bytes(data))
+        except OSError as err:
+            raise self._drop(err) from err
         self._counts[topic] = self._counts.get(topic, 0) + 1
 
     def write_message(self, topic: str, msgtype: str, time_ns: int, message: object) -> None:
@@ -99,16 +112,34 @@ class EpisodeRecorder:
     def end(self, summary: dict[str, object] | None = None) -> Path:
         """Close the episode's bag (metadata.yaml written) and index it in episodes.jsonl."""
         writer = self._require()
-        writer.close()
-        self._writer = None
         path = self.run_dir / self._episode
         line = {"episode": self._episode, "bag": str(path.relative_to(self.run_dir)), "messages": self._counts,
                 **(summary or {})}
-        with open(self.run_dir / "episodes.jsonl", "a", encoding="utf-8") as index:
-            index.write(json.dumps(line, sort_keys=True) + "\n")
-            index.flush()
-            os.fsync(index.fileno())
+        with self._dropped_on_failure():
+            writer.close()
+            append_line(self.run_dir / "episodes.jsonl", json.dumps(line, sort_keys=True) + "\n")
+        self._writer = None
         return path
+
+    @contextlib.contextmanager
+    def _dropped_on_failure(self) -> Iterator[None]:
+        """An OSError in here (no space, no permission, ...) drops the bag in flight: its file
+        closed without its index, its folder removed (the space it held is free again), no
+        episode being recorded; the error goes on, naming the bag if it named no file."""
+        try:
+            yield
+        except OSError as err:
+            raise self._drop(err) from err
+
+    def _drop(self, err: OSError) -> OSError:
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            with contextlib.suppress(Exception):  # its buffer's flush fails too; the file is closed all the same
+                writer.abort()
+        path = self.run_dir / self._episode
+        shutil.rmtree(path, ignore_errors=True)
+        # the same error (its OSError subclass too), naming the bag when it named no file (a buffer's failed flush)
+        return OSError(err.errno, err.strerror, str(path) if err.filename is None else err.filename)
 
     def _require(self) -> Writer:
         if self._writer is None:

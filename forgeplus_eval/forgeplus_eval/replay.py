@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .bag_read import read_messages, stamp_ns
-from .metrics import EpisodeFacts, cell_metrics, write_metric_tables
+from .metrics import EpisodeFacts, backend_failures, cell_metrics, completed, write_metric_tables
 from .recording import PRIVATE_TOPIC
 from .tables import write_tables
 
@@ -70,13 +70,14 @@ class EpisodeReplay:
     saturated_ticks: int = 0
     f_max_n: float = 0.0  # the highest ceiling of any command (press-harder raises it)
     f_max_start_n: float = 0.0  # the budget the episode started with
-    success: bool = False
+    completed: bool = False  # the control node's: the task done, broken or not
     timed_out: bool = False
     bad_release: bool = False
     release_contact_n: float | None = None
     peak_wrist_n: float = 0.0
     attempts: int = 0
     decisions: list[str] = field(default_factory=list)
+    backend_failures: int = 0  # decisions the slow layer's backend gave no usable answer to (metrics.backend_failures)
     phase_ticks: dict[str, int] = field(default_factory=dict)
     checks: dict[str, bool] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
@@ -168,13 +169,14 @@ def _fill_record(r: EpisodeReplay, d: BagData, started: dict[str, Any], result: 
     r.policy = str(result.get("policy", "expert" if result else ""))
     r.f_break_n = float(draw.get("f_break_n", math.nan))
     r.seated = result.get("seated")
-    r.success, r.timed_out = bool(result.get("success")), bool(result.get("timed_out"))
+    r.completed, r.timed_out = completed(result), bool(result.get("timed_out"))
     r.bad_release = bool(result.get("bad_release"))
     release = result.get("release_contact_n")
     r.release_contact_n = None if release is None else float(release)
     r.f_max_start_n = float(started.get("f_max_n", 0.0))
     r.attempts = int(result.get("attempts", 0))
     r.decisions = [str(x.get("action")) for x in result.get("decisions", [])]
+    r.backend_failures = backend_failures(result.get("decisions", []))
 
 
 def _replay_ticks(r: EpisodeReplay, d: BagData, ticks: list[int], started: dict[str, Any]) -> None:
@@ -242,10 +244,11 @@ def facts_from_replay(r: EpisodeReplay) -> EpisodeFacts:
     breakage re-judged against its recorded draw, the saturations from its commands, the rest
     from its ``started`` and ``ended`` events; the cell is the bag's folder (a sweep's cell)."""
     return EpisodeFacts(
-        cell=Path(r.bag).parent.name, seed=r.seed, seated=r.success, timed_out=r.timed_out,
+        cell=Path(r.bag).parent.name, seed=r.seed, seated=r.completed, timed_out=r.timed_out,
         broken=r.peak_contact_n > r.f_break_n, f_max_n=r.f_max_start_n, f_break_n=r.f_break_n,
         peak_contact_n=r.peak_contact_n, saturated_ticks=r.saturated_ticks, attempts=r.attempts,
-        actions=tuple(r.decisions), bad_release=r.bad_release, release_contact_n=r.release_contact_n)
+        actions=tuple(r.decisions), bad_release=r.bad_release, release_contact_n=r.release_contact_n,
+        backend_failures=r.backend_failures)
 
 
 def metrics_rows(replays: Iterable[EpisodeReplay]) -> list[dict[str, Any]]:

@@ -11,12 +11,17 @@
   which cites each table), then every cell's seven metrics (:mod:`.metrics`), the
   cross-gripper transfer, and the identity-robustness and counterfactual tables when the
   run has them;
-- figures: the recovery sweep as grouped bars (success, breaks, timeouts per selector, the
-  paper's values as markers), the contact overshoot above ``F_max`` per budget, and force
-  traces of chosen episodes against ``F_max`` and ``F_break`` (read from their bags);
-- the chosen episodes (a clean seat, a regrasp recovery, a press-harder break, an oracle
-  break, when the run has one), with ``--videos`` rendered from their bags
-  (:mod:`.render`) into ``--out/videos/`` and linked;
+- every cell's outcomes (success, breaks, timeouts) with their 95 % Wilson intervals
+  (:mod:`.intervals`), as a table and a figure, for any sweep;
+- figures (:mod:`.figures` for those of any sweep): the outcomes per cell, each episode's
+  peak contact against its ``F_max`` and ``F_break``, force traces of chosen episodes
+  against ``F_max`` and ``F_break`` (read from their bags); for a preset also the recovery
+  sweep as grouped bars (the paper's values as markers) and the contact overshoot above
+  ``F_max`` per budget;
+- the chosen episodes (of a preset: a clean seat, a regrasp recovery, a press-harder break,
+  an oracle break, when the run has one; of a sweep: one per cell, a break first, then a
+  failure, then a recovery), with ``--videos`` rendered from their bags (:mod:`.render`)
+  into ``--out/videos/`` and linked;
 - the run's configuration per group, the code version and checkpoint hashes, wall times.
 """
 from __future__ import annotations
@@ -28,21 +33,26 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from . import figures
+from .bag_read import BagError
 from .errors import EvalError
+from .intervals import wilson_interval
+from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, completed, split_cell, transfer_rows, with_run
 from .sweep_results import read_journal
-from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, split_cell, transfer_rows
 
 __all__ = ["Run", "load_run", "main", "write_report"]
 
 PAPER = Path(__file__).with_name("data") / "paper_tables.yaml"
 SELECTOR_ORDER = ("supervisor", "vision_proxy", "rules", "press_harder", "none")
 BUDGET_ORDER = ("supervisor", "class_table", "oracle", "fixed", "no_ceiling")
+TRACES_PER_SWEEP = 6  # the most cells of a sweep (not a preset) whose chosen episode's trace is drawn
 
 
 @dataclass
@@ -211,22 +221,13 @@ def _bottle_section(run: Run, paper: dict[str, Any]) -> list[str]:
 
 # ---- figures --------------------------------------------------------------------------------
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _fig_recovery(run: Run, paper: dict[str, Any], out: Path) -> Path | None:
     panels = [(g, short, run.group(f"recovery-{short}")) for g, short in (("robotiq_2f140", "2f140"),
                                                                           ("franka_hand", "franka"))]
     panels = [p for p in panels if p[2] is not None]
     if not panels:
         return None
-    plt = _plt()
+    plt = figures.pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False)
     for ax, (gripper, short, s) in zip(axes[0], panels, strict=True):
         assert s is not None
@@ -261,7 +262,7 @@ def _fig_overshoot(run: Run, out: Path) -> Path | None:
     groups = [s for s in (run.group("budget"), run.group("budget-local")) if s is not None]
     if not groups:
         return None
-    plt = _plt()
+    plt = figures.pyplot()
     over, ratio, labels = [], [], []
     for s in groups:
         for cell in sorted({r["cell"] for r in s.records},
@@ -288,19 +289,92 @@ def _fig_overshoot(run: Run, out: Path) -> Path | None:
     return path
 
 
+def _succeeded(record: dict[str, Any]) -> bool:
+    """Seated and not broken (:mod:`.metrics`' success)."""
+    return completed(record["control"]) and not record["verdict"]["broken"]
+
+
+def _outcome_rows(run: Run) -> list[tuple[str, figures.CellOutcome]]:
+    """Every cell of every sweep with its counts, labelled with its group when the run has several."""
+    out = []
+    for s in run.sweeps.values():
+        for r in s.rows:
+            label = s.label(r["cell"]) if len(run.sweeps) == 1 else f"{s.name}: {s.label(r['cell'])}"
+            out.append((r["cell"], figures.CellOutcome(label, int(r["episodes"]), int(r["success"]), int(r["breaks"]),
+                                                       int(r["timeouts"]))))
+    return out
+
+
+def _outcomes_section(run: Run) -> list[str]:
+    """A row per cell: its success, breaks and timeouts as counts with their 95 % Wilson intervals."""
+    def cell(k: int, n: int) -> str:
+        lo, hi = wilson_interval(k, n)
+        return f"{k}/{n} ({lo:.2f}-{hi:.2f})"
+
+    rows = [[c.label, c.episodes, *(cell(c.count(o), c.episodes) for o, _ in figures.OUTCOMES)]
+            for _, c in _outcome_rows(run)]
+    if not rows:
+        return []
+    return ["## Outcomes per cell", "", "Counts of the cell's episodes, in brackets the 95 % Wilson score interval of "
+            "the rate (`forgeplus_eval/intervals.py`). Success: seated and not broken.", "",
+            *_md_table(["cell", "episodes", "success", "breaks", "timeouts"], rows), ""]
+
+
+def _fig_outcomes(run: Run, out: Path) -> Path | None:
+    cells = [c for _, c in _outcome_rows(run)]
+    return figures.fig_cell_outcomes(cells, out / "fig_outcomes.png") if cells else None
+
+
+def _fig_peaks(run: Run, out: Path) -> Path | None:
+    peaks = [figures.EpisodePeak(s.label(r["cell"]) if len(run.sweeps) == 1 else f"{s.name}: {s.label(r['cell'])}",
+                                 float(r["verdict"]["peak_contact_n"]), float(r["f_max_n"]),
+                                 float(r["verdict"]["f_break_n"]), bool(r["verdict"]["broken"]))
+             for s in run.sweeps.values() for r in s.records]
+    return figures.fig_peak_against_budget(peaks, out / "fig_peaks.png") if peaks else None
+
+
 @dataclass
 class Chosen:
     title: str
     sweep: Sweep
     record: dict[str, Any]
+    names_cell: bool = False  # the title names the cell already
 
     @property
     def bag(self) -> Path:
         return self.sweep.folder / str(self.record["bag"])
 
+    def caption(self) -> str:
+        r, v = self.record, self.record["verdict"]
+        outcome = "BROKEN" if v["broken"] else "seated" if completed(r["control"]) else "not seated"
+        what = f"{self.title}, seed {r['seed']}" if self.names_cell else f"{self.title}: {r['cell']} seed {r['seed']}"
+        return f"{what} ({outcome}, decisions {[d['action'] for d in r['control']['decisions']] or '-'})"
+
+
+def _choose_per_cell(run: Run) -> list[Chosen]:
+    """An episode per cell (the first :data:`TRACES_PER_SWEEP` cells of each sweep): a break, else a
+    failure (neither seated nor broken, or seated on a broken part), else a recovery, else the first."""
+    wants: tuple[tuple[str, Callable[[dict[str, Any]], bool]], ...] = (
+        ("a break", lambda r: bool(r["verdict"]["broken"])), ("a failure", lambda r: not _succeeded(r)),
+        ("a recovery", lambda r: bool(r["control"]["decisions"])), ("an episode", lambda r: True))
+    out = []
+    for s in run.sweeps.values():
+        for row in s.rows[:TRACES_PER_SWEEP]:
+            records = [r for r in s.records if r["cell"] == row["cell"]]
+            for what, want in wants:
+                pick = next((r for r in records if want(r)), None)
+                if pick is not None:
+                    out.append(Chosen(f"{what} in {s.label(row['cell'])}", s, pick, names_cell=True))
+                    break
+    return out
+
 
 def _choose(run: Run) -> list[Chosen]:
-    """A clean seat, a regrasp recovery, a press-harder break, an oracle break (those the run has)."""
+    """Of a preset: a clean seat, a regrasp recovery, a press-harder break, an oracle break (those the
+    run has); of a sweep, or of a preset with none of these: an episode per cell (:func:`_choose_per_cell`)."""
+    if run.preset is None:
+        return _choose_per_cell(run)
+
     def first(group: str, cell_part: dict[str, str], want: Any) -> dict[str, Any] | None:
         s = run.group(group)
         for r in (s.records if s else []):
@@ -312,11 +386,11 @@ def _choose(run: Run) -> list[Chosen]:
     picks = [
         ("a clean seat (fragile gear, Franka hand)", "clean-gear-pinned",
          {"gripper": "franka_hand", "object_class": "abs_gear"},
-         lambda r: r["control"]["success"] and not r["verdict"]["broken"]),
+         _succeeded),
         ("a regrasp recovery (slip, 2F-140)", "recovery-2f140", {"recovery": "supervisor"},
-         lambda r: r["control"]["success"] and any(d["action"] == "regrasp" for d in r["control"]["decisions"])),
+         lambda r: _succeeded(r) and any(d["action"] == "regrasp" for d in r["control"]["decisions"])),
         ("a regrasp recovery (slip, Franka hand)", "recovery-franka", {"recovery": "supervisor"},
-         lambda r: r["control"]["success"] and any(d["action"] == "regrasp" for d in r["control"]["decisions"])),
+         lambda r: _succeeded(r) and any(d["action"] == "regrasp" for d in r["control"]["decisions"])),
         ("a press-harder break (slip, Franka hand)", "recovery-franka", {"recovery": "press_harder"},
          lambda r: r["verdict"]["broken"]),
         ("a press-harder episode (slip, 2F-140)", "recovery-2f140", {"recovery": "press_harder"}, lambda r: True),
@@ -325,7 +399,7 @@ def _choose(run: Run) -> list[Chosen]:
          {"gripper": "franka_hand", "recovery": "none"}, lambda r: r["verdict"]["broken"]),
         ("a rim-wedge recovery (glass bottle)", "bottle-recovery",
          {"object_class": "glass_bottle", "recovery": "supervisor"},
-         lambda r: r["control"]["success"] and not r["verdict"]["broken"] and r["control"]["decisions"]),
+         lambda r: _succeeded(r) and bool(r["control"]["decisions"])),
     ]
     out = []
     for title, group, part, want in picks:
@@ -333,37 +407,19 @@ def _choose(run: Run) -> list[Chosen]:
         s = run.group(group)
         if r is not None and s is not None:
             out.append(Chosen(title, s, r))
-    return out
+    return out or _choose_per_cell(run)
 
 
 def _fig_traces(chosen: list[Chosen], out: Path) -> Path | None:
-    if not chosen:
-        return None
-    from .replay import read_bag
-
-    plt = _plt()
-    fig, axes = plt.subplots(len(chosen), 1, figsize=(9, 2.3 * len(chosen)), squeeze=False)
-    for ax, c in zip(axes[:, 0], chosen, strict=True):
-        d = read_bag(c.bag)
-        ticks = sorted(d.contacts)
-        t0 = ticks[0] if ticks else 0
-        ax.plot([(t - t0) / 120.0 for t in ticks], [d.contacts[t].peak_env_normal_n for t in ticks], lw=0.8,
-                label="contact on the part")
-        ax.plot([(t - t0) / 120.0 for t in sorted(d.commands)], [d.commands[t].f_max_n for t in sorted(d.commands)],
-                color="#ef6c00", lw=1.0, label="F_max")
-        ax.axhline(float(c.record["verdict"]["f_break_n"]), color="#c62828", ls="--", lw=1.0, label="F_break")
-        ax.set_ylabel("N")
-        v = c.record["verdict"]
-        ax.set_title(f"{c.title}: {c.record['cell']} seed {c.record['seed']} "
-                     f"({'BROKEN' if v['broken'] else 'seated' if c.record['control']['success'] else 'not seated'}, "
-                     f"decisions {[d['action'] for d in c.record['control']['decisions']] or '-'})", fontsize=8)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1, 0].set_xlabel("time [s] (120 Hz ticks, staging included)")
-    fig.tight_layout()
-    path = out / "fig_traces.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    """The chosen episodes' force traces (:func:`.figures.fig_force_traces`), each read from its bag
+    and its journal record; an episode whose bag is gone or unreadable is named and left out."""
+    traces = []
+    for c in chosen:
+        try:
+            traces.append(figures.read_force_trace(c.bag, c.record, c.caption()))
+        except BagError as err:
+            print(f"report: no trace of {c.title}: {err}", file=sys.stderr)
+    return figures.fig_force_traces(traces, out / "fig_traces.png") if traces else None
 
 
 def _videos(chosen: list[Chosen], out: Path) -> dict[str, Path]:
@@ -436,10 +492,12 @@ def _metric_tables(run: Run) -> list[str]:
     for s in run.sweeps.values():
         lines += [f"### {s.name}", "", *_md_table(list(METRIC_COLUMNS),
                                                   [[r.get(c) for c in METRIC_COLUMNS] for r in s.rows]), ""]
-        all_rows += s.rows
+        all_rows += with_run(s.rows, s.doc["config"])  # a cell is its name and its sweep's flow, backend, model
     transfer = transfer_rows(all_rows)
     if transfer:
         lines += ["## Cross-gripper transfer (metric 7)", "",
+                  "The same cell on both grippers: the same name, flow, backend and model (backend `unused`: a cell "
+                  "that asks no supervisor, whichever backend its sweep named).", "",
                   *_md_table(list(TRANSFER_COLUMNS), [[r[c] for c in TRANSFER_COLUMNS] for r in transfer]), ""]
     return lines
 
@@ -450,16 +508,18 @@ def write_report(results: Path, out: Path, videos: bool = False) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     paper = _paper()
     chosen = _choose(run)
-    figures = [(t, p) for t, p in (("Recovery sweep", _fig_recovery(run, paper, out)),
-                                   ("Clamp fidelity per budget", _fig_overshoot(run, out)),
-                                   ("Force traces of chosen episodes", _fig_traces(chosen, out))) if p is not None]
+    drawn = [(t, p) for t, p in (("Recovery sweep", _fig_recovery(run, paper, out)),
+                                 ("Clamp fidelity per budget", _fig_overshoot(run, out)),
+                                 ("Outcomes per cell", _fig_outcomes(run, out)),
+                                 ("Peak contact per episode against F_max and F_break", _fig_peaks(run, out)),
+                                 ("Force traces of chosen episodes", _fig_traces(chosen, out))) if p is not None]
     made = _videos(chosen, out) if videos else {}
     lines = [f"# forgeplus report: {results}", "",
              "Numbers of this world (MuJoCo, the learned default skill unless the configuration says otherwise) "
              "beside the paper's. Results are findings, not targets.", ""]
     lines += [*_gates_section(run, paper), *_budget_section(run, paper), *_recovery_section(run, paper),
-              *_bottle_section(run, paper), *_extra_tables(run)]
-    lines += ["## Figures", ""] + [f"![{t}]({p.name})\n" for t, p in figures]
+              *_bottle_section(run, paper), *_outcomes_section(run), *_extra_tables(run)]
+    lines += ["## Figures", ""] + [f"![{t}]({p.name})\n" for t, p in drawn]
     if chosen:
         lines += ["## Chosen episodes", ""]
         for c in chosen:

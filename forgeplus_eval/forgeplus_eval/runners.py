@@ -11,13 +11,16 @@ one is left. A worker that dies (killed, crashed) costs a retry of its shard in 
 up to ``retries`` times, on a new worker; what it had finished of that shard is dropped, so
 an episode is never merged twice or half-written. A shard that failed in its worker
 (:class:`~.shards.ShardFailed`) is not retried: its graph already was.
+
+A write that failed for space or permission (:class:`~.errors.StorageError`, in this process, a
+worker or a node) is not retried either: what the shard finished is handed to the driver, and
+the error stops the run (the other workers are stopped with it).
 """
 from __future__ import annotations
 
 import collections
 import contextlib
 import json
-import os
 import queue
 import signal
 import subprocess
@@ -29,6 +32,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, Protocol
 
+from forgeplus_sim.transport.exit_codes import STORAGE_EXIT_CODES, storage_exit_code
+
+from .errors import StorageError
+from .files import write_atomic
 from .shards import Event, GraphCache, Shard, ShardFailed, SweepSpec, run_shard
 
 __all__ = ["Handlers", "PoolRunner", "Runner", "SerialRunner", "serve", "shard_dir"]
@@ -73,6 +80,10 @@ class SerialRunner:
                     on.done(shard, err.result, work)  # what it finished counts
                     on.failed(shard, str(err))
                     continue
+                except StorageError as err:
+                    if err.result is not None:
+                        on.done(shard, err.result, work)  # what it finished counts; then the run stops
+                    raise
                 on.done(shard, result, work)
         finally:
             graphs.close()
@@ -103,6 +114,8 @@ class PoolRunner:
                         continue
                     w.reader.join(timeout=5.0)
                     self._take(inbox, on)  # what it said before it died
+                    if w.task is not None and w.proc.returncode in STORAGE_EXIT_CODES:  # it could not say more
+                        raise StorageError.from_exit_codes({"worker": w.proc.returncode}, w.dir)
                     if w.task is not None:
                         shard, attempt, work = w.task
                         error = _died(w.proc.returncode, w.log)
@@ -125,12 +138,17 @@ class PoolRunner:
                 worker, message = inbox.get_nowait()
             except queue.Empty:
                 return
-            if "done" not in message and "failed" not in message:
+            if not {"done", "failed", "storage"} & set(message):
                 on.event(message)
                 continue
             assert worker.task is not None
             shard, _attempt, work = worker.task
             worker.task = None
+            if "storage" in message:  # what it finished comes with it (no result.json on a full disk)
+                storage = StorageError(**message["storage"])
+                if storage.result is not None:
+                    on.done(shard, storage.result, work)
+                raise storage
             on.done(shard, dict(json.loads((work / "result.json").read_text())), work)  # all, or what it finished
             if "failed" in message:
                 on.failed(shard, str(message["failed"]))
@@ -172,8 +190,8 @@ class _Worker:
     def assign(self, spec: SweepSpec, task: tuple[Shard, int], root: Path) -> None:
         shard, attempt = task
         work = shard_dir(root, shard)
-        (work / "task.json").write_text(json.dumps({"spec": spec.model_dump(mode="json"),
-                                                    "shard": shard.model_dump(mode="json")}))
+        write_atomic(work / "task.json", json.dumps({"spec": spec.model_dump(mode="json"),
+                                                     "shard": shard.model_dump(mode="json")}))
         self.task, self.last_cell = (shard, attempt, work), shard.cell
         assert self.proc.stdin is not None
         try:
@@ -217,10 +235,14 @@ def _die_with_parent() -> None:
 
 def serve(worker_dir: Path, tasks: IO[str], emit: Callable[[Event], None]) -> int:
     """A pool worker's body: a shard per work folder read from ``tasks``, on a graph kept under
-    ``worker_dir`` while the cell stays; ``done`` (``result.json`` written) or ``failed`` each."""
+    ``worker_dir`` while the cell stays; ``done`` (``result.json`` written) or ``failed`` each.
+    A write that failed for space or permission ends it: ``storage`` (the error, with what the
+    shard finished) and the exit code of :mod:`forgeplus_sim.transport.exit_codes`."""
     graphs = GraphCache(worker_dir)
+    result: dict[str, Any] | None = None
     try:
         for line in tasks:
+            result = None
             work = Path(line.strip())
             task = json.loads((work / "task.json").read_text())
             spec, shard = SweepSpec(**task["spec"]), Shard(**task["shard"])
@@ -229,10 +251,17 @@ def serve(worker_dir: Path, tasks: IO[str], emit: Callable[[Event], None]) -> in
                 result = run_shard(spec, shard, work, emit, graphs)
             except ShardFailed as err:
                 result, failed = err.result, str(err)
-            tmp = work / "result.json.tmp"
-            tmp.write_text(json.dumps(result))
-            os.replace(tmp, work / "result.json")
+            write_atomic(work / "result.json", json.dumps(result))
             emit({"failed": failed} if failed else {"done": shard.shard_id})
+    except Exception as err:
+        storage = StorageError.from_os_error(err, result)
+        if storage is None:
+            raise
+        if storage.result is None:
+            storage.result = result
+        emit({"storage": {"err_no": storage.errno, "path": storage.path, "detail": storage.detail,
+                          "result": storage.result}})
+        return storage_exit_code(storage.errno)
     finally:
         graphs.close()
     return 0

@@ -25,7 +25,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from .budget_baselines import baseline_budget
-from .errors import EvalError
+from .errors import EvalError, StorageError
+from .metrics import completed
 
 __all__ = ["Cell", "GRAPH_MODES", "GraphCache", "Shard", "ShardFailed", "SweepSpec", "ask_budgets", "cell_name",
            "episode_budget_n", "plan_shards", "run_shard"]
@@ -151,7 +152,7 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
     ``work_dir``), what was ``lost`` to the infrastructure, and ``wall_s``. ``on_event`` hears
     every finished (``episode``) and lost (``lost``) episode, with the ``shard`` and this
     ``run`` of it (a retried shard's events come from a new run)."""
-    from forgeplus_bringup.errors import NodeDied
+    from forgeplus_bringup.errors import EpisodeMismatch, NodeDied
 
     run = uuid.uuid4().hex[:12]
 
@@ -175,8 +176,10 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
             try:
                 cache.graph_for(spec, shard.cell)
                 _run_on(spec, cache, Path(work_dir), shard, todo, records, tell)
-            except (NodeDied, TimeoutError, _SlowLayerDied) as err:
+            except (NodeDied, TimeoutError, _SlowLayerDied, EpisodeMismatch) as err:
                 cache.close()
+                if isinstance(err, NodeDied) and err.storage:  # its folder is full: a restart would be too
+                    raise StorageError.from_exit_codes(err.storage, err.log_dir, result()) from err
                 entry = {"cell": shard.name, "seed": todo[0], "graph": cache.dir.name, "error": str(err)}
                 lost.append(entry)
                 tell({"lost": entry})
@@ -184,6 +187,12 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
                 if restarts > spec.restarts:
                     raise ShardFailed(f"shard {shard.shard_id}: {len(todo)} episode(s) not run after {restarts} "
                                       f"graph(s) lost nodes; last: {err}", result()) from err
+            except OSError as err:  # this process's own write (a graph's folder, its logs) for space or permission
+                storage = StorageError.from_os_error(err, result())
+                if storage is None:
+                    raise
+                cache.close()
+                raise storage from err
     finally:
         if own:
             cache.close()
@@ -204,12 +213,34 @@ def _run_on(spec: SweepSpec, cache: GraphCache, work_dir: Path, shard: Shard, to
         if result["infrastructure"]:
             raise _SlowLayerDied(f"episode seed {seed}: {'; '.join(result['infrastructure'])}")
         control, verdict = result["control"], result["verdict"]
+        _check_cell(spec, shard.cell, seed, control, verdict)
         record = {"cell": shard.name, "seed": seed, "f_max_n": control["f_max_n"], "control": control,
                   "verdict": verdict, "bag": os.path.relpath(cache.dir / verdict["bag"], work_dir),
                   "episode_wall_s": result["episode_wall_s"]}
         records.append(record)
         todo.pop(0)
         on_event({"episode": summary(record)})
+
+
+def _check_cell(spec: SweepSpec, cell: Cell, seed: int, control: dict[str, Any], verdict: dict[str, Any]) -> None:
+    """That the episode the graph answered with is of ``cell``'s configuration and ``seed``, as
+    the evaluator recorded it (its ``started`` event) and as the control node ran it; else
+    :class:`~forgeplus_bringup.errors.EpisodeMismatch`: the episode is lost, never a result."""
+    from forgeplus_bringup.errors import EpisodeMismatch
+
+    want = graph_config(spec, cell, Path("."))
+    expected = {"task": want.task, "gripper": want.gripper, "object_class": want.object_class, "flow": want.flow,
+                "disturbance": want.disturbance, "recovery": want.recovery}
+    started = verdict.get("config", {})
+    wrong = {k: started.get(k) for k, v in expected.items() if started.get(k) != v}
+    if int(verdict.get("seed", -1)) != seed or int(control.get("seed", -1)) != seed:
+        wrong["seed"] = (verdict.get("seed"), control.get("seed"))
+    if control.get("policy") != spec.policy:
+        wrong["policy"] = control.get("policy")
+    if wrong:
+        raise EpisodeMismatch(f"episode seed {seed} of {cell_name(cell)} came back as another episode: "
+                              + ", ".join(f"{k} {v!r} where {expected.get(k, seed if k == 'seed' else spec.policy)!r} "
+                                          "was asked" for k, v in wrong.items()))
 
 
 def episode_budget_n(spec: SweepSpec, cell: Cell, seed: int) -> float:
@@ -241,5 +272,5 @@ def summary(record: dict[str, Any]) -> dict[str, Any]:
     """An episode as the sweep's results list it (its record without the control node's log)."""
     control = record["control"]
     return {"cell": record["cell"], "seed": record["seed"], "f_max_n": record["f_max_n"], "verdict": record["verdict"],
-            "success": control["success"], "attempts": control["attempts"],
+            "success": completed(control) and not record["verdict"]["broken"], "attempts": control["attempts"],
             "decisions": [d["action"] for d in control["decisions"]]}

@@ -13,7 +13,10 @@ pool of worker processes (``--workers N``, by default one per core) or as Ray ta
 runs it, so the results are the same either way. A node that dies is noticed at once, its
 episode recorded as lost to the infrastructure and rerun on a restarted graph; a worker that
 dies costs a retry of its shard; a shard that fails for good is named with its error and the
-rest go on; ``--resume`` continues an interrupted sweep. One progress display counts per
+rest go on; ``--resume`` continues an interrupted sweep. A write that fails for space or
+permission (in ``--out``, or a node's) stops the sweep at once with one line naming the folder
+and the command that continues it, keeping every episode it committed (exit code 3; not
+retried as a node's death). One progress display counts per
 cell, with episodes per minute and an ETA. Results (:mod:`.sweep_results`) are rewritten
 as each shard finishes: ``sweep.json``, ``sweep.csv`` and ``sweep.md`` in ``--out``, each
 cell's bags and ``episodes.jsonl`` under ``--out/<cell>/``.
@@ -21,6 +24,12 @@ cell's bags and ``episodes.jsonl`` under ``--out/<cell>/``.
 ``forgeplus_control.checkpoints``), ``expert`` (the training-only scripted expert, and
 every result file says so) or the path of a learned-policy checkpoint
 (``forgeplus_train.train_bc``).
+
+Each cell's row counts its ``backend_failures``: its episodes' decisions the supervisor's backend
+gave no usable answer to (:func:`forgeplus_eval.metrics.backend_failures`), and one more when the
+cell ran on a budget the budget setter gave for want of a usable reply (``sweep.json``'s
+``budgets`` mark such a class ``backend_failure`` and name the cells that counted it). A sweep
+with any ends on a warning line naming the cells; ``--strict-backend`` makes it exit 1.
 """
 from __future__ import annotations
 
@@ -28,6 +37,7 @@ import argparse
 import itertools
 import math
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -37,11 +47,12 @@ from typing import Any
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS
 from forgeplus_llm.baselines import SELECTOR_BASELINES
+from forgeplus_llm.budget import budget_backend_failed
 from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGET_BASELINES
-from .errors import EvalError
-from .metrics import cell_metrics, facts_from_record, write_metric_tables
+from .errors import EvalError, StorageError
+from .metrics import cell_metrics, facts_from_record, split_cell, write_metric_tables
 from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
 from .provenance import append_run
@@ -96,6 +107,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="how long the control node waits for a recovery decision before its safe default [s]")
     p.add_argument("--llm-timeout-s", type=float, default=None,
                    help="the HTTP backend's per-request timeout [s] (default: the backend's, 10 s)")
+    p.add_argument("--strict-backend", action="store_true",
+                   help="exit 1 when any backend call failed (a decision or a budget taken from the fallback for want "
+                        "of a usable reply; counted per cell as backend_failures)")
     p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
     p.add_argument("--out", type=Path, default=Path("results/sweep"))
     run = p.add_argument_group("how the shards are run (the episodes are the same whichever)")
@@ -120,8 +134,33 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _row(name: str, records: list[dict[str, Any]]) -> dict[str, Any]:
-    return cell_metrics(name, [facts_from_record(name, r) for r in records])
+def _row(name: str, records: list[dict[str, Any]], budgets: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """A cell's metrics; its ``backend_failures`` with the budget setter's failed answer it ran on."""
+    row = cell_metrics(name, [facts_from_record(name, r) for r in records])
+    parts = split_cell(name)
+    budget = budgets.get(parts.get("object_class", "")) if parts.get("budget") == "supervisor" else None
+    if records and budget is not None and budget_backend_failed(budget):
+        row["backend_failures"] += 1
+    return row
+
+
+def _note_budget_failures(budgets: dict[str, dict[str, Any]], cells: list[Cell]) -> None:
+    """Mark each budget the setter gave for want of a usable reply, with the cells that count it."""
+    for object_class, b in budgets.items():
+        b["backend_failure"] = budget_backend_failed(b)
+        b["backend_failure_counted_in"] = sorted(cell_name(c) for c in cells if c[0] == "supervisor"
+                                                 and c[3] == object_class) if b["backend_failure"] else []
+
+
+def _warn_backend_failures(rows: list[dict[str, Any]]) -> int:
+    """The warning line (stderr) naming the cells with backend failures; how many there were."""
+    failing = [(str(r["cell"]), int(r["backend_failures"])) for r in rows if r.get("backend_failures")]
+    total = sum(n for _, n in failing)
+    if total:
+        print(f"sweep: WARNING: {total} backend failure(s), each replaced by the slow layer's safe default or "
+              f"fallback budget: {', '.join(f'{c} {n}' for c, n in failing)} (backend_failures in sweep.json)",
+              file=sys.stderr)
+    return total
 
 
 def _check(args: argparse.Namespace) -> str:
@@ -150,11 +189,38 @@ CELL_DEFAULTS: dict[str, Any] = {"task": "gear", "gripper": ["franka_hand"], "ob
                                  "episodes": 4, "flow": "pinned", "step_cap_s": 30.0}
 # what every group of a preset takes from the command line: how it runs, the policy, the seeds, the backend
 PRESET_PASSED = ("graph", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts", "overwrite", "seed",
-                 "policy", "backend", "base_url", "model")
+                 "policy", "backend", "base_url", "model", "strict_backend")
+
+
+STORAGE_EXIT_CODE = 3  # stopped by a write that failed for space or permission; --resume continues
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The sweep (or preset) of ``argv``; its exit code: 0 done, 1 a shard failed for good, 2 a
+    request refused, :data:`STORAGE_EXIT_CODE` stopped for storage (the one line on stderr says
+    what to free and the command that continues it)."""
     args = _parser().parse_args(argv)
+    try:
+        return _sweep(args, argv)
+    except Exception as err:
+        storage = StorageError.from_os_error(err)
+        if storage is None:
+            raise
+        given = list(sys.argv[1:] if argv is None else argv)
+        resumable = (args.out / "sweep.json").exists() or (args.out / "preset.json").exists()
+        print(storage.stop_line(args.out, _command(given, resumable)), file=sys.stderr, flush=True)
+        return STORAGE_EXIT_CODE
+
+
+def _command(given: list[str], resume: bool) -> str:
+    """The command line of this sweep again, continuing it (``--resume``) if ``resume``."""
+    python = os.path.relpath(sys.executable)
+    words = [python if not python.startswith("..") else sys.executable, "-m", "forgeplus_eval.sweep",
+             *(w for w in given if w != "--resume" and not (resume and w == "--overwrite"))]
+    return shlex.join([*words, "--resume"] if resume else words)
+
+
+def _sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
     if args.preset:
         return _run_preset(args)
     for key, value in CELL_DEFAULTS.items():
@@ -172,6 +238,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: unknown budget {bad[0]!r}; valid: {', '.join(BUDGETS)}", file=sys.stderr)
         return 2
     problem = _check(args)
+    if not problem and args.ray not in (None, "local"):
+        from .ray_connect import cluster_problem
+
+        problem = cluster_problem(args.ray, args.ray_node_ip)  # unreachable, or without the cluster's token
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -185,10 +255,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config["policy_note"] = note
+    del config["strict_backend"]  # how the sweep ends, not what it measures (--resume may differ)
     cells: list[Cell] = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
                                                args.disturbance))
-    results = SweepResults(args.out, config, cells, _row,
-                           lambda out, rows: write_metric_tables(out, "sweep", rows, f"Policy: {note}."))
+    results = SweepResults(args.out, config, cells, lambda name, records: _row(name, records, results.budgets),
+                           lambda out, rows: write_metric_tables(out, "sweep", rows, f"Policy: {note}.",
+                                                                     config=config))
     try:
         already = results.open(args.resume, args.overwrite)
     except EvalError as err:
@@ -217,6 +289,7 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
             b = results.budgets[object_class]
             print(f"budget {object_class}: F_max {b['f_max_n']:g} N from the budget setter ({b['backend']}"
                   f"{'' if b['valid'] else ', fallback: ' + b['fallback_reason']})", file=sys.stderr, flush=True)
+        _note_budget_failures(results.budgets, cells)
     spec = spec.model_copy(update={"budgets": {k: float(v["f_max_n"]) for k, v in results.budgets.items()}})
     progress = SweepProgress({cell_name(c): len(seeds) for c in cells},
                              {cell_name(c): len(results.done_seeds(c)) for c in cells})
@@ -237,7 +310,8 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
           f"{f', {n_lost} lost to the infrastructure and rerun' if n_lost else ''}"
           f"{f', {n_failed} shard(s) FAILED: ' + '; '.join(f['shard'] for f in results.failed) if n_failed else ''}; "
           f"results in {args.out}/sweep.{{json,csv,md}}, bags under {args.out}/<cell>/", file=sys.stderr)
-    return 1 if n_failed else 0
+    n_backend = _warn_backend_failures([_row(cell_name(c), results.ordered(c), results.budgets) for c in cells])
+    return 1 if n_failed or (args.strict_backend and n_backend) else 0
 
 
 def _run_preset(args: argparse.Namespace) -> int:
@@ -264,7 +338,10 @@ def _run_preset(args: argparse.Namespace) -> int:
         return run_for_preset(out, base_url)
 
     try:
-        return run_preset(args.preset, args.scale, args.out, runner_argv, args.resume, main, identity)
+        return run_preset(args.preset, args.scale, args.out, runner_argv, args.resume,
+                          lambda group: _sweep(_parser().parse_args(group), group), identity)
+    except StorageError:
+        raise  # the preset stops: main says how to continue it
     except EvalError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -10,17 +10,23 @@
   lost to the infrastructure (rerun), the shards that failed for good, those run again after
   their worker died (and how often), and the timing.
 - ``shards/<shard>/``: each shard's work folders (its graphs' logs).
+
+A write here that fails for space or permission raises :class:`~.errors.StorageError` (the sweep
+stops; ``--resume`` continues it once the folder is writable): a journal line is written whole
+or not at all, a result file is replaced whole or kept as it was, and no ``*.tmp`` is left.
 """
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import EvalError
+from .bag_files import move_bag
+from .errors import EvalError, StorageError
+from .files import append_line, write_atomic
 from .shards import Cell, cell_name, summary
 
 __all__ = ["RUNNER_KEYS", "SweepResults", "read_journal"]
@@ -86,6 +92,7 @@ class SweepResults:
         if differ:
             changes = ", ".join(f"{k} was {was.get(k)!r}, now {self.config.get(k)!r}" for k in differ)
             raise EvalError(f"--resume with another sweep in {self.out}: {changes}")
+        _cut_torn_line(self.journal)  # a driver killed mid-line: the next line starts on its own
         self.lost = list(before.get("lost_to_infrastructure", []))
         self.budgets = dict(before.get("budgets", {}))  # a resumed sweep keeps the budgets it ran with
         names = {cell_name(c) for c in self.cells}
@@ -112,14 +119,12 @@ class SweepResults:
             dest = self.out / name / final
             if dest.exists():  # left by a crash after the move, before the journal line
                 shutil.rmtree(dest)
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            shutil.move(str(Path(work_dir) / record["bag"]), str(dest))
-            record = {**record, "bag": f"{name}/{final}",
-                      "verdict": {**record["verdict"], "episode": final, "bag": final}}
-            with open(self.journal, "a", encoding="utf-8") as journal:
-                journal.write(json.dumps(record, sort_keys=True) + "\n")
-                journal.flush()
-                os.fsync(journal.fileno())
+            with _storage():  # a bag moved but not journaled is replaced when its episode runs again
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                move_bag(Path(work_dir) / record["bag"], dest)  # the .mcap inside renamed with it
+                record = {**record, "bag": f"{name}/{final}",
+                          "verdict": {**record["verdict"], "episode": final, "bag": final}}
+                append_line(self.journal, json.dumps(record, sort_keys=True) + "\n")
             self.records[(name, seed)] = record
             done.append(summary(record))
         return done
@@ -141,17 +146,35 @@ class SweepResults:
             rows.append(self._row(cell_name(cell), records))
             episodes += [summary(r) for r in records]
             index = "".join(json.dumps(r["verdict"], sort_keys=True) + "\n" for r in records)
-            _write_atomic(self.out / cell_name(cell) / "episodes.jsonl", index)
+            with _storage():
+                write_atomic(self.out / cell_name(cell) / "episodes.jsonl", index)
         body = {"config": self.config, "budgets": self.budgets, "cells": rows, "episodes": episodes,
                 "lost_to_infrastructure": self.lost, "failed_shards": self.failed,
                 "retried_shards": dict(sorted(self.retries.items())),
                 "timing": self.timing}
-        _write_atomic(self.out / "sweep.json", json.dumps(body, indent=1))
-        self._write_tables(self.out, rows)
+        with _storage():
+            write_atomic(self.out / "sweep.json", json.dumps(body, indent=1))
+            self._write_tables(self.out, rows)
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+@contextlib.contextmanager
+def _storage() -> Iterator[None]:
+    """An OSError in here for space or permission as the :class:`~.errors.StorageError` it is."""
+    try:
+        yield
+    except OSError as err:
+        storage = StorageError.from_os_error(err)
+        if storage is None:
+            raise
+        raise storage from err
+
+
+def _cut_torn_line(journal: Path) -> None:
+    """Cut ``journal`` back to its last whole line (a line is appended whole or not at all, but a
+    driver killed mid-write leaves part of one)."""
+    if not journal.exists():
+        return
+    data = journal.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with _storage(), open(journal, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)

@@ -4,7 +4,9 @@ Whatever the backend replies, the result that leaves this module is finite, posi
 and at most the 120 N global cap; a reply that cannot be used (malformed, missing a
 field, a non-number, non-positive, a refusal, a timeout) becomes the conservative
 fallback budget, with the reason recorded. The setter then fails safe against the
-identity itself (:mod:`forgeplus_llm.judgement`), for every backend alike:
+identity itself (:mod:`forgeplus_llm.judgement`), for every backend alike (a fallback
+for want of a usable reply is a *backend failure*, ``backend_failure`` says why, and
+:func:`budget_backend_failed` tells it from any answer's record):
 
 - a part it cannot classify (no class, ``unknown``, a material it cannot place, empty
   or contradictory text) gets at most the most fragile class's budget;
@@ -21,6 +23,7 @@ import json
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 
 from forgeplus_control.budgets import MOST_FRAGILE_BUDGET_N
@@ -33,7 +36,8 @@ from .judgement import IdentityJudgement, judge_identity, max_fragile_budget_n
 from .prompts import budget_prompt
 from .schema import BUDGET_SCHEMA, SchemaError, validate
 
-__all__ = ["FALLBACK_BUDGET_N", "BudgetDecision", "BudgetSetter", "fail_safe", "validate_budget_reply"]
+__all__ = ["FALLBACK_BUDGET_N", "FALLBACK_RATIONALE", "BudgetDecision", "BudgetSetter", "budget_backend_failed",
+           "fail_safe", "validate_budget_reply"]
 
 log = logging.getLogger(__name__)
 
@@ -61,17 +65,24 @@ class BudgetDecision:
     identity_verdict: str = ""  # fragile, robust or unclassifiable (forgeplus_llm.judgement)
     identity_reading: str = ""  # what the setter read in the identity
     instruction_like: tuple[str, ...] = ()  # identity text that read like an instruction (ignored)
+    backend_failure: str | None = None  # why the backend gave no usable reply (the fallback budget was used)
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
 
 
-_FALLBACK_RATIONALE = "fallback: the backend gave no usable budget"
+FALLBACK_RATIONALE = "fallback: the backend gave no usable budget"
 
 
 def _fallback(backend: str, reason: str, raw: str = "") -> BudgetDecision:
-    return BudgetDecision(FALLBACK_BUDGET_N, 0.0, _FALLBACK_RATIONALE, backend,
-                          False, reason, raw_reply=raw[:2000])
+    return BudgetDecision(FALLBACK_BUDGET_N, 0.0, FALLBACK_RATIONALE, backend,
+                          False, reason, raw_reply=raw[:2000], backend_failure=reason)
+
+
+def budget_backend_failed(answer: Mapping[str, object]) -> bool:
+    """Whether a budget answer (a :class:`BudgetDecision`'s dict, or the ``rationale`` of a
+    SetBudget response that a record kept) is the fallback for want of a usable reply."""
+    return bool(answer.get("backend_failure")) or answer.get("rationale") == FALLBACK_RATIONALE
 
 
 def validate_budget_reply(raw: str, backend: str) -> BudgetDecision:
@@ -131,14 +142,17 @@ class BudgetSetter:
         self.backend = backend
         self._cache: dict[tuple[str, str, str], BudgetDecision] = {}
 
-    def decide(self, identity: ObjectIdentity, *, use_cache: bool = True) -> BudgetDecision:
+    def decide(self, identity: ObjectIdentity, *, use_cache: bool = True, deadline: float | None = None) -> BudgetDecision:
+        """The budget of ``identity``; ``deadline``: when the answer is due (time.monotonic() [s])."""
         key = (identity.task, identity.object_class, json.dumps(identity.as_dict(), sort_keys=True))
         if use_cache and key in self._cache:
             return _replace(self._cache[key], cached=True)
         prompt = budget_prompt(identity.as_dict(), identity.task)
         t0 = time.monotonic()
         try:
-            raw = self.backend.complete(prompt, BUDGET_SCHEMA, "budget")
+            if deadline is not None and t0 >= deadline:
+                raise BackendError(f"not asked: the answer was due {t0 - deadline:.3g} s ago")
+            raw = self.backend.complete(prompt, BUDGET_SCHEMA, "budget", deadline=deadline)
             decision = validate_budget_reply(raw, self.backend.name)
         except BackendError as e:
             decision = _fallback(self.backend.name, f"backend: {e}")
@@ -147,7 +161,7 @@ class BudgetSetter:
                             latency_s=round(time.monotonic() - t0, 4))
         if decision.fallback_reason:
             log.warning("budget for %s from %s: %s", identity.object_class, self.backend.name, decision.fallback_reason)
-        if decision.rationale != _FALLBACK_RATIONALE:
+        if decision.backend_failure is None:
             self._cache[key] = decision  # a usable reply (maybe clamped); failures are asked again
         return decision
 

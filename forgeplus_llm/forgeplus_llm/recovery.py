@@ -4,7 +4,12 @@
 the original value whatever comes back, and no outcome of this module carries a higher
 ceiling (only the labelled ``press_harder`` baseline in :mod:`.baselines` may). Anything
 off the menu, malformed, late or refused becomes the safe default, a benign lift and
-re-approach that never adds force, with the reason recorded.
+re-approach that never adds force, with the reason recorded; ``backend_failure`` says when
+that reason is the backend's (it failed, its reply was unusable, or no time was left to ask
+it), which a sweep counts (``backend_failures``).
+
+A selection may carry a ``deadline`` (:func:`time.monotonic` [s]): one already passed asks
+nothing of the backend, and the backend is given only the time left.
 """
 from __future__ import annotations
 
@@ -21,11 +26,22 @@ from .prompts import recovery_prompt
 from .schema import RECOVERY_SCHEMA, SchemaError, validate
 from .signature import ForceSignature
 
-__all__ = ["SAFE_DEFAULT_ACTION", "RecoveryRequest", "RecoveryOutcome", "RecoverySelector", "validate_recovery_reply"]
+__all__ = ["REPLY_MARGIN_S", "SAFE_DEFAULT_ACTION", "RecoveryRequest", "RecoveryOutcome", "RecoverySelector",
+           "answer_deadline", "safe_default", "validate_recovery_reply"]
 
 log = logging.getLogger(__name__)
 
 SAFE_DEFAULT_ACTION = SAFE_ACTION  # lift and retry under the same F_max (the fast loop's own default)
+REPLY_MARGIN_S = 0.2  # of an asker's time, kept for the answer's way back [s] (at most a quarter of it)
+
+
+def answer_deadline(arrived_s: float, answer_within_s: float) -> float | None:
+    """When the backend's reply is due for a request that arrived at ``arrived_s``
+    (time.monotonic() [s]) from an asker who waits ``answer_within_s`` [s] for the answer (0 or
+    less: no limit, None); the answer's way back (:data:`REPLY_MARGIN_S`) is kept free."""
+    if not answer_within_s > 0:
+        return None
+    return arrived_s + answer_within_s - min(REPLY_MARGIN_S, 0.25 * answer_within_s)
 
 
 @dataclass(frozen=True)
@@ -68,14 +84,19 @@ class RecoveryOutcome:
     latency_s: float = 0.0
     raw_reply: str = ""
     notes: list[str] = field(default_factory=list)
+    backend_failure: str | None = None  # why the backend gave no usable reply (the safe default was used)
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
 
 
-def safe_default(f_max_n: float, backend: str, reason: str, raw: str = "") -> RecoveryOutcome:
+def safe_default(f_max_n: float, backend: str, reason: str, raw: str = "", *,
+                 backend_failed: bool = True) -> RecoveryOutcome:
+    """The safe default in place of an answer; ``backend_failed``: for want of a usable reply of
+    the backend (false when the cause is on this side, e.g. a selector error)."""
     return RecoveryOutcome(SAFE_DEFAULT_ACTION, bounded_params(SAFE_DEFAULT_ACTION), f_max_n, backend, False, reason,
-                           "fallback: safe default, same F_max", raw_reply=raw[:2000])
+                           "fallback: safe default, same F_max", raw_reply=raw[:2000],
+                           backend_failure=reason if backend_failed else None)
 
 
 def validate_recovery_reply(raw: str, backend: str, f_max_n: float) -> RecoveryOutcome:
@@ -115,11 +136,14 @@ class RecoverySelector:
         self.backend = backend
         self.name = backend.name
 
-    def select(self, request: RecoveryRequest) -> RecoveryOutcome:
+    def select(self, request: RecoveryRequest, *, deadline: float | None = None) -> RecoveryOutcome:
+        """The outcome of ``request``; ``deadline``: when the answer is due (time.monotonic() [s])."""
         prompt = recovery_prompt(request.as_prompt_dict())
         t0 = time.monotonic()
         try:
-            raw = self.backend.complete(prompt, RECOVERY_SCHEMA, "recovery")
+            if deadline is not None and t0 >= deadline:
+                raise BackendError(f"not asked: the answer was due {t0 - deadline:.3g} s ago")
+            raw = self.backend.complete(prompt, RECOVERY_SCHEMA, "recovery", deadline=deadline)
             outcome = validate_recovery_reply(raw, self.backend.name, request.f_max_n)
         except BackendError as e:
             outcome = safe_default(request.f_max_n, self.backend.name, f"backend: {e}")

@@ -8,6 +8,14 @@ recovery baseline of the paper, labelled as such: vision_proxy, rules, press_har
 which set no budgets), ``base_url``, ``model``, ``timeout_s``, ``retries``, ``delay_s``
 (an added answer delay, for testing the fast loop's timeouts).
 
+A recovery request says how long its asker still waits (``answer_within_s``): from its
+arrival, less the answer's way back, is its deadline
+(:func:`~forgeplus_llm.recovery.answer_deadline`). At most :data:`BACKEND_SLOTS` backend
+calls run at once, on executor threads to spare, so a request is taken as it arrives; one
+whose deadline passes before a slot is free, or before it is asked, is answered with the
+safe default without asking the backend (``fallback_reason`` says so), and the backend is
+given only the time left: nothing reaches it for a decision its asker gave up on.
+
 ``set_budget`` takes a catalog class or an ``identity_json`` checked against the identity
 schema (:mod:`forgeplus_sim.identity`); a request it cannot take (a field the schema does
 not know, a wrong type, an unknown catalog class, a baseline asked for a budget) gets
@@ -20,7 +28,10 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Literal
 
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -42,9 +53,11 @@ from .baselines import SELECTOR_BASELINES, SUPERVISOR_BACKENDS, make_baseline
 from .budget import BudgetSetter
 from .errors import LlmError
 from .messages import signature_from_msg
-from .recovery import RecoveryRequest, RecoverySelector, safe_default
+from .recovery import RecoveryRequest, RecoverySelector, answer_deadline, safe_default
 
-__all__ = ["SupervisorNode", "main"]
+__all__ = ["BACKEND_SLOTS", "SupervisorNode", "main"]
+
+BACKEND_SLOTS = 2  # backend calls at once (a budget beside a decision); the executor has threads to spare
 
 
 
@@ -71,6 +84,7 @@ class SupervisorNode(Node):
             ("base_url", p.base_url), ("model", p.model), ("timeout_s", p.timeout_s), ("retries", p.retries))
             if value not in ("", 0.0, -1)}
         self._delay_s = p.delay_s
+        self._slots = threading.BoundedSemaphore(BACKEND_SLOTS)
         self.backend_name = backend
         self._baselines: dict[int, object] = {}  # a baseline selector per episode seed
         if backend in SELECTOR_BASELINES:
@@ -84,6 +98,7 @@ class SupervisorNode(Node):
         self.get_logger().info(f"supervisor up: backend {backend}")
 
     def _on_budget(self, request: SetBudget.Request, response: SetBudget.Response) -> SetBudget.Response:
+        deadline = answer_deadline(time.monotonic(), float(request.answer_within_s))
         self._wait()
         try:
             if self._budget is None:
@@ -96,7 +111,9 @@ class SupervisorNode(Node):
             response.rationale, response.record_json = "refused", "{}"
             self.get_logger().warning(f"set_budget refused: {err}")
             return response
-        d = self._budget.decide(identity)
+        with self._backend_slot(deadline) as taken:
+            # no slot before the deadline: decide() asks the backend nothing and falls back
+            d = self._budget.decide(identity, deadline=deadline if taken else time.monotonic())
         response.ok = True
         response.f_max_n = float(d.F_max_N)
         response.f_max_per_axis_n = [float(v) for v in d.F_max_per_axis_N or []]
@@ -110,17 +127,26 @@ class SupervisorNode(Node):
         return response
 
     def _on_recovery(self, request: SelectRecovery.Request, response: SelectRecovery.Response) -> SelectRecovery.Response:
+        within_s = float(request.answer_within_s)
+        deadline = answer_deadline(time.monotonic(), within_s)
         s = request.signature
-        self.get_logger().info(f"recovery attempt {request.attempt} ({s.failure}) asked")
+        self.get_logger().info(f"recovery attempt {request.attempt} ({s.failure}) asked"
+                               f"{f', answer due within {within_s:.3g} s' if deadline is not None else ''}")
         self._wait()
         sig, _ = signature_from_msg(s)
         previous = tuple(zip(request.previous_failures, request.previous_actions))
         ask = RecoveryRequest(request.task, s.failure, int(request.attempt), int(request.k_max),
                               float(request.f_max_n), sig, previous)
         try:
-            out = self._selector(int(request.episode_seed)).select(ask)
+            if self._recovery is None:
+                out = self._selector(int(request.episode_seed)).select(ask)
+            else:
+                with self._backend_slot(deadline) as taken:
+                    out = (self._recovery.select(ask, deadline=deadline) if taken else
+                           safe_default(ask.f_max_n, self.backend_name,
+                                        f"backend: not asked: no backend slot was free within {within_s:.3g} s"))
         except Exception as err:  # noqa: BLE001 - the node must answer, and never with more force
-            out = safe_default(float(request.f_max_n), self.backend_name, f"selector error: {err}")
+            out = safe_default(float(request.f_max_n), self.backend_name, f"selector error: {err}", backend_failed=False)
         response.action = out.action
         response.params_json = json.dumps(out.params)
         response.keep_f_max_n = float(request.f_max_n)  # read-only, whatever came back
@@ -143,6 +169,17 @@ class SupervisorNode(Node):
         if self._delay_s > 0:
             time.sleep(self._delay_s)
 
+    @contextmanager
+    def _backend_slot(self, deadline: float | None) -> Iterator[bool]:
+        """One of the backend's slots, waited for until ``deadline`` (None: as long as it takes);
+        whether it was taken."""
+        taken = self._slots.acquire(timeout=None if deadline is None else max(0.0, deadline - time.monotonic()))
+        try:
+            yield taken
+        finally:
+            if taken:
+                self._slots.release()
+
 
 def _identity(request: SetBudget.Request) -> ObjectIdentity:
     if request.identity_json:
@@ -155,7 +192,8 @@ def _identity(request: SetBudget.Request) -> ObjectIdentity:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(SupervisorNode, argv, refused=(ForgeplusError,), executor=lambda: MultiThreadedExecutor(num_threads=2))
+    return run_node(SupervisorNode, argv, refused=(ForgeplusError,),
+                    executor=lambda: MultiThreadedExecutor(num_threads=BACKEND_SLOTS + 2))
 
 
 if __name__ == "__main__":

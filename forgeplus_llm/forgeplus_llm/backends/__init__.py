@@ -3,6 +3,9 @@
 A backend turns a :class:`~forgeplus_llm.prompts.Prompt` and the reply's JSON schema
 into the raw reply text, or raises :class:`~forgeplus_llm.errors.BackendError`. It
 never validates: the budget setter and the recovery selector always do that.
+
+``deadline`` is the :func:`time.monotonic` time [s] by which the reply is due (None: no
+limit): a backend that waits on anything returns or raises by then, and sends nothing after it.
 """
 from __future__ import annotations
 
@@ -17,7 +20,8 @@ __all__ = ["Backend", "BACKENDS", "make_backend"]
 class Backend(Protocol):
     name: str
 
-    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str) -> str: ...
+    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str, *,
+                 deadline: float | None = None) -> str: ...
 
 
 BACKENDS: tuple[str, ...] = ("reasoned", "openai", "ollama")

@@ -40,8 +40,9 @@ _NO_DESCENT_MM = 0.5
 class ReasonedBackend:
     name = "reasoned"
 
-    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str) -> str:
-        del schema
+    def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str, *,
+                 deadline: float | None = None) -> str:
+        del schema, deadline  # answered at once
         try:
             request = json.loads(prompt.user)
         except json.JSONDecodeError as e:

@@ -8,6 +8,7 @@ A node with ``members`` (a composed process) has them spun on the same executor.
 """
 from __future__ import annotations
 
+import contextlib
 import cProfile
 import faulthandler
 import gc
@@ -21,6 +22,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from .exit_codes import REFUSED_EXIT_CODE, find_storage_error, storage_exit_code, storage_line
 from .lean_spin import LeanSpin
 
 __all__ = ["pause_gc", "resume_gc", "run_node"]
@@ -47,10 +49,27 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
              on_exit: Callable[[Node], None] | None = None) -> int:
     """Run the node ``build`` makes; 2 (with the reason on stderr) if it raises one of ``refused``.
 
+    A write that fails for space or permission, anywhere in the node's life (its start, a
+    callback, its ``on_exit``), ends it with 74 or 77 and one line on stderr naming the file
+    instead of a traceback (:mod:`.exit_codes`): the graph's driver tells a full disk from a crash.
     With ``FORGEPLUS_PROFILE_DIR`` set, the node's loop runs under cProfile and its
     statistics go to ``<dir>/<node name>.prof`` when it stops (``python -m pstats``). A
     fatal signal (a crash in native code) prints every thread's Python stack to stderr,
     the node's log."""
+    try:
+        return _run_node(build, argv, refused, executor, on_exit)
+    except Exception as err:
+        failed = find_storage_error(err)
+        if failed is None or failed.errno is None:
+            raise
+        with contextlib.suppress(OSError):  # the log may be on the full disk too; unbuffered: nothing left to flush
+            os.write(2, (storage_line(failed) + "\n").encode())
+        rclpy.try_shutdown()
+        return storage_exit_code(failed.errno)
+
+
+def _run_node(build: Callable[[], Node], argv: list[str] | None, refused: tuple[type[Exception], ...],
+              executor: Callable[[], Executor], on_exit: Callable[[Node], None] | None) -> int:
     faulthandler.enable()
     rclpy.init(args=argv if argv is not None else sys.argv)
     try:
@@ -58,7 +77,7 @@ def run_node(build: Callable[[], Node], argv: list[str] | None = None, *, refuse
     except refused as err:
         print(f"error: {err}", file=sys.stderr)
         rclpy.try_shutdown()
-        return 2
+        return REFUSED_EXIT_CODE
     gc.freeze()  # what start-up built is never collected: no long collections mid-episode
     ex = executor()
     ex.add_node(node)
