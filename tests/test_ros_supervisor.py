@@ -3,10 +3,13 @@ Fast DDS (shared memory only), answered by the validated cores; and no process o
 binds a socket to a non-loopback address."""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -18,15 +21,15 @@ from forgeplus_interfaces.srv import SelectRecovery, SetBudget  # noqa: E402
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
 
-@pytest.fixture(scope="module")
-def graph(tmp_path_factory):
-    domain = domain_id_for_run(os.getpid() + 17)
-    env = confined_env(domain)
+@contextlib.contextmanager
+def supervisor_and_client(params: dict[str, object], log_dir: Path, domain_key: int) -> Iterator[tuple[Any, ...]]:
+    """A supervisor node process with ``params`` on a domain of its own, and a client node of
+    this test process on that domain: (node process, client node, its context)."""
+    env = confined_env(domain_id_for_run(os.getpid() + domain_key))
     saved = dict(os.environ)
     os.environ.clear()
     os.environ.update(env)  # this test process joins the same confined domain
-    node = NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, Path(tmp_path_factory.mktemp("logs")),
-                       {"backend": "reasoned"}).start()
+    node = NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, log_dir, params).start()
     context = rclpy.Context()
     rclpy.init(context=context)
     client_node = rclpy.create_node("test_client", context=context)
@@ -38,6 +41,12 @@ def graph(tmp_path_factory):
         os.environ.clear()
         os.environ.update(saved)
         assert node.stop() == 0, node.log_text()
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    with supervisor_and_client({"backend": "reasoned"}, Path(tmp_path_factory.mktemp("logs")), 17) as g:
+        yield g
 
 
 def call(client_node, context, kind, path, request, timeout_s=30.0):

@@ -5,7 +5,6 @@ both backend slots taken until after its deadline asks the backend nothing."""
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,8 +14,8 @@ from chat_server import ChatServer, Scripted
 
 rclpy = pytest.importorskip("rclpy")  # the ROS wheels come with ./dev setup
 
-from forgeplus_bringup import NodeProcess, confined_env, domain_id_for_run  # noqa: E402
 from forgeplus_interfaces.srv import SelectRecovery  # noqa: E402
+from test_ros_supervisor import supervisor_and_client  # noqa: E402
 from forgeplus_llm.recovery import answer_deadline  # noqa: E402
 from forgeplus_llm.supervisor_node import BACKEND_SLOTS  # noqa: E402
 
@@ -28,26 +27,11 @@ LATE_S = 0.3  # what a loaded machine may add [s]
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    domain = domain_id_for_run(os.getpid() + 29)
-    env = confined_env(domain)
-    saved = dict(os.environ)
-    os.environ.clear()
-    os.environ.update(env)  # this test process joins the same confined domain
     with ChatServer() as server:
         server.script[:] = [Scripted("{}", delay_s=600.0)]
-        node = NodeProcess("supervisor", "forgeplus_llm.supervisor_node", env, Path(tmp_path_factory.mktemp("logs")),
-                           {"backend": "openai", "base_url": server.base_url, "timeout_s": 5.0, "retries": 1}).start()
-        context = rclpy.Context()
-        rclpy.init(context=context)
-        client_node = rclpy.create_node("test_client", context=context)
-        try:
+        params = {"backend": "openai", "base_url": server.base_url, "timeout_s": 5.0, "retries": 1}
+        with supervisor_and_client(params, Path(tmp_path_factory.mktemp("logs")), 29) as (node, client_node, context):
             yield server, node, client_node, context
-        finally:
-            client_node.destroy_node()
-            rclpy.shutdown(context=context)
-            os.environ.clear()
-            os.environ.update(saved)
-            assert node.stop() == 0, node.log_text()
 
 
 def ask(client_node, context, within_s: list[float],

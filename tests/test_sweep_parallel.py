@@ -220,26 +220,33 @@ def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):
     assert sweep.main(args) == 2  # not over a finished sweep without --resume
 
 
-def _off_loopback(pid: int) -> list[str]:
-    """The TCP/UDP sockets of ``pid`` bound to, or connected to, an address off loopback."""
+def socket_rows(pid: int, tables: tuple[str, ...] = ("tcp", "tcp6", "udp", "udp6")) -> list[tuple[str, list[str]]]:
+    """``pid``'s sockets as rows of /proc/net/<table> (table, columns); none if it is gone."""
     try:
         inodes = _socket_inodes(pid)
     except OSError:  # the process is gone
         return []
-    bad = []
-    for table in ("tcp", "tcp6", "udp", "udp6"):
+    rows = []
+    for table in tables:
         for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
             cols = line.split()
-            if cols[9] not in inodes:
-                continue
-            for end, address in (("local", cols[1]), ("remote", cols[2])):
-                host, port = address.split(":")
-                if int(port, 16) == 0 and end == "local":
-                    continue  # created, never bound
-                if end == "remote" and int(host, 16) == 0:
-                    continue  # not connected
-                if not _loopback(host):
-                    bad.append(f"{table} {end} {address} ({_cmdline(pid)[:60]})")
+            if cols[9] in inodes:
+                rows.append((table, cols))
+    return rows
+
+
+def _off_loopback(pid: int) -> list[str]:
+    """The TCP/UDP sockets of ``pid`` bound to, or connected to, an address off loopback."""
+    bad = []
+    for table, cols in socket_rows(pid):
+        for end, address in (("local", cols[1]), ("remote", cols[2])):
+            host, port = address.split(":")
+            if int(port, 16) == 0 and end == "local":
+                continue  # created, never bound
+            if end == "remote" and int(host, 16) == 0:
+                continue  # not connected
+            if not _loopback(host):
+                bad.append(f"{table} {end} {address} ({_cmdline(pid)[:60]})")
     return bad
 
 

@@ -31,8 +31,7 @@ pytest.importorskip("ray")
 from forgeplus_eval import sweep  # noqa: E402
 from ray_cluster import LoopbackCluster, free_port, process_table  # noqa: E402
 from records import measured  # noqa: E402
-from test_ros_supervisor import _socket_inodes  # noqa: E402
-from test_sweep_parallel import _cmdline, _descendants, _off_loopback  # noqa: E402
+from test_sweep_parallel import _cmdline, _descendants, _off_loopback, socket_rows  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -71,18 +70,12 @@ def _drop_shard_folders(pids: set[int]) -> None:
 
 def _listening_off_127_0_0_1(pid: int) -> list[str]:
     """The TCP listeners of ``pid`` on any address but 127.0.0.1 (IPv4, or IPv4-mapped IPv6)."""
-    try:
-        inodes = _socket_inodes(pid)
-    except OSError:  # the process is gone
-        return []
     bad = []
-    for table in ("tcp", "tcp6"):
-        for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
-            cols = line.split()
-            if cols[3] == "0A" and cols[9] in inodes:  # LISTEN
-                host = cols[1].split(":")[0]
-                if host not in ("0100007F", "0000000000000000FFFF00000100007F"):
-                    bad.append(f"{table} {cols[1]} ({_cmdline(pid)[:60]})")
+    for table, cols in socket_rows(pid, ("tcp", "tcp6")):
+        if cols[3] == "0A":  # LISTEN
+            host = cols[1].split(":")[0]
+            if host not in ("0100007F", "0000000000000000FFFF00000100007F"):
+                bad.append(f"{table} {cols[1]} ({_cmdline(pid)[:60]})")
     return bad
 
 
