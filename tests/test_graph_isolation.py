@@ -18,7 +18,7 @@ pytest.importorskip("rclpy")
 
 from forgeplus_bringup.config import GraphConfig  # noqa: E402
 from forgeplus_bringup.errors import BringupError, EpisodeMismatch  # noqa: E402
-from forgeplus_bringup.graph import Graph  # noqa: E402
+from forgeplus_bringup.graph import PROBE_S, Graph  # noqa: E402
 from forgeplus_bringup.process import NodeProcess  # noqa: E402
 from forgeplus_bringup.ros_env import (_DOMAIN_HI, _DOMAIN_LO, claim_domain, confined_env,  # noqa: E402
                                        domain_id_for_run, release_domain)
@@ -57,6 +57,13 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _wait_for_log(node: NodeProcess, text: str, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in node.log_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert text in node.log_text(), node.log_text()[-2000:]
+
+
 def _start_bringup(tmp_path: Path, domain: int, *, ignore_sigint: bool = False) -> tuple[subprocess.Popen[str], int]:
     """``python -m forgeplus_bringup.graph --config`` of a composed graph on ``domain``, up; its node pids."""
     tmp_path.mkdir(parents=True, exist_ok=True)
@@ -78,7 +85,7 @@ def _start_bringup(tmp_path: Path, domain: int, *, ignore_sigint: bool = False) 
         lines.append(line)
         if line.startswith("graph up") or not line:
             break
-    assert lines[-1].startswith("graph up"), "".join(lines)
+    assert lines[-1].startswith("graph up"), f"exit code {proc.poll()}: {''.join(lines)}"
     return proc, len(_children(proc.pid))
 
 
@@ -144,7 +151,7 @@ def test_an_automatic_domain_with_foreign_nodes_is_skipped_and_a_graph_joined_la
     monkeypatch.setattr(graph_module, "domain_id_for_run", first_the_foreign_domain)
     graph = None
     try:
-        time.sleep(6.0)  # the intruder's nodes are up
+        _wait_for_log(intruder, "control up")
         graph = Graph(GraphConfig(compose=True, out_dir=str(tmp_path / "graph")))
         assert graph.domain_id == foreign
         graph.start()
@@ -158,7 +165,8 @@ def test_an_automatic_domain_with_foreign_nodes_is_skipped_and_a_graph_joined_la
                                tmp_path / "intruder", {"task": "gear", "out_dir": str(tmp_path / "intruder2"),
                                                        "graph_id": "not-yours"})
         intruder.start()
-        time.sleep(6.0)
+        _wait_for_log(intruder, "control up")
+        time.sleep(PROBE_S)  # discovered, as the probe would have
         with pytest.raises(EpisodeMismatch, match="not the episode asked for|another graph is on ROS domain"):
             graph.run_episode(seed=4)
     finally:

@@ -35,7 +35,7 @@ from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, ENCODE_SIGNA
 from .config import GraphConfig, load_config
 from .errors import BringupError, EpisodeMismatch, NodeDied, SharedDomain
 from .process import NodeProcess, scheduling_of
-from .ros_env import claim_domain, confined_env, domain_id_for_run, release_domain
+from .ros_env import avoid_domain, claim_domain, confined_env, domain_id_for_run, release_domain
 
 RECORDED = (CONTACT, WRENCH, JOINT_STATES, PART_POSE, COMMAND, CLOCK)  # the evaluator's per-tick topics
 NODES_SPLIT = ("evaluator", "sim", "encoder", "supervisor", "control")
@@ -50,8 +50,9 @@ FAST_NODES = ("sim", "control", "evaluator", "fast")
 # has the bringup node rejoin the domain (Graph.wait_until_up); nodes start within 3-15 s here
 REJOIN_AFTER_S = 30.0
 # how long the bringup node listens on a domain for nodes that are not the graph's own before the
-# graph's nodes start there (Fast DDS over shared memory discovers a running graph within ~0.1 s here)
-PROBE_S = 1.0
+# graph's nodes start there: Fast DDS over shared memory discovered a running graph's nodes within
+# 0.2-0.5 s here, and within 3.0 s when its first announcements were missed (the next comes 3 s on)
+PROBE_S = 3.5
 PROBE_TRIES = 8  # automatic domains skipped for foreign nodes before giving up
 STOP_S = 4.0  # a node's clean stop takes well under a second here; then it is killed
 
@@ -168,6 +169,7 @@ class Graph:
                       f"this graph's: {', '.join(foreign)}", file=sys.stderr, flush=True)
                 return
             self.skipped_domains.append((self.domain_id, foreign))
+            avoid_domain(self.domain_id)
             self._leave()
             old = self.domain_id
             self.domain_id = domain_id_for_run()  # the next free one (the old is still held: not it)
@@ -419,6 +421,7 @@ class EpisodeCall:
         self._check("the evaluator's record", verdict.get("run_id"), verdict.get("seed"), verdict.get("graph_id"))
         shared = self.graph.shared_topics()
         if shared:
+            avoid_domain(self.graph.domain_id)  # a graph started here later takes another
             raise SharedDomain(self.graph.domain_id, shared, self.graph.foreign_nodes())
         return {"control": control, "verdict": verdict, "episode_wall_s": self._wall_s,
                 "infrastructure": [f"{n} died (exit code {c})" for n, c in self.died().items()]}

@@ -19,7 +19,8 @@ from pathlib import Path
 
 from .errors import BringupError
 
-__all__ = ["CONFINED", "UNSET", "claim_domain", "confined_env", "domain_holder", "domain_id_for_run", "release_domain"]
+__all__ = ["CONFINED", "UNSET", "avoid_domain", "claim_domain", "confined_env", "domain_holder", "domain_id_for_run",
+           "release_domain"]
 
 CONFINED: dict[str, str] = {
     "FASTDDS_BUILTIN_TRANSPORTS": "SHM",
@@ -37,6 +38,7 @@ _DOMAIN_LO, _DOMAIN_HI = 10, 101  # well inside Fast DDS's valid range (0..232)
 _runs = itertools.count()
 _LOCK_DIR = Path(tempfile.gettempdir()) / "forgeplus-ros-domains"
 _claimed: dict[int, int] = {}  # domain id -> the descriptor holding its lock
+_avoided: set[int] = set()  # domains this process found foreign nodes on: never claimed automatically again
 
 
 def domain_id_for_run(seed: int | None = None) -> int:
@@ -52,10 +54,16 @@ def domain_id_for_run(seed: int | None = None) -> int:
     start = seed if seed is not None else os.getpid() + 37 * next(_runs)
     for k in range(span):
         domain = _DOMAIN_LO + (start + k) % span
-        if domain not in _claimed and _try_lock(domain):
+        if domain not in _claimed and domain not in _avoided and _try_lock(domain):
             return domain
     raise BringupError(f"every ROS domain of {_DOMAIN_LO}-{_DOMAIN_HI - 1} is claimed by a graph of this machine "
                        f"({_LOCK_DIR}); stop one, or give domain_id outside that range")
+
+
+def avoid_domain(domain_id: int) -> None:
+    """Never hand out ``domain_id`` automatically again in this process (foreign nodes are on
+    it: a tool that took no claim)."""
+    _avoided.add(domain_id)
 
 
 def claim_domain(domain_id: int) -> None:
