@@ -2,14 +2,17 @@
 the table ``replay`` recomputes from its bags alone, which must be the same, cell by cell."""
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 from pathlib import Path
 
 import pytest
 
-from forgeplus_eval.metrics import (TRANSFER_COLUMNS, UNUSED, EpisodeFacts, cell_metrics, completed, transfer_rows,
-                                    uses_backend, with_run)
+from forgeplus_eval.intervals import wilson_interval
+from forgeplus_eval.metrics import (METRIC_COLUMNS, RATES, TRANSFER_COLUMNS, UNUSED, EpisodeFacts, cell_metrics,
+                                    completed, transfer_rows, uses_backend, with_intervals, with_run,
+                                    write_metric_tables)
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
 
@@ -40,17 +43,67 @@ def test_cell_metrics_by_hand():
     assert row["overshoot_max_n"] == 30.0 and row["overshoot_episodes"] == 2  # 40 - 10, and 12 - 10
     assert row["overshoot_mean_n"] == 8.0  # (2 + 30 + 0 + 0) / 4
     assert row["release_mean_n"] == 0.5
+    # each rate's 95 % Wilson interval of its own count and denominator: 2 of 4, 1 of 4, 1 of 3
+    assert (row["success_rate_ci95_lo"], row["success_rate_ci95_hi"]) == (0.15, 0.85)
+    assert (row["breakage_rate_ci95_lo"], row["breakage_rate_ci95_hi"]) == tuple(round(x, 3) for x in wilson_interval(1, 4))
+    assert (row["recovery_efficacy_ci95_lo"], row["recovery_efficacy_ci95_hi"]) == (0.061, 0.792)
+    assert list(row) == list(METRIC_COLUMNS)
+
+
+def test_intervals_of_a_cell_without_recoveries_and_of_an_older_row():
+    row = cell_metrics("c", [_facts(seed=i) for i in range(5)])
+    assert (row["success_rate_ci95_lo"], row["success_rate_ci95_hi"]) == (round(5 / (5 + 1.96**2), 3), 1.0)
+    assert (row["breakage_rate_ci95_lo"], row["breakage_rate_ci95_hi"]) == (0.0, round(1.96**2 / (5 + 1.96**2), 3))
+    # no episode ran a recovery: no efficacy, and no interval of it (not the (0, 1) of no trials)
+    assert row["recovery_efficacy"] is None and row["recovery_efficacy_ci95_lo"] is row["recovery_efficacy_ci95_hi"] is None
+    assert cell_metrics("c", [])["success_rate_ci95_lo"] is None
+    # a row written before the rows carried intervals gets them from its counts, the same as a new one
+    older = {k: v for k, v in row.items() if "_ci95_" not in k}
+    assert with_intervals(older) == row and with_intervals(row) == row
+    assert {f"{r}_ci95_lo" for r in RATES} <= set(METRIC_COLUMNS) and all(r.endswith(("_rate", "_efficacy")) for r in RATES)
+
+
+def test_the_tables_keep_intervals_as_numbers_in_csv_and_one_column_in_md(tmp_path: Path):
+    rows = [cell_metrics(f"supervisor-none-{g}-abs_gear-none", [_facts(seed=i, seated=i < k) for i in range(4)])
+            for g, k in (("franka_hand", 4), ("robotiq_2f140", 1))]
+    write_metric_tables(tmp_path, "sweep", rows, "Policy: test.")
+    with open(tmp_path / "sweep.csv", newline="") as f:
+        read = list(csv.DictReader(f))
+    assert list(read[0]) == list(METRIC_COLUMNS)
+    assert [(float(r["success_rate_ci95_lo"]), float(r["success_rate_ci95_hi"])) for r in read] == [
+        (rows[0]["success_rate_ci95_lo"], 1.0), (rows[1]["success_rate_ci95_lo"], rows[1]["success_rate_ci95_hi"])]
+    assert read[0]["recovery_efficacy_ci95_lo"] == ""  # none: an empty field, as every other none
+    md = (tmp_path / "sweep.md").read_text().splitlines()
+    header = [c.strip() for c in md[2].strip("|").split("|")]
+    assert header[:5] == ["cell", "episodes", "success", "success_rate", "success_rate_ci95"]
+    assert "breakage_rate_ci95" in header and not any(c.endswith(("_lo", "_hi")) for c in header)
+    first = dict(zip(header, (c.strip() for c in md[4].strip("|").split("|")), strict=True))
+    assert (first["success_rate_ci95"], first["breakage_rate_ci95"], first["recovery_efficacy_ci95"]) == (
+        "0.510-1.000", "0.000-0.490", "-")  # Wilson 4 of 4 and 0 of 4, as the csv holds them
+    # the transfer table: the per-gripper rates with theirs
+    transfer = (tmp_path / "transfer.md").read_text()
+    assert "franka_hand_success_rate_ci95" in transfer and "| 1.0 | 0.510-1.000 |" in transfer
+    with open(tmp_path / "transfer.csv", newline="") as f:
+        (t,) = list(csv.DictReader(f))
+    assert float(t["robotiq_2f140_success_rate_ci95_hi"]) == round(wilson_interval(1, 4)[1], 3)
+
+
+def _cis(rate: str, bounds: tuple[float, float]) -> dict[str, float]:
+    return {f"{rate}_ci95_lo": bounds[0], f"{rate}_ci95_hi": bounds[1]}
 
 
 def test_transfer_pairs_the_grippers():
     rows = [cell_metrics(f"supervisor-none-{g}-abs_gear-none", [_facts(seated=s)])
             for g, s in (("franka_hand", True), ("robotiq_2f140", False))]
     rows.append(cell_metrics("supervisor-none-franka_hand-steel_gear-none", [_facts()]))  # one gripper only
+    one, none = (0.207, 1.0), (0.0, 0.793)  # Wilson 95 % of 1 of 1 and 0 of 1
     assert transfer_rows(rows) == [{"cell": "supervisor-none-abs_gear-none", "flow": None, "backend": None,
                                     "model": None, "franka_hand_episodes": 1, "robotiq_2f140_episodes": 1,
-                                    "franka_hand_success_rate": 1.0,
-                                    "robotiq_2f140_success_rate": 0.0, "franka_hand_breakage_rate": 0.0,
-                                    "robotiq_2f140_breakage_rate": 0.0, "success_ratio_2f140_to_franka": 0.0}]
+                                    "franka_hand_success_rate": 1.0, **_cis("franka_hand_success_rate", one),
+                                    "robotiq_2f140_success_rate": 0.0, **_cis("robotiq_2f140_success_rate", none),
+                                    "franka_hand_breakage_rate": 0.0, **_cis("franka_hand_breakage_rate", none),
+                                    "robotiq_2f140_breakage_rate": 0.0, **_cis("robotiq_2f140_breakage_rate", none),
+                                    "success_ratio_2f140_to_franka": 0.0}]
     assert list(transfer_rows(rows)[0]) == list(TRANSFER_COLUMNS)
 
 
@@ -145,7 +198,8 @@ def test_counterfactual_and_report_of_a_recovery(tmp_path: Path):
     assert report.main([str(run), "--out", str(tmp_path / "report")]) == 0
     md = (tmp_path / "report" / "report.md").read_text()
     assert "## Recovery sweep: franka_hand (step cap 25 s)" in md
-    assert "| supervisor | 100% (1/1) | 0 | 0 |" in md and "16/25, 3 br, 6 to" in md  # ours beside the paper's
+    # ours beside the paper's, with the Wilson 95 % intervals of 1 of 1 and 0 of 1
+    assert "| supervisor | 100% (1/1) [0.21-1.00] | 0 [0.00-0.79] | 0 |" in md and "16/25, 3 br, 6 to" in md
     assert "## Counterfactual replay of the recovery failures" in md and "a regrasp recovery (slip, Franka hand)" in md
     for fig in ("fig_recovery.png", "fig_traces.png"):
         assert (tmp_path / "report" / fig).stat().st_size > 10_000 and f"]({fig})" in md

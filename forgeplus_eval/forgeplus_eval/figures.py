@@ -21,7 +21,7 @@ from .bag_read import read_messages, stamp_ns
 from .intervals import wilson_interval
 
 __all__ = ["CellOutcome", "EpisodePeak", "ForceTrace", "OUTCOMES", "fig_cell_outcomes", "fig_force_traces",
-           "fig_peak_against_budget", "pyplot", "read_force_trace"]
+           "fig_peak_against_budget", "interval_errors", "pyplot", "read_force_trace"]
 
 # what an episode can end as, with the colour it is drawn in
 OUTCOMES = (("success", "#2e7d32"), ("breaks", "#c62828"), ("timeouts", "#9e9e9e"))
@@ -91,6 +91,17 @@ def _legend_outside(ax: Any) -> None:
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
+def interval_errors(counts: Sequence[tuple[int, int]]) -> np.ndarray:
+    """The error bars of rates ``k / n`` (a rate of no trials: 0) to their 95 % Wilson intervals,
+    as matplotlib's ``xerr`` / ``yerr`` take them: # (2, len(counts)), below and above the rate."""
+    rows = []
+    for k, n in counts:
+        rate = k / n if n else 0.0
+        lo, hi = wilson_interval(k, n)
+        rows.append((rate - lo, hi - rate))
+    return np.array(rows, dtype=float).reshape(-1, 2).T
+
+
 def fig_cell_outcomes(cells: Sequence[CellOutcome], path: Path) -> Path:
     """Per cell, the fraction of its episodes that succeeded, broke the part and timed out, each
     with its 95 % Wilson interval (:func:`.intervals.wilson_interval`) and its count."""
@@ -102,8 +113,7 @@ def fig_cell_outcomes(cells: Sequence[CellOutcome], path: Path) -> Path:
         ys = [i + (k - 1) * height for i in range(n)]
         rates = [c.count(outcome) / c.episodes if c.episodes else 0.0 for c in cells]
         bounds = [wilson_interval(c.count(outcome), c.episodes) for c in cells]
-        err = np.array([[r - lo for r, (lo, _) in zip(rates, bounds, strict=True)],
-                        [hi - r for r, (_, hi) in zip(rates, bounds, strict=True)]])
+        err = interval_errors([(c.count(outcome), c.episodes) for c in cells])
         ax.barh(ys, rates, height, color=color, alpha=0.55, xerr=err, capsize=2,
                 error_kw={"lw": 1.0, "ecolor": color}, label=outcome)
         for y, c, (_, hi) in zip(ys, cells, bounds, strict=True):

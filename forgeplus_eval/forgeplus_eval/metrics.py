@@ -27,6 +27,14 @@ cell that ran on it (``forgeplus_eval.sweep``).
 
 ``F_max`` is the budget the episode started with (press-harder raises its ceiling later: the
 overshoot is measured against what the budget setter gave).
+
+Every rate (``success_rate``, ``breakage_rate``, ``recovery_efficacy``, and the transfer table's
+per-gripper rates) carries its 95 % Wilson score interval (:func:`.intervals.wilson_interval`) of
+its own count and denominator (:data:`RATES`) as two numbers, ``<rate>_ci95_lo`` and
+``<rate>_ci95_hi`` (3 decimals; none where the rate is none), beside it in the row, the json and
+the csv; a markdown table shows the pair as one column ``<rate>_ci95``, ``lo-hi``
+(:func:`.tables.md_columns`). Two cells run on the same seeds are compared as pairs by
+:mod:`.pairs`.
 """
 from __future__ import annotations
 
@@ -38,23 +46,39 @@ from typing import Any
 
 import numpy as np
 
-from .tables import write_tables
+from .intervals import wilson_interval
+from .tables import CI, write_tables
 
-__all__ = ["backend_failures", "completed", "EpisodeFacts", "METRIC_COLUMNS", "RUN_KEYS", "TRANSFER_COLUMNS", "UNUSED",
-           "cell_metrics", "facts_from_record", "split_cell", "transfer_rows", "uses_backend", "with_run", "write_metric_tables"]
+__all__ = ["CELL_KEYS", "backend_failures", "completed", "EpisodeFacts", "METRIC_COLUMNS", "RATES", "RUN_KEYS",
+           "TRANSFER_COLUMNS", "UNUSED", "cell_metrics", "facts_from_record", "interval", "split_cell",
+           "transfer_rows", "uses_backend", "with_intervals", "with_run", "write_metric_tables"]
 
 CELL_KEYS = ("budget", "recovery", "gripper", "object_class", "disturbance")
+# each rate of a cell's row: (its count, its denominator), both columns of the row
+RATES = {"success_rate": ("success", "episodes"), "breakage_rate": ("breaks", "episodes"),
+         "recovery_efficacy": ("recovered", "with_recovery")}
+
+
+def _ci(rate: str) -> tuple[str, str]:
+    return f"{rate}{CI}_lo", f"{rate}{CI}_hi"
+
+
 METRIC_COLUMNS = (
-    "cell", "episodes", "success", "success_rate", "seated", "breaks", "breakage_rate", "timeouts",
+    "cell", "episodes", "success", "success_rate", *_ci("success_rate"), "seated",
+    "breaks", "breakage_rate", *_ci("breakage_rate"), "timeouts",
     "f_max_mean_n", "margin_mean_n", "margin_min_n", "over_budget", "under_budget",
-    "with_recovery", "recovered", "recovery_efficacy", "attempts_mean", "decisions", "backend_failures",
+    "with_recovery", "recovered", "recovery_efficacy", *_ci("recovery_efficacy"), "attempts_mean", "decisions",
+    "backend_failures",
     "peak_mean_n", "peak_p95_n", "peak_max_n", "peak_per_success_n",
     "overshoot_mean_n", "overshoot_p95_n", "overshoot_max_n", "overshoot_episodes", "peak_over_f_max_p95",
     "bad_releases", "release_mean_n",
 )
 TRANSFER_COLUMNS = ("cell", "flow", "backend", "model", "franka_hand_episodes", "robotiq_2f140_episodes",
-                    "franka_hand_success_rate", "robotiq_2f140_success_rate", "franka_hand_breakage_rate",
-                    "robotiq_2f140_breakage_rate", "success_ratio_2f140_to_franka")
+                    "franka_hand_success_rate", *_ci("franka_hand_success_rate"),
+                    "robotiq_2f140_success_rate", *_ci("robotiq_2f140_success_rate"),
+                    "franka_hand_breakage_rate", *_ci("franka_hand_breakage_rate"),
+                    "robotiq_2f140_breakage_rate", *_ci("robotiq_2f140_breakage_rate"),
+                    "success_ratio_2f140_to_franka")
 # what of a sweep's config is part of a cell for the transfer metric, beside its name
 RUN_KEYS = ("flow", "backend", "model")
 UNUSED = "unused"  # the backend (and model) of a cell that asks no supervisor
@@ -78,6 +102,11 @@ class EpisodeFacts:
     bad_release: bool
     release_contact_n: float | None
     backend_failures: int = 0  # decisions the slow layer's backend gave no usable answer to (backend_failures)
+
+    @property
+    def succeeded(self) -> bool:
+        """Metric 1's success: seated and not broken."""
+        return self.seated and not self.broken
 
 
 def facts_from_record(cell: str, record: Mapping[str, Any]) -> EpisodeFacts:
@@ -122,6 +151,22 @@ def _r(x: Any, nd: int = 3) -> float:
     return round(float(x), nd)
 
 
+def interval(rate: str, k: int, n: int) -> dict[str, float | None]:
+    """The ``<rate>_ci95_lo`` and ``<rate>_ci95_hi`` entries of ``k`` of ``n`` (none of none)."""
+    lo, hi = wilson_interval(k, n) if n else (None, None)
+    return dict(zip(_ci(rate), (None if lo is None else _r(lo), None if hi is None else _r(hi)), strict=True))
+
+
+def with_intervals(row: Mapping[str, Any]) -> dict[str, Any]:
+    """A cell's row with the interval of each of its :data:`RATES`, from its counts (a row written
+    before the rows carried them gets them; a row that has them gets the same)."""
+    out = dict(row)
+    for rate, (k, n) in RATES.items():
+        if row.get(k) is not None and row.get(n) is not None:
+            out.update(interval(rate, int(row[k]), int(row[n])))
+    return out
+
+
 def cell_metrics(cell: str, facts: Sequence[EpisodeFacts]) -> dict[str, Any]:
     """The seven metrics of one cell's episodes (a row of :data:`METRIC_COLUMNS`)."""
     n = len(facts)
@@ -131,13 +176,13 @@ def cell_metrics(cell: str, facts: Sequence[EpisodeFacts]) -> dict[str, Any]:
     f_max = np.array([f.f_max_n for f in facts])
     margin = np.array([f.f_break_n - f.f_max_n for f in facts])
     over = np.maximum(0.0, peak - f_max)
-    success = [f.seated and not f.broken for f in facts]
+    success = [f.succeeded for f in facts]
     recovering = [f for f in facts if f.attempts > 0]
-    recovered = sum(f.seated and not f.broken for f in recovering)
+    recovered = sum(f.succeeded for f in recovering)
     seated_peaks = peak[np.array(success)]
     released = [f.release_contact_n for f in facts if f.release_contact_n is not None]
     actions = Counter(a for f in facts for a in f.actions)
-    return {
+    row = {
         "cell": cell, "episodes": n,
         "success": sum(success), "success_rate": _r(sum(success) / n), "seated": sum(f.seated for f in facts),
         "breaks": sum(f.broken for f in facts), "breakage_rate": _r(sum(f.broken for f in facts) / n),
@@ -158,6 +203,8 @@ def cell_metrics(cell: str, facts: Sequence[EpisodeFacts]) -> dict[str, Any]:
         "bad_releases": sum(f.bad_release for f in facts),
         "release_mean_n": _r(np.mean(released), 2) if released else None,
     }
+    row = with_intervals(row)
+    return {c: row[c] for c in METRIC_COLUMNS}
 
 
 def uses_backend(cell: str) -> bool:
@@ -202,12 +249,14 @@ def transfer_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
         if set(grippers) >= {"franka_hand", "robotiq_2f140"}:
             fr, rq = grippers["franka_hand"], grippers["robotiq_2f140"]
             fr_rate, rq_rate = fr["success"] / fr["episodes"], rq["success"] / rq["episodes"]
-            out.append({**dict(zip(("cell", *RUN_KEYS), key, strict=True)),
-                        "franka_hand_episodes": fr["episodes"], "robotiq_2f140_episodes": rq["episodes"],
-                        "franka_hand_success_rate": _r(fr_rate), "robotiq_2f140_success_rate": _r(rq_rate),
-                        "franka_hand_breakage_rate": _r(fr["breaks"] / fr["episodes"]),
-                        "robotiq_2f140_breakage_rate": _r(rq["breaks"] / rq["episodes"]),
-                        "success_ratio_2f140_to_franka": _r(rq_rate / fr_rate) if fr_rate else None})
+            pair: dict[str, Any] = {**dict(zip(("cell", *RUN_KEYS), key, strict=True)),
+                                    "franka_hand_episodes": fr["episodes"], "robotiq_2f140_episodes": rq["episodes"]}
+            for what, count in (("success", "success"), ("breakage", "breaks")):
+                for gripper, c in (("franka_hand", fr), ("robotiq_2f140", rq)):
+                    pair[f"{gripper}_{what}_rate"] = _r(c[count] / c["episodes"])
+                    pair.update(interval(f"{gripper}_{what}_rate", c[count], c["episodes"]))
+            pair["success_ratio_2f140_to_franka"] = _r(rq_rate / fr_rate) if fr_rate else None
+            out.append({c: pair[c] for c in TRANSFER_COLUMNS})
     return out
 
 

@@ -11,13 +11,17 @@
   which cites each table), then every cell's seven metrics (:mod:`.metrics`), the
   cross-gripper transfer, and the identity-robustness and counterfactual tables when the
   run has them;
-- every cell's outcomes (success, breaks, timeouts) with their 95 % Wilson intervals
-  (:mod:`.intervals`), as a table and a figure, for any sweep;
+- every rate with its 95 % Wilson interval (:mod:`.intervals`; the metric tables' ``<rate>_ci95``
+  columns, :mod:`.metrics`), and every cell's outcomes (success, breaks, timeouts) with their
+  intervals as a table and a figure, for any sweep;
+- paired comparisons: cells that differ only in their selector (or only in their budget) and ran
+  the same seeds (so the same parts: the same ``F_break`` draws), seed by seed, by the exact
+  McNemar test (:mod:`.pairs`), each marked where its difference is not significant at 0.05;
 - figures (:mod:`.figures` for those of any sweep): the outcomes per cell, each episode's
   peak contact against its ``F_max`` and ``F_break``, force traces of chosen episodes
   against ``F_max`` and ``F_break`` (read from their bags); for a preset also the recovery
-  sweep as grouped bars (the paper's values as markers) and the contact overshoot above
-  ``F_max`` per budget;
+  sweep as grouped bars with their 95 % Wilson intervals (the paper's values as markers) and
+  the contact overshoot above ``F_max`` per budget;
 - the chosen episodes (of a preset: a clean seat, a regrasp recovery, a press-harder break,
   an oracle break, when the run has one; of a sweep: one per cell, a break first, then a
   failure, then a recovery), with ``--videos`` rendered from their bags (:mod:`.render`)
@@ -44,7 +48,10 @@ from . import figures
 from .bag_read import BagError
 from .errors import EvalError
 from .intervals import wilson_interval
-from .metrics import METRIC_COLUMNS, TRANSFER_COLUMNS, completed, split_cell, transfer_rows, with_run
+from .metrics import (CELL_KEYS, METRIC_COLUMNS, RATES, TRANSFER_COLUMNS, EpisodeFacts, completed, facts_from_record,
+                      split_cell, transfer_rows, uses_backend, with_intervals, with_run)
+from .pairs import ALPHA, pair_by_seed
+from .tables import md_columns, md_value
 from .sweep_results import read_journal
 
 __all__ = ["Run", "load_run", "main", "write_report"]
@@ -118,6 +125,24 @@ def _trio(row: dict[str, Any]) -> str:
     return f"{_pm(row.get('peak_mean_n'))} / {_pm(row.get('peak_p95_n'))} / {_pm(row.get('peak_max_n'))}"
 
 
+def _interval(k: int, n: int) -> str:
+    """The 95 % Wilson interval of ``k`` of ``n`` as ``lo-hi`` to two decimals (of the exact bounds: a
+    row's bounds are rounded to three already)."""
+    lo, hi = wilson_interval(k, n)
+    return f"{lo:.2f}-{hi:.2f}"
+
+
+def _ci(row: dict[str, Any], rate: str) -> str:
+    """The row's 95 % Wilson interval of ``rate`` (:data:`.metrics.RATES`), from its counts (``-`` of none)."""
+    count, of = RATES[rate]
+    return _interval(int(row[count]), int(row[of])) if row.get(count) is not None and row.get(of) else "-"
+
+
+def _k_of_n(row: dict[str, Any], count: str, rate: str) -> str:
+    """``k/n [lo-hi]``: a count of the row's episodes and its rate's interval."""
+    return f"{row[count] or 0}/{row['episodes']} [{_ci(row, rate)}]"
+
+
 def _paper() -> dict[str, Any]:
     data: dict[str, Any] = yaml.safe_load(PAPER.read_text())
     return data
@@ -136,13 +161,14 @@ def _gates_section(run: Run, paper: dict[str, Any]) -> list[str]:
             parts = split_cell(r["cell"])
             key = f"{parts['gripper']}/{parts['object_class']}/{flow}"
             p = paper["gates"]["rows"].get(key)
-            ours = (f"{r['success']}/{r['episodes']}, {r['breaks']} breaks, {r['bad_releases']} bad rel., "
+            ours = (f"{_k_of_n(r, 'success', 'success_rate')}, {r['breaks']} breaks, {r['bad_releases']} bad rel., "
                     f"{r['over_budget']} over budget; peak {_trio(r)}")
             theirs = (f"{p['success']}/{p['episodes']}, {p['breaks']} breaks; peak {_trio(p)}" if p else "-")
             rows.append([key, f"{r['f_max_mean_n']:g}", ours, theirs])
     if not rows:
         return []
-    return ["## Clean gates", "", f"Paper: {paper['gates']['source']}. Peak contact mean / p95 / max [N].", "",
+    return ["## Clean gates", "", f"Paper: {paper['gates']['source']}. Peak contact mean / p95 / max [N]; in "
+            "brackets the 95 % Wilson interval of the success rate.", "",
             *_md_table(["cell", "F_max", "this world", "paper"], rows), ""]
 
 
@@ -156,7 +182,8 @@ def _budget_section(run: Run, paper: dict[str, Any]) -> list[str]:
             budget = split_cell(r["cell"])["budget"]
             p = paper["budget"]["rows"].get(budget, {}) if g == "budget" else {}  # the paper has no local model
             label = s.label(budget)
-            rows.append([label, _pm(r["f_max_mean_n"]), f"{r['success_rate']:.3f}", f"{r['breakage_rate']:.3f}",
+            rows.append([label, _pm(r["f_max_mean_n"]), f"{r['success_rate']:.3f} [{_ci(r, 'success_rate')}]",
+                         f"{r['breakage_rate']:.3f} [{_ci(r, 'breakage_rate')}]",
                          _trio(r), f"{r['over_budget']}/{r['episodes']}", _pm(r["overshoot_p95_n"]),
                          f"{r['peak_over_f_max_p95']:.2f}",
                          f"{p['f_max_n']} N: {p['success_rate']} / {p['breakage_rate']}; peak "
@@ -164,7 +191,8 @@ def _budget_section(run: Run, paper: dict[str, Any]) -> list[str]:
     if not rows:
         return []
     return ["## Budget baselines (fragile ABS gear, Franka hand)", "",
-            f"Paper: {paper['budget']['source']}. Rates: success / breakage. Overshoot: contact above F_max (p95).",
+            f"Paper: {paper['budget']['source']}. Rates: success / breakage, in brackets their 95 % Wilson "
+            "intervals. Overshoot: contact above F_max (p95).",
             "", *_md_table(["budget", "F_max mean", "success", "breakage", "peak mean/p95/max", "over-budget",
                             "overshoot p95", "peak/F_max p95", "paper"], rows), ""]
 
@@ -182,21 +210,24 @@ def _recovery_section(run: Run, paper: dict[str, Any]) -> list[str]:
                 sel = split_cell(r["cell"])["recovery"]
                 p = paper["recovery"][gripper].get(sel, {}) if g.endswith(short) else {}
                 n = r["episodes"]
-                rows.append([s.label(sel), f"{r['success_rate']:.0%} ({r['success']}/{n})", f"{r['breaks']}",
+                rows.append([s.label(sel), f"{r['success_rate']:.0%} ({r['success']}/{n}) [{_ci(r, 'success_rate')}]",
+                             f"{r['breaks']} [{_ci(r, 'breakage_rate')}]",
                              f"{r['timeouts']}", _pm(r["attempts_mean"], 2),
                              f"{_pm(r['peak_mean_n'])} / {_pm(r['peak_max_n'])}", r["decisions"],
                              f"{p['success']}/25, {p['breaks']} br, {p['timeouts']} to; {_pm(p['peak_mean_n'])} / "
                              f"{_pm(p['peak_max_n'])}" if p else "-"])
         if rows:
             out += [f"## Recovery sweep: {gripper} (step cap {cap:g} s)", "",
-                    f"Paper: {paper['recovery']['source']}. Breaks and timeouts are episode counts.", "",
+                    f"Paper: {paper['recovery']['source']}. Breaks and timeouts are episode counts; in brackets "
+                    "the 95 % Wilson interval of the success and the breakage rate. Selectors on the same seeds are "
+                    "compared as pairs under *Paired comparisons*.", "",
                     *_md_table(["recovery", "success", "breaks", "timeouts", "attempts", "peak mean/max",
                                 "decisions", "paper"], rows), ""]
     s = run.group("recovery-physical-slip")
     if s is not None:
         out += ["## The physical slip (no hand-set tilt)", "",
                 *_md_table(["cell", "success", "breaks", "timeouts", "attempts", "peak mean/max", "decisions"],
-                           [[r["cell"], f"{r['success']}/{r['episodes']}", r["breaks"], r["timeouts"],
+                           [[r["cell"], _k_of_n(r, "success", "success_rate"), r["breaks"], r["timeouts"],
                              _pm(r["attempts_mean"], 2), f"{_pm(r['peak_mean_n'])} / {_pm(r['peak_max_n'])}",
                              r["decisions"]] for r in s.rows]), ""]
     return out
@@ -211,12 +242,103 @@ def _bottle_section(run: Run, paper: dict[str, Any]) -> list[str]:
         parts = split_cell(r["cell"])
         p = paper["bottle"]["rows"].get(f"{parts['gripper']}/{parts['object_class']}") \
             if parts["recovery"] == "supervisor" else None
-        rows.append([r["cell"], f"{r['success']}/{r['episodes']}", r["breaks"], r["timeouts"],
+        rows.append([r["cell"], _k_of_n(r, "success", "success_rate"), r["breaks"], r["timeouts"],
                      _pm(r["attempts_mean"], 2), _trio(r), r["decisions"],
                      f"{p['success']}/{p['episodes']}, {p['breaks']} breaks, {p['attempts']} attempts" if p else "-"])
-    return ["## Bottle: rim-wedge recovery", "", f"Paper: {paper['bottle']['source']}.", "",
+    return ["## Bottle: rim-wedge recovery", "", f"Paper: {paper['bottle']['source']}. Success: in brackets the "
+            "95 % Wilson interval of the rate.", "",
             *_md_table(["cell", "success", "breaks", "timeouts", "attempts", "peak mean/p95/max", "decisions",
                         "paper"], rows), ""]
+
+
+# ---- paired comparisons --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Arm:
+    """One cell of a paired comparison: the selector (or budget) it ran, where, and its episodes."""
+
+    name: str  # the selector or budget, with the backend where it asks one (``supervisor [openai:m]``)
+    group: str
+    facts: tuple[EpisodeFacts, ...]
+
+
+def _order(factor: str, arm: _Arm) -> tuple[bool, int, str]:
+    """The selectors (budgets) in the report's order, another backend's after them (as in the recovery table)."""
+    order = SELECTOR_ORDER if factor == "recovery" else BUDGET_ORDER
+    value, _, backend = arm.name.partition(" ")
+    return (bool(backend), order.index(value) if value in order else len(order), arm.name)
+
+
+def _f_max(arm: _Arm) -> set[float]:
+    return {f.f_max_n for f in arm.facts}
+
+
+def _arms(run: Run) -> dict[tuple[Any, ...], list[_Arm]]:
+    """The cells of every sweep of ``run`` keyed by what they hold fixed, for each factor (``recovery``,
+    ``budget``) they can differ in: the rest of the cell name, the task, flow, step cap and policy, and
+    with the selector varying the ``F_max`` its episodes started at (whichever backend set it), with
+    the budget varying the held selector's backend where it asks one. A cell's episodes are its
+    journal's records, the last of a seed run twice. The same arm in two sweeps counts once (the first)."""
+    out: dict[tuple[Any, ...], list[_Arm]] = {}
+    for s in run.sweeps.values():
+        cfg = s.doc["config"]
+        backend = f"{cfg.get('backend', 'reasoned')}:{cfg.get('model') or '-'}"
+        by_cell: dict[str, dict[int, dict[str, Any]]] = {}
+        for record in s.records:
+            by_cell.setdefault(str(record["cell"]), {})[int(record["seed"])] = record
+        for cell, records in by_cell.items():
+            parts = split_cell(cell)
+            if not parts:
+                continue
+            facts = tuple(facts_from_record(cell, records[seed]) for seed in sorted(records))
+            for factor, held in (("recovery", "budget"), ("budget", "recovery")):
+                key = ("-".join("*" if k == factor else parts[k] for k in CELL_KEYS), factor,
+                       backend if factor == "budget" and parts[held] == "supervisor" else None, cfg.get("task"),
+                       cfg.get("flow", "pinned"), cfg.get("step_cap_s"), cfg.get("policy_note"),
+                       tuple(sorted({f.f_max_n for f in facts})) if factor == "recovery" else None)
+                value = parts[factor]
+                name = s.label(value) if value == "supervisor" and uses_backend(cell) else value
+                arms = out.setdefault(key, [])
+                if all(a.name != name for a in arms):
+                    arms.append(_Arm(name, s.name, facts))
+    return out
+
+
+def _pairs_section(run: Run) -> list[str]:
+    """A row per two cells that differ only in their selector (or budget) and share seeds: each one's
+    successes on the common seeds, the discordant pairs, the exact McNemar p (:mod:`.pairs`)."""
+    rows = []
+    for key, arms in sorted(_arms(run).items(), key=lambda kv: (kv[0][1] != "recovery", str(kv[0]))):
+        pattern, factor, held_backend, _, flow, cap = key[:6]
+        arms = sorted(arms, key=lambda a: _order(factor, a))
+        for i, a in enumerate(arms):
+            for b in arms[i + 1:]:
+                if factor == "budget" and _f_max(a) == _f_max(b):
+                    continue  # two budget setters that gave the same ceiling: the same budget
+                try:
+                    c = pair_by_seed(a.facts, b.facts)
+                except ValueError as err:
+                    print(f"report: {a.name} and {b.name} in {pattern} are no pairs: {err}", file=sys.stderr)
+                    continue
+                if not c.pairs:
+                    continue
+                where = pattern + ("" if flow == "pinned" else f" [{flow}]") + \
+                    (f" [{held_backend}]" if held_backend and not held_backend.startswith("reasoned:") else "")
+                groups = ", ".join(dict.fromkeys((a.group, b.group)))
+                rows.append([where, "-" if cap is None else f"{cap:g}", groups, a.name, b.name, c.pairs,
+                             f"{c.successes_a}/{c.pairs}", f"{c.successes_b}/{c.pairs}", c.only_a, c.only_b,
+                             f"{c.p_value:.3g}", f"significant at {ALPHA:g}" if c.significant()
+                             else f"not significant at {ALPHA:g}"])
+    if not rows:
+        return []
+    return ["## Paired comparisons (the same seeds, the same parts)", "",
+            "Cells that differ only in their selector (or only in their budget; `*` in the cell) ran the same seeds, "
+            "so met the same parts: the same `F_break` draws. Each pair of them, seed by seed, on the seeds both ran: "
+            "the successes (seated, not broken) of each, the discordant pairs (only A: A succeeded and B did not), "
+            "and the two-sided exact McNemar test on those (`forgeplus_eval/pairs.py`). Where p >= "
+            f"{ALPHA:g} the two are not told apart by these episodes.", "",
+            *_md_table(["cell (* varies)", "step cap s", "groups", "A", "B", "pairs", "A success", "B success",
+                        "only A", "only B", "McNemar p", f"at {ALPHA:g}"], rows), ""]
 
 
 # ---- figures --------------------------------------------------------------------------------
@@ -237,17 +359,20 @@ def _fig_recovery(run: Run, paper: dict[str, Any], out: Path) -> Path | None:
             by_sel["local model"] = local.rows[0]
         names = [n for n in (*SELECTOR_ORDER, "local model") if n in by_sel]
         width = 0.27
-        for k, (metric, color) in enumerate((("success", "#2e7d32"), ("breaks", "#c62828"), ("timeouts", "#9e9e9e"))):
+        for k, (metric, color) in enumerate(figures.OUTCOMES):
             xs = [i + (k - 1) * width for i in range(len(names))]
-            ax.bar(xs, [by_sel[n][metric] / max(by_sel[n]["episodes"], 1) for n in names], width, color=color,
-                   label=metric)
+            counts = [(int(by_sel[n][metric] or 0), int(by_sel[n]["episodes"])) for n in names]  # none of none: 0
+            rates = [k / max(n, 1) for k, n in counts]
+            err = figures.interval_errors(counts)
+            ax.bar(xs, rates, width, color=color, label=metric, yerr=err, capsize=2,
+                   error_kw={"lw": 1.0, "ecolor": "#424242"})
             ref = paper["recovery"][gripper]
             ax.scatter([x for x, n in zip(xs, names, strict=True) if n in ref],
                        [ref[n][metric] / 25 for n in names if n in ref], marker="_", s=220, color="black",
                        zorder=3, label="paper" if k == 0 else None)
         ax.set_xticks(range(len(names)), [n.replace("_", "\n") for n in names])
         ax.set_ylim(0, 1.05)
-        ax.set_ylabel("fraction of episodes")
+        ax.set_ylabel("fraction of episodes (error bars: 95 % Wilson interval)")
         ax.set_title(f"{gripper}: slip recovery ({s.rows[0]['episodes']} episodes/cell)")
         ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
@@ -300,16 +425,15 @@ def _outcome_rows(run: Run) -> list[tuple[str, figures.CellOutcome]]:
     for s in run.sweeps.values():
         for r in s.rows:
             label = s.label(r["cell"]) if len(run.sweeps) == 1 else f"{s.name}: {s.label(r['cell'])}"
-            out.append((r["cell"], figures.CellOutcome(label, int(r["episodes"]), int(r["success"]), int(r["breaks"]),
-                                                       int(r["timeouts"]))))
+            counts = (int(r[k] or 0) for k in ("episodes", "success", "breaks", "timeouts"))  # none of no episodes
+            out.append((r["cell"], figures.CellOutcome(label, *counts)))
     return out
 
 
 def _outcomes_section(run: Run) -> list[str]:
     """A row per cell: its success, breaks and timeouts as counts with their 95 % Wilson intervals."""
     def cell(k: int, n: int) -> str:
-        lo, hi = wilson_interval(k, n)
-        return f"{k}/{n} ({lo:.2f}-{hi:.2f})"
+        return f"{k}/{n} ({_interval(k, n)})"
 
     rows = [[c.label, c.episodes, *(cell(c.count(o), c.episodes) for o, _ in figures.OUTCOMES)]
             for _, c in _outcome_rows(run)]
@@ -487,18 +611,22 @@ def _extra_tables(run: Run) -> list[str]:
 
 def _metric_tables(run: Run) -> list[str]:
     lines = ["## Every cell: the seven metrics", "", "Definitions: `forgeplus_eval/metrics.py`. The same numbers "
-             "come out of `python -m forgeplus_eval.replay` on the bags alone.", ""]
+             "come out of `python -m forgeplus_eval.replay` on the bags alone. `<rate>_ci95`: the rate's 95 % Wilson "
+             "interval (`_lo` and `_hi` columns in the csv).", ""]
     all_rows = []
     for s in run.sweeps.values():
-        lines += [f"### {s.name}", "", *_md_table(list(METRIC_COLUMNS),
-                                                  [[r.get(c) for c in METRIC_COLUMNS] for r in s.rows]), ""]
+        shown = [with_intervals({c: r.get(c) for c in METRIC_COLUMNS}) for r in s.rows]  # older rows: from counts
+        lines += [f"### {s.name}", "", *_md_table(md_columns(METRIC_COLUMNS),
+                                                  [[md_value(r, c) for c in md_columns(METRIC_COLUMNS)]
+                                                   for r in shown]), ""]
         all_rows += with_run(s.rows, s.doc["config"])  # a cell is its name and its sweep's flow, backend, model
     transfer = transfer_rows(all_rows)
     if transfer:
         lines += ["## Cross-gripper transfer (metric 7)", "",
                   "The same cell on both grippers: the same name, flow, backend and model (backend `unused`: a cell "
                   "that asks no supervisor, whichever backend its sweep named).", "",
-                  *_md_table(list(TRANSFER_COLUMNS), [[r[c] for c in TRANSFER_COLUMNS] for r in transfer]), ""]
+                  *_md_table(md_columns(TRANSFER_COLUMNS),
+                             [[md_value(r, c) for c in md_columns(TRANSFER_COLUMNS)] for r in transfer]), ""]
     return lines
 
 
@@ -518,7 +646,7 @@ def write_report(results: Path, out: Path, videos: bool = False) -> Path:
              "Numbers of this world (MuJoCo, the learned default skill unless the configuration says otherwise) "
              "beside the paper's. Results are findings, not targets.", ""]
     lines += [*_gates_section(run, paper), *_budget_section(run, paper), *_recovery_section(run, paper),
-              *_bottle_section(run, paper), *_outcomes_section(run), *_extra_tables(run)]
+              *_bottle_section(run, paper), *_pairs_section(run), *_outcomes_section(run), *_extra_tables(run)]
     lines += ["## Figures", ""] + [f"![{t}]({p.name})\n" for t, p in drawn]
     if chosen:
         lines += ["## Chosen episodes", ""]
