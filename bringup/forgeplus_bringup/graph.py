@@ -55,6 +55,7 @@ REJOIN_AFTER_S = 30.0
 PROBE_S = 3.5
 PROBE_TRIES = 8  # automatic domains skipped for foreign nodes before giving up
 STOP_S = 4.0  # a node's clean stop takes well under a second here; then it is killed
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # the graph executable's orderly stop
 
 __all__ = ["Graph", "EpisodeCall", "main"]
 
@@ -444,12 +445,16 @@ def _stop_on_signals() -> None:
     when it came in ignored, as a non-interactive shell's background job has it) and SIGHUP all
     raise :class:`_Stop` in the main thread, once: the next one is ignored while the graph stops."""
     def handler(signum: int, _frame: object) -> None:
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-            signal.signal(sig, signal.SIG_IGN)
+        _ignore_stop_signals()
         raise _Stop(signal.Signals(signum).name)
 
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, handler)
+
+
+def _ignore_stop_signals() -> None:
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -478,8 +483,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 1
     finally:
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-            signal.signal(sig, signal.SIG_IGN)  # nothing interrupts the stop itself
+        _ignore_stop_signals()  # nothing interrupts the stop itself
         print(f"stopped: {graph.stop()}", flush=True)
 
 

@@ -310,7 +310,7 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
           f"{f', {n_lost} lost to the infrastructure and rerun' if n_lost else ''}"
           f"{f', {n_failed} shard(s) FAILED: ' + '; '.join(f['shard'] for f in results.failed) if n_failed else ''}; "
           f"results in {args.out}/sweep.{{json,csv,md}}, bags under {args.out}/<cell>/", file=sys.stderr)
-    n_backend = _warn_backend_failures([_row(cell_name(c), results.ordered(c), results.budgets) for c in cells])
+    n_backend = _warn_backend_failures(results.rows)  # as the last write of the results counted them
     return 1 if n_failed or (args.strict_backend and n_backend) else 0
 
 

@@ -63,6 +63,7 @@ class SweepResults:
         self.lost: list[dict[str, Any]] = []
         self.failed: list[dict[str, str]] = []
         self.timing: dict[str, Any] = {}
+        self.rows: list[dict[str, Any]] = []  # a row per cell with episodes, as the last write() wrote them
         self.budgets: dict[str, dict[str, Any]] = {}  # the budget setter's answer per class, asked once
         self.retries: dict[str, int] = {}  # shard -> how often it was run again after its worker died
 
@@ -138,7 +139,8 @@ class SweepResults:
 
     def write(self) -> None:
         """Rewrite every result file from the committed episodes (cells in order, seeds in order)."""
-        rows, episodes = [], []
+        rows: list[dict[str, Any]] = []
+        episodes: list[dict[str, Any]] = []
         for cell in self.cells:
             records = self.ordered(cell)
             if not records:
@@ -148,6 +150,7 @@ class SweepResults:
             index = "".join(json.dumps(r["verdict"], sort_keys=True) + "\n" for r in records)
             with _storage():
                 write_atomic(self.out / cell_name(cell) / "episodes.jsonl", index)
+        self.rows = rows
         body = {"config": self.config, "budgets": self.budgets, "cells": rows, "episodes": episodes,
                 "lost_to_infrastructure": self.lost, "failed_shards": self.failed,
                 "retried_shards": dict(sorted(self.retries.items())),
