@@ -7,12 +7,17 @@ whatever it returns, F_max stays the clamp's, fixed for the episode, unless the 
 allows force escalation (the labelled press_harder baseline alone), which builds a new
 clamp at the escalated ceiling for the next attempt.
 
-Its length (about 400 lines) is the episode and the records it exchanges with the slow
+An episode can be copied where its selector is asked (``at_decision``: a
+:class:`DecisionPoint`, whose :meth:`~DecisionPoint.branch` runs on from an exact copy of
+everything the episode holds): the oracle's branches (``forgeplus_eval.oracle``).
+
+Its length (about 450 lines) is the episode and the records it exchanges with the slow
 layer and the nodes (the decision request and answer, the per-tick command, the result);
 the run itself is in phases (:class:`_Run`).
 """
 from __future__ import annotations
 
+import copy
 import enum
 import math
 import time
@@ -30,6 +35,7 @@ from forgeplus_sim.world import Observation, World
 
 from .clamp import GLOBAL_CAP_N, ForceClamp
 from .detector import Failure, FailureDetector, RawWindow, WindowStats
+from .errors import ControlError
 from .expert import ScriptedExpert
 from .impedance import ImpedanceController
 from .policy import Skill, SkillFactory
@@ -46,6 +52,8 @@ __all__ = [
     "TickCommand",
     "run_episode",
     "fixed_decision",
+    "DecisionPoint",
+    "Branch",
 ]
 
 
@@ -212,30 +220,72 @@ class _TickLog:
 def run_episode(
     world: World, seed: int, f_max_n: float, hook: RecoveryHook | None, settings: EpisodeSettings | None = None,
     on_tick: Callable[[TickCommand], None] | None = None, skill: SkillFactory | None = None,
+    at_decision: Callable[[DecisionPoint], None] | None = None,
 ) -> EpisodeResult:
     """Stage and run one episode of ``skill`` (default: the scripted expert; see
     :func:`~forgeplus_control.policy.skill_factory`) with recovery through ``hook``;
-    ``on_tick`` is told every tick's command (the control node publishes it)."""
+    ``on_tick`` is told every tick's command (the control node publishes it).
+
+    ``at_decision`` is shown every decision point before ``hook`` is asked (the oracle's
+    way in: :meth:`DecisionPoint.branch` copies the whole episode there); it must leave
+    the episode as it found it."""
     cfg = settings if settings is not None else EpisodeSettings()
     log = _TickLog(f_max_n, on_tick)
     world.tick_observers.append(log)
     try:
         run = _Run(world, seed, f_max_n, cfg, log, skill)
-        while log.ticks < run.cap and not run.skill.done:
-            run.skill_tick()
-            failure = run.detect()
-            if failure is None:
-                continue
-            if hook is None or run.attempts >= cfg.k_max:
-                run.detector.reset()  # no recovery left: the skill carries on until the cap
-                continue
-            if run.recover(failure, hook):
-                run.aborted = True
-                break
-        log.label = "done"
+        run.at_decision = at_decision
+        run.loop(hook)
         return run.result()
     finally:
         world.tick_observers.remove(log)
+
+
+class DecisionPoint:
+    """An episode stopped where its selector is asked (``request``): :meth:`branch` gives
+    an independent copy of the whole episode there (the world's full MuJoCo data, the
+    controller, clamp, skill, detector, the tick log and every random stream), which
+    :meth:`Branch.finish` runs to its end with a decision of its own."""
+
+    def __init__(self, run: _Run, failure: Failure, request: DecisionRequest) -> None:
+        self._run, self.failure, self.request = run, failure, request
+
+    @property
+    def seed(self) -> int:
+        return self._run.seed
+
+    def branch(self) -> Branch:
+        run = self._run
+        world = run.world
+        # the model is never changed by an episode: shared; a tick callback (a publisher) is not copied
+        memo: dict[int, object] = {id(world.model): world.model, id(run.log.on_tick): None,
+                                   id(run.at_decision): None}
+        copy_run = copy.deepcopy(run, memo)
+        copy_run.log.on_tick = None
+        copy_run.at_decision = None
+        return Branch(copy_run, self.failure, copy.deepcopy(self.request, memo))
+
+
+class Branch:
+    """A copy of an episode at a decision point (:meth:`DecisionPoint.branch`)."""
+
+    def __init__(self, run: _Run, failure: Failure, request: DecisionRequest) -> None:
+        self.run, self.failure, self.request = run, failure, request
+        self._finished = False
+
+    def finish(self, decision: RecoveryDecision, hook: RecoveryHook | None) -> EpisodeResult:
+        """Answer the decision point with ``decision`` and run on to the episode's end, later
+        decision points answered by ``hook`` (once: a branch is used up)."""
+        if self._finished:
+            raise ControlError("a branch runs once; take another branch of the decision point")
+        self._finished = True
+        run = self.run
+        if run.apply(self.failure, self.request, decision):
+            run.aborted = True
+        else:
+            run.loop(hook)
+        run.log.label = "done"
+        return run.result()
 
 
 class _Run:
@@ -260,6 +310,7 @@ class _Run:
         self.release: tuple[int, float, bool, float] | None = None  # the skill's release: tick, force [N], seated, height [m]
         self.label = "expert" if isinstance(self.skill, ScriptedExpert) else "learned"
         self.phase = ""  # the skill's phase of the last tick
+        self.at_decision: Callable[[DecisionPoint], None] | None = None
 
     def tick(self) -> bool:
         ctrl = self.ctrl
@@ -299,18 +350,44 @@ class _Run:
                                     "peak_contact_so_far_n": self.log.peak_contact_n})
         return failure
 
+    def loop(self, hook: RecoveryHook | None) -> None:
+        """The skill's ticks, each failure's recovery, until the cap, the skill's end or an abort."""
+        log, cfg = self.log, self.cfg
+        while log.ticks < self.cap and not self.skill.done:
+            self.skill_tick()
+            failure = self.detect()
+            if failure is None:
+                continue
+            if hook is None or self.attempts >= cfg.k_max:
+                self.detector.reset()  # no recovery left: the skill carries on until the cap
+                continue
+            if self.recover(failure, hook):
+                self.aborted = True
+                break
+        log.label = "done"
+
     def recover(self, failure: Failure, hook: RecoveryHook) -> bool:
         """Ask ``hook`` (the arm holding under the clamp meanwhile), run the chosen primitive,
         record the decision; whether the primitive ends the episode."""
-        world, ctrl, log, cfg, detector = self.world, self.ctrl, self.log, self.cfg, self.detector
+        request = self.request(failure)
+        if self.at_decision is not None:
+            self.at_decision(DecisionPoint(self, failure, request))
+        return self.apply(failure, request, _await(hook(request), self.cfg, self.tick))
+
+    def request(self, failure: Failure) -> DecisionRequest:
+        """The next attempt's decision request (what the selector is told)."""
+        world, ctrl, log, detector = self.world, self.ctrl, self.log, self.detector
         self.attempts += 1
         log.label, log.attempt = "await_decision", self.attempts
         span = detector.p.hover_window_ticks if failure is Failure.HOVER else None
-        window = detector.window(span)
         previous = tuple((str(d["failure"]), str(d["action"])) for d in self.decisions)
-        request = DecisionRequest(failure.value, self.attempts, ctrl.clamp.f_max_n, window,
-                                  detector.raw(span, world.config.ctrl_dt_s), previous)
-        decision = _await(hook(request), cfg, self.tick)
+        return DecisionRequest(failure.value, self.attempts, ctrl.clamp.f_max_n, detector.window(span),
+                               detector.raw(span, world.config.ctrl_dt_s), previous)
+
+    def apply(self, failure: Failure, request: DecisionRequest, decision: RecoveryDecision) -> bool:
+        """Run the decided primitive and record the decision; whether it ends the episode."""
+        world, ctrl, log = self.world, self.ctrl, self.log
+        window = request.window
         escalation = self._escalate(decision)
         self.tick()  # the arm holds under the clamp while the decision is taken
         log.label = "scripted"
@@ -324,7 +401,7 @@ class _Run:
             "net_descent_mm": window.net_descent_m * 1000, "f_max_n": ctrl.clamp.f_max_n,
             "escalation": escalation, "slow_layer": decision.record,
         })
-        detector.reset()
+        self.detector.reset()
         self.skill.reset()
         return result.ends_episode
 

@@ -1,0 +1,147 @@
+"""The oracle's tables (:mod:`.oracle`): each selector's regret and the confusion matrices.
+
+- **Regret** of a selector: of its decision points where some action works (*solvable*), the
+  share where its choice was not one of them, with a Wilson 95% interval. Decision points where
+  no action works are counted apart (nothing on the menu would have saved the episode there).
+- **Confusion matrices**: fault family x the action chosen, a matrix per selector; beside them the
+  oracle's own, fault family x the actions that work (a decision point may have several), and the
+  oracle's pick (the working action whose episode ended soonest).
+
+Written to ``oracle.md`` and ``oracle.json`` in the oracle's folder, from its ``oracle.jsonl``.
+"""
+from __future__ import annotations
+
+import json
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .files import write_atomic
+from .intervals import wilson_interval
+
+__all__ = ["confusion", "family", "read_points", "regret_rows", "write_oracle_tables"]
+
+NOTHING = "(none works)"
+
+
+def read_points(folder: Path) -> list[dict[str, Any]]:
+    path = folder / "oracle.jsonl"
+    rows = []
+    for line in (path.read_text().splitlines() if path.exists() else []):
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def family(point: Mapping[str, Any]) -> str:
+    """The decision point's fault family and gripper, a row of the matrices."""
+    fault = point.get("fault") or {}
+    return f"{fault.get('family', '?')} ({point.get('gripper', '?')})"
+
+
+def oracle_pick(point: Mapping[str, Any]) -> str:
+    """The working action whose branch ended soonest (fewest ticks), or :data:`NOTHING`."""
+    works = list(point.get("works", []))
+    if not works:
+        return NOTHING
+    return str(min(works, key=lambda a: (int(point["actions"][a]["ticks"]), str(a))))
+
+
+def regret_rows(points: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """A row per selector: decision points, solvable ones, regret with its interval."""
+    by: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
+    for p in points:
+        by[str(p["selector"])].append(p)
+    rows = []
+    for selector in sorted(by):
+        ps = by[selector]
+        solvable = [p for p in ps if p["works"]]
+        missed = sum(1 for p in solvable if not p["chosen_works"])
+        lo, hi = wilson_interval(missed, len(solvable))
+        rows.append({"selector": selector, "decision_points": len(ps), "solvable": len(solvable),
+                     "none_works": len(ps) - len(solvable), "chosen_works": sum(1 for p in solvable if p["chosen_works"]),
+                     "regret": round(missed / len(solvable), 3) if solvable else None,
+                     "regret_ci95_lo": round(lo, 3), "regret_ci95_hi": round(hi, 3),
+                     "episodes": len({(p["cell"], p["seed"]) for p in ps})})
+    return rows
+
+
+def confusion(points: Iterable[Mapping[str, Any]], column: str) -> dict[str, Counter[str]]:
+    """fault family -> Counter of ``column``: "chosen", "works" (each working action) or "pick"."""
+    out: dict[str, Counter[str]] = defaultdict(Counter)
+    for p in points:
+        row = out[family(p)]
+        if column == "works":
+            row.update(p["works"] or [NOTHING])
+        elif column == "pick":
+            row[oracle_pick(p)] += 1
+        else:
+            row[str(p[column])] += 1
+    return dict(out)
+
+
+def _matrix_md(title: str, matrix: Mapping[str, Counter[str]], actions: Sequence[str], totals: Mapping[str, int]) -> list[str]:
+    cols = [a for a in actions if any(matrix[f][a] for f in matrix)]
+    lines = [f"**{title}**", "", "| fault (gripper) | decision points | " + " | ".join(cols) + " |",
+             "|---|---|" + "---|" * len(cols)]
+    for fam in sorted(matrix):
+        lines.append(f"| {fam} | {totals.get(fam, 0)} | " + " | ".join(str(matrix[fam][a] or "") for a in cols) + " |")
+    return [*lines, ""]
+
+
+def write_oracle_tables(folder: Path) -> dict[str, Any]:
+    """``oracle.md`` and ``oracle.json`` from the folder's ``oracle.jsonl`` (and its episodes' file)."""
+    from forgeplus_control.primitives import MENU
+
+    points = read_points(folder)
+    episodes = []
+    ep_path = folder / "oracle_episodes.jsonl"
+    for line in (ep_path.read_text().splitlines() if ep_path.exists() else []):
+        try:
+            episodes.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    not_reproduced = [e for e in episodes if not e.get("reproduced")]
+    regrets = regret_rows(points)
+    actions = [*MENU, NOTHING]
+    totals = Counter(family(p) for p in points)
+    lines = ["# The oracle: the best action of every decision point, by simulation", "",
+             f"- Episodes branched: {len(episodes)}; reproduced bit for bit: {len(episodes) - len(not_reproduced)}"
+             + (f"; **not reproduced: {len(not_reproduced)}** (their decision points are left out)" if not_reproduced else ""),
+             f"- Decision points: {len(points)}; branches: each menu action from the copied episode to its end, every "
+             "later decision of the branch answered by the same action; an action works where the task ends done and the "
+             "part unbroken.",
+             "- Regret: of the decision points where some action works, the share where the selector's choice did not "
+             "(Wilson 95% interval).", "",
+             "| selector | episodes | decision points | solvable | none works | chosen works | regret | regret_ci95 |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in regrets:
+        reg = "-" if r["regret"] is None else f"{r['regret']:.3f}"
+        lines.append(f"| {r['selector']} | {r['episodes']} | {r['decision_points']} | {r['solvable']} | {r['none_works']} | "
+                     f"{r['chosen_works']} | {reg} | {r['regret_ci95_lo']:.3f}-{r['regret_ci95_hi']:.3f} |")
+    lines += ["", "## The oracle's own", ""]
+    lines += _matrix_md("Actions that work (a decision point counts once for each)", confusion(points, "works"), actions, totals)
+    lines += _matrix_md("The oracle's pick (the working action whose episode ended soonest)", confusion(points, "pick"),
+                        actions, totals)
+    lines += ["## What each selector chose", ""]
+    by_selector: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
+    for p in points:
+        by_selector[str(p["selector"])].append(p)
+    matrices: dict[str, Any] = {}
+    for selector in sorted(by_selector):
+        ps = by_selector[selector]
+        m = confusion(ps, "chosen")
+        matrices[selector] = {f: dict(c) for f, c in m.items()}
+        lines += _matrix_md(selector, m, actions, Counter(family(p) for p in ps))
+    if not_reproduced:
+        lines += ["## Not reproduced", ""]
+        lines += [f"- {e['cell']} seed {e['seed']}: {'; '.join(e.get('differences', []))}" for e in not_reproduced]
+    write_atomic(folder / "oracle.md", "\n".join(lines) + "\n")
+    summary = {"episodes": len(episodes), "not_reproduced": len(not_reproduced), "decision_points": len(points),
+               "regret": regrets, "works": {f: dict(c) for f, c in confusion(points, "works").items()},
+               "pick": {f: dict(c) for f, c in confusion(points, "pick").items()}, "chosen": matrices}
+    write_atomic(folder / "oracle.json", json.dumps(summary, indent=1, sort_keys=True))
+    return summary
