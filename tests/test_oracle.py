@@ -45,10 +45,8 @@ def test_the_oracle_finds_that_a_regrasp_seats_a_tilted_part_and_a_reapproach_do
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     results = tmp_path / "sweep"
     assert sweep.main(["--disturbance", "slip_tilt", "--recovery", "regrasp", "--episodes", "1", "--seed", str(SEED),
-                       "--workers", "1", "--out", str(results)]) == 0
-    out = tmp_path / "oracle"
-    assert oracle.main([str(results), "--out", str(out), "--actions", "regrasp", "retract_and_reapproach",
-                        "--workers", "1"]) == 0
+                       "--workers", "1", "--out", str(results), "--oracle"]) == 0
+    out = results / "oracle"  # sweep --oracle: every menu action branched
     episodes = [json.loads(line) for line in (out / "oracle_episodes.jsonl").read_text().splitlines()]
     assert [e["reproduced"] for e in episodes] == [True], episodes  # the graph's episode, replayed in process
     points = [json.loads(line) for line in (out / "oracle.jsonl").read_text().splitlines()]

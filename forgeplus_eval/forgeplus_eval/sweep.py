@@ -38,6 +38,7 @@ import itertools
 import math
 import os
 import shlex
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -111,6 +112,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="exit 1 when any backend call failed (a decision or a budget taken from the fallback for want "
                         "of a usable reply; counted per cell as backend_failures)")
     p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
+    p.add_argument("--oracle", action="store_true",
+                   help="then branch every decision point of the sweep into each menu action, by simulation "
+                        "(forgeplus_eval.oracle: regret and confusion matrices in --out/oracle/)")
     p.add_argument("--out", type=Path, default=Path("results/sweep"))
     run = p.add_argument_group("how the shards are run (the episodes are the same whichever)")
     run.add_argument("--graph", default="composed", choices=GRAPH_MODES,
@@ -221,8 +225,30 @@ def _command(given: list[str], resume: bool) -> str:
 
 
 def _sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
-    if args.preset:
-        return _run_preset(args)
+    rc = _run_preset(args) if args.preset else _sweep_cells(args, argv)
+    if args.preset == "recovery-suite" and rc in (0, 1):
+        from .suite_table import write_suite
+
+        write_suite(args.out)  # fault family x selector: suite.md
+        print(f"suite: the table in {args.out}/suite.md", file=sys.stderr)
+    if args.oracle and rc in (0, 1):
+        rc = max(rc, _oracle(args))
+    return rc
+
+
+def _oracle(args: argparse.Namespace) -> int:
+    """``--oracle``: the best action of every decision point of the sweep, into ``--out/oracle``."""
+    from .oracle import main as oracle_main
+
+    out = args.out / "oracle"
+    resume = args.resume and (out / "oracle_episodes.jsonl").exists()
+    if args.overwrite and (out / "oracle_episodes.jsonl").exists():
+        shutil.rmtree(out)  # a preset's oracle: the groups' sweeps were replaced
+    return oracle_main([str(args.out), "--out", str(out), "--workers", str(max(1, args.workers)),
+                        *(["--resume"] if resume else [])])
+
+
+def _sweep_cells(args: argparse.Namespace, argv: list[str] | None) -> int:
     for key, value in CELL_DEFAULTS.items():
         if getattr(args, key) is None:
             setattr(args, key, value)
@@ -255,7 +281,8 @@ def _sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
         return 2
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config["policy_note"] = note
-    del config["strict_backend"]  # how the sweep ends, not what it measures (--resume may differ)
+    for key in ("strict_backend", "oracle"):  # how the sweep ends, not what it measures (--resume may differ)
+        del config[key]
     cells: list[Cell] = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
                                                args.disturbance))
     results = SweepResults(args.out, config, cells, lambda name, records: _row(name, records, results.budgets),

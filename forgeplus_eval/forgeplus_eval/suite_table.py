@@ -1,0 +1,161 @@
+"""The recovery suite's table: fault family x selector, success / breaks / timeouts with intervals.
+
+    .venv/bin/python -m forgeplus_eval.suite_table RESULTS [--out DIR]
+
+``RESULTS`` is a sweep's ``--out`` or a preset's (``--preset recovery-suite``: its groups). A row
+per fault family, gripper and object class; a column per selector (the cell's recovery; the
+supervisor's named by its backend, and the local model's rows by their group). Each entry is
+``k/n`` with its Wilson 95% interval. Selectors that ran a family on the same seeds met the same
+parts (the same ``F_break`` draws), so each is compared with the supervisor as pairs (the exact
+McNemar test, :mod:`.pairs`); a difference is called significant at p < 0.05 only.
+
+Written to ``suite.md``, ``suite.csv`` and ``suite.json`` in ``--out`` (default ``RESULTS``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from .errors import EvalError
+from .files import write_atomic
+from .intervals import wilson_interval
+from .metrics import EpisodeFacts, facts_from_record
+from .pairs import ALPHA, pair_by_seed
+from .tables import write_tables
+
+__all__ = ["SuiteEpisode", "main", "read_suite", "suite_rows"]
+
+RATES = ("success", "breaks", "timeouts")
+
+
+class SuiteEpisode:
+    """One episode of the suite: its row (family, gripper, class), its selector, its facts."""
+
+    def __init__(self, row: tuple[str, str, str], selector: str, facts: EpisodeFacts, fault: Mapping[str, Any]) -> None:
+        self.row, self.selector, self.facts, self.fault = row, selector, facts, dict(fault)
+
+
+def _selector(recovery: str, config: Mapping[str, Any]) -> str:
+    if recovery != "supervisor":
+        return recovery
+    name = f"supervisor:{config.get('backend', 'reasoned')}"
+    return f"{name}/{config['model']}" if config.get("model") else name
+
+
+def read_suite(results: Path) -> list[SuiteEpisode]:
+    """Every episode of the sweeps under ``results``."""
+    from .sweep_results import read_journal
+
+    folders = [results] if (results / "journal.jsonl").exists() else sorted(p.parent for p in results.glob("*/journal.jsonl"))
+    if not folders:
+        raise EvalError(f"{results} holds no sweep (no journal.jsonl in it or in a folder of it)")
+    out = []
+    for folder in folders:
+        config = json.loads((folder / "sweep.json").read_text())["config"]
+        for rec in read_journal(folder / "journal.jsonl"):
+            vconf = rec["verdict"]["config"]
+            fault = rec["control"].get("fault") or {"family": vconf["disturbance"]}
+            row = (str(fault.get("family", vconf["disturbance"])), str(vconf["gripper"]), str(vconf["object_class"]))
+            out.append(SuiteEpisode(row, _selector(str(vconf["recovery"]), config),
+                                    facts_from_record(str(rec["cell"]), rec), fault))
+    return out
+
+
+def _counts(facts: list[EpisodeFacts]) -> dict[str, int]:
+    return {"episodes": len(facts), "success": sum(f.succeeded for f in facts), "breaks": sum(f.broken for f in facts),
+            "timeouts": sum(f.timed_out for f in facts)}
+
+
+def suite_rows(episodes: Iterable[SuiteEpisode], reference: str | None = None) -> tuple[list[dict[str, Any]], list[str]]:
+    """A row per (family, gripper, class) and selector: counts, rates with intervals, and the paired
+    comparison of success with ``reference`` (default: the supervisor's selector, if one ran)."""
+    cells: dict[tuple[tuple[str, str, str], str], list[EpisodeFacts]] = defaultdict(list)
+    for e in episodes:
+        cells[(e.row, e.selector)].append(e.facts)
+    selectors = sorted({s for _, s in cells}, key=lambda s: (not s.startswith("supervisor"), s))
+    ref = reference if reference is not None else next((s for s in selectors if s.startswith("supervisor")), None)
+    rows = []
+    for (row, selector), facts in sorted(cells.items(), key=lambda kv: (kv[0][0], selectors.index(kv[0][1]))):
+        c = _counts(facts)
+        out: dict[str, Any] = {"family": row[0], "gripper": row[1], "object_class": row[2], "selector": selector, **c}
+        for rate in RATES:
+            lo, hi = wilson_interval(c[rate], c["episodes"])
+            out[rate + "_rate"] = round(c[rate] / c["episodes"], 3)
+            out[rate + "_rate_ci95_lo"], out[rate + "_rate_ci95_hi"] = round(lo, 3), round(hi, 3)
+        out["vs_reference"], out["p_value"] = None, None
+        if ref is not None and selector != ref and (row, ref) in cells:
+            pair = pair_by_seed(facts, cells[(row, ref)])
+            out["vs_reference"] = f"{pair.only_a}:{pair.only_b} of {pair.pairs}"
+            out["p_value"] = round(pair.p_value, 4)
+        rows.append(out)
+    return rows, selectors
+
+
+def _entry(r: Mapping[str, Any], rate: str) -> str:
+    return f"{r[rate]}/{r['episodes']} ({r[rate + '_rate_ci95_lo']:.2f}-{r[rate + '_rate_ci95_hi']:.2f})"
+
+
+def _markdown(rows: list[dict[str, Any]], selectors: list[str]) -> str:
+    by: dict[tuple[str, str, str], dict[str, dict[str, Any]]] = defaultdict(dict)
+    for r in rows:
+        by[(r["family"], r["gripper"], r["object_class"])][r["selector"]] = r
+    ref = next((s for s in selectors if s.startswith("supervisor")), None)
+    lines = ["# The recovery suite: fault family x selector", "",
+             "Each entry: k/n episodes (Wilson 95% interval). Paired with the supervisor on the same seeds (the same "
+             f"F_break draws): only-this:only-supervisor of the pairs, exact McNemar p; `*` where p < {ALPHA:g}.", ""]
+    for rate in RATES:
+        lines += [f"## {rate}", "", "| fault | gripper | class | " + " | ".join(selectors) + " |",
+                  "|---|---|---|" + "---|" * len(selectors)]
+        for key in sorted(by):
+            entries = []
+            for s in selectors:
+                cell = by[key].get(s)
+                if cell is None:
+                    entries.append("-")
+                    continue
+                mark = ""
+                if rate == "success" and cell["p_value"] is not None:
+                    mark = f" [{cell['vs_reference']}, p={cell['p_value']:.3g}{' *' if cell['p_value'] < ALPHA else ''}]"
+                entries.append(_entry(cell, rate) + mark)
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | " + " | ".join(entries) + " |")
+        lines.append("")
+    if ref is None:
+        lines.append("(no supervisor row: no paired comparison)")
+    return "\n".join(lines) + "\n"
+
+
+def write_suite(results: Path, out: Path | None = None) -> list[dict[str, Any]]:
+    out = results if out is None else out
+    out.mkdir(parents=True, exist_ok=True)
+    rows, selectors = suite_rows(read_suite(results))
+    columns = ["family", "gripper", "object_class", "selector", "episodes", "success", "breaks", "timeouts",
+               *(c for rate in RATES for c in (rate + "_rate", rate + "_rate_ci95_lo", rate + "_rate_ci95_hi")),
+               "vs_reference", "p_value"]
+    write_tables(out, "suite", columns, rows)
+    write_atomic(out / "suite.md", _markdown(rows, selectors))
+    write_atomic(out / "suite.json", json.dumps({"selectors": selectors, "rows": rows}, indent=1))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m forgeplus_eval.suite_table", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("results", type=Path)
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    try:
+        write_suite(args.results, args.out)
+    except EvalError as err:
+        print(f"suite_table: {err}", file=sys.stderr)
+        return 2
+    print(((args.out or args.results) / "suite.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""The recovery suite's table: a row per fault family, a column per selector, intervals and pairs."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from forgeplus_eval import suite_table
+
+
+def _record(recovery: str, family: str, seed: int, seated: bool, broken: bool = False) -> dict[str, object]:
+    cell = f"supervisor-{recovery}-franka_hand-abs_gear-{family}"
+    return {"cell": cell, "seed": seed, "f_max_n": 10.0,
+            "control": {"completed": seated, "seated": seated, "timed_out": not seated, "attempts": 1, "decisions": [],
+                        "fault": {"family": family, "tilt_deg": 6.0}},
+            "verdict": {"broken": broken, "f_break_n": 20.0 + seed % 7, "peak_contact_n": 5.0,
+                        "config": {"disturbance": family, "gripper": "franka_hand", "object_class": "abs_gear",
+                                   "recovery": recovery}}}
+
+
+def _sweep(folder: Path, records: list[dict[str, object]]) -> None:
+    folder.mkdir(parents=True)
+    (folder / "sweep.json").write_text(json.dumps({"config": {"backend": "reasoned", "model": None}}))
+    (folder / "journal.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
+def test_each_selector_of_each_family_with_its_interval_and_its_pairs_with_the_supervisor(tmp_path: Path) -> None:
+    seeds = range(100, 110)
+    # the supervisor seats all ten tilted parts, none seats two of them (on seeds 100, 101)
+    records = [_record("supervisor", "tilt", s, True) for s in seeds]
+    records += [_record("none", "tilt", s, s < 102) for s in seeds]
+    records += [_record("press_harder", "stall", s, False, broken=s < 103) for s in seeds]
+    _sweep(tmp_path / "suite-gear", records)
+    rows = suite_table.write_suite(tmp_path)
+    by = {(r["family"], r["selector"]): r for r in rows}
+    sup, none = by[("tilt", "supervisor:reasoned")], by[("tilt", "none")]
+    assert (sup["success"], sup["episodes"], sup["success_rate_ci95_lo"]) == (10, 10, 0.722)
+    assert (none["success"], none["timeouts"]) == (2, 8)
+    assert none["vs_reference"] == "0:8 of 10" and none["p_value"] == 0.0078  # 2 * 0.5^8, exact
+    harder = by[("stall", "press_harder")]
+    assert (harder["breaks"], harder["vs_reference"]) == (3, None)  # no supervisor ran the stall: no pairs
+    md = (tmp_path / "suite.md").read_text()
+    assert "| tilt | franka_hand | abs_gear | 10/10 (0.72-1.00) | 2/10 (0.06-0.51) [0:8 of 10, p=0.0078 *] | - |" in md
+    assert (tmp_path / "suite.csv").exists() and json.loads((tmp_path / "suite.json").read_text())["rows"]
+
+
+def test_a_folder_without_a_sweep_is_refused(tmp_path: Path, capsys: object) -> None:
+    assert suite_table.main([str(tmp_path)]) == 2
