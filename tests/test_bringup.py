@@ -38,7 +38,8 @@ def test_config_errors_name_the_valid_keys(tmp_path: Path):
     ("backend: gpt\n", r"backend: Input should be 'reasoned', 'openai', 'ollama', 'vision_proxy', 'rules' or "
                        r"'press_harder'"),
     ("f_max: 500\n", r"f_max: Input should be less than or equal to 120"),
-    ("disturbance: aim_error\n", r"disturbance 'aim_error' is not one of none, slip, slip_tilt for the gear"),
+    ("disturbance: rim_wedge\n", r"disturbance 'rim_wedge' is not one of none, slip, slip_tilt, tilt, grasp_offset, "
+                                 r"aim_error, stall for the gear"),
     ("task: bottle\nobject_class: abs_gear\n", r"object_class 'abs_gear' is not one of glass_bottle, robust_bottle"),
     ("compose: true\nclock: realtime\n", r"the real-time clock runs on the split graph"),
 ])

@@ -72,7 +72,7 @@ def test_gate_is_deterministic(tmp_path: Path) -> None:
 
 def test_gate_rejects_bad_options(capsys: object) -> None:
     assert gate_main(["--recovery", "press_harder_please"]) == 2
-    assert gate_main(["--task", "gear", "--disturbance", "aim_error"]) == 2
+    assert gate_main(["--task", "gear", "--disturbance", "rim_wedge"]) == 2
     assert gate_main(["--policy", "ckpt.pt"]) == 2
 
 

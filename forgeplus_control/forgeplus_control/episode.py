@@ -160,6 +160,10 @@ class EpisodeResult:
     seated_at_release: bool | None = None
     release_height_m: float | None = None  # the part's height over its seat then (truth)
     bad_release: bool = False
+    # the disturbance the episode was staged with and what was drawn of it (forgeplus_sim's
+    # StagingResult.fault: {"family": ..., magnitudes}); truth the evaluator and the oracle read,
+    # never shown to the skill or the selector
+    fault: dict[str, object] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -444,6 +448,7 @@ class _Run:
             seated_at_release=None if release is None else release[2],
             release_height_m=None if release is None else release[3],
             bad_release=release is not None and not (release[2] and outcome.seated),
+            fault=dict(self.staging.fault),
         )
 
 

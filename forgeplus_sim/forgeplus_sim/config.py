@@ -27,10 +27,51 @@ FLOWS: tuple[str, ...] = ("pinned", "table_pick")
 # how a graph's sim advances: one control period per command (lockstep, the default) or on
 # the wall clock with the latest command (realtime)
 CLOCKS: tuple[str, ...] = ("lockstep", "realtime")
-# The gear's "slip" is the physical one (slip_mode below); "slip_tilt" is the same slip with
-# slip_mode "hand_set_tilt", a labelled option for every tool that names disturbances (the
-# gate, the sweep, the graph): here the displacement alone leaves no tilt in the grip.
-DISTURBANCES: dict[str, tuple[str, ...]] = {"gear": ("none", "slip", "slip_tilt"), "bottle": ("none", "aim_error")}
+# Recovery faults (disturbance families), each drawn per seed (forgeplus_sim.faults) and named,
+# with its drawn magnitudes, in StagingResult.fault:
+# - gear "slip": the physical 5 mm in-grip slip mid-carry (slip_mode below); "slip_tilt": the
+#   same slip with slip_mode "hand_set_tilt", a labelled option for every tool that names
+#   disturbances (the gate, the sweep, the graph): here the displacement alone leaves no tilt.
+# - gear "tilt": a hand-set tilt in the grip about the grip point (the pinch axis), no slide,
+#   mid-carry, its magnitude from tilt_range_rad (labelled: this world's pads do not make it).
+# - gear "grasp_offset": the part pinned in the grip with the pads grasp_offset_range_m low or
+#   high on the hub; whatever lean the grip then leaves is physics (the paper: pads 6 mm low
+#   gave a 3.5 deg carry lean; here the pinned grip leaves none). Pinned flow only: a table
+#   pick that low puts the fingertips on the table.
+# - gear "aim_error": a lateral error of the observed target (the truth unchanged) from
+#   gear_aim_error_range_m, in any direction: the hub lands on the shaft's chamfer or rim.
+# - gear "stall": a burr on the shaft (a mocap body, in the model for this disturbance only)
+#   protruding burr_protrusion_m into the clearance at a height from burr_height_range_m: a
+#   jam with contact and no descent.
+# - bottle "aim_error": a base-aim error toward a cell wall from aim_error_range_m (a rim
+#   wedge); "rim_wedge": the same with its length from the wider rim_wedge_range_m.
+# - bottle "bottle_tilt": a hand-set tilt in the grip about the grip point at the hand-off,
+#   from bottle_tilt_range_rad (labelled like slip_tilt).
+DISTURBANCES: dict[str, tuple[str, ...]] = {
+    "gear": ("none", "slip", "slip_tilt", "tilt", "grasp_offset", "aim_error", "stall"),
+    "bottle": ("none", "aim_error", "rim_wedge", "bottle_tilt"),
+}
+# Fault ranges, chosen by the geometry and measured with the registered learned skill
+# (ABS gear at 10 N / glass bottle at 8.8 N, recovery none, seeds 941000-941001):
+# - gear aim: the shaft's 45 deg chamfer spans 0.2-1.7 mm off axis (radial clearance to
+#   bore radius minus tip radius), its flat tip lies under the bore's rim beyond that. At
+#   0.3-0.6 mm the Franka hand's skill slides down the chamfer and seats (the 2F-140's
+#   binds 5-7 mm above the seat at 0.6 mm); at 1-2 mm 4 of 12 episodes still seat, the
+#   others bind in the bore, stop on the chamfer (18.5 mm over the seat) or hover; from
+#   3 mm none seats: the hub sits on the rim (19.9 mm) pressing 7-32 N, or hovers.
+#   1-5 mm: from the chamfer's middle to the bore's radius, the hub's rim over the tip.
+GEAR_AIM_MIN_M, GEAR_AIM_MAX_M = 0.001, 0.005
+# - the burr: beyond the 0.4 mm diametral clearance no lateral shift of the bore passes
+#   it (Franka hand, one seed). At 0.25-0.3 mm the learned skill and the expert pass it in
+#   4 of 4 ABS episodes (10 N; peaks 14-19 N), in 1 of 4 steel ones (100 N; at 92 N, the
+#   others stuck at 50-54 N); at 0.4 and 0.6 mm nothing passes, the hub stuck on the
+#   burr's top at peaks of 29-34 N (ABS) and 50-54 N (steel).
+BURR_PROTRUSION_M = 0.0005
+# - rim wedge: the cell leaves 11 mm around the bottle's base (51.5 - 3 - 37.5 mm); at
+#   8 mm the Franka hand's skill seats, at 12-46 mm the base hangs on the wall's top
+#   (78-80 mm over the seat) pressing 9.5-10.5 N. 12-40 mm: past the clearance, with the
+#   base's centre still 8.5 mm or more inside the wall.
+RIM_WEDGE_MIN_M, RIM_WEDGE_MAX_M = 0.012, 0.040
 SLIP_DISTURBANCES: tuple[str, ...] = ("slip", "slip_tilt")
 # How the gear's slip moves the part: "displacement" (the default) moves it slip_m along
 # the approach axis and nothing else, the pads then do what they do; "hand_set_tilt" also
@@ -70,7 +111,18 @@ class WorldConfig:
     slip_during: str = "carry"
     slip_skill_window_s: float = 1.0  # slip_during "skill": strikes at a seeded tick within this
     slip_tilt_range_rad: tuple[float, float] = (math.radians(7.5), math.radians(9.5))  # hand_set_tilt only
-    aim_error_range_m: tuple[float, float] = (0.016, 0.026)
+    aim_error_range_m: tuple[float, float] = (0.016, 0.026)  # bottle aim_error
+    # the families drawn from the fault stream (forgeplus_sim.faults); magnitudes, signs drawn
+    tilt_range_rad: tuple[float, float] = (0.0, math.radians(12.0))  # gear tilt
+    grasp_offset_range_m: tuple[float, float] = (0.002, 0.006)  # gear grasp_offset, pads low or high
+    gear_aim_error_range_m: tuple[float, float] = (GEAR_AIM_MIN_M, GEAR_AIM_MAX_M)  # gear aim_error
+    # gear stall: the burr's centre above the base plate, on the shaft's 18.5 mm straight part:
+    # the hub 3-15 mm down the bore when it stops (well engaged, well short of its seat)
+    burr_height_range_m: tuple[float, float] = (0.003, 0.015)
+    burr_protrusion_m: float = BURR_PROTRUSION_M  # gear stall: into the bore clearance, radially
+    rim_wedge_range_m: tuple[float, float] = (RIM_WEDGE_MIN_M, RIM_WEDGE_MAX_M)  # bottle rim_wedge
+    # bottle bottle_tilt: from under to over the task's 5 deg upright tolerance
+    bottle_tilt_range_rad: tuple[float, float] = (math.radians(2.0), math.radians(8.0))
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -89,6 +141,17 @@ class WorldConfig:
             raise UnknownNameError("slip_mode", self.slip_mode, SLIP_MODES)
         if self.slip_during not in SLIP_DURING:
             raise UnknownNameError("slip_during", self.slip_during, SLIP_DURING)
+        for name in ("slip_tilt_range_rad", "aim_error_range_m", "tilt_range_rad", "grasp_offset_range_m",
+                     "gear_aim_error_range_m", "burr_height_range_m", "rim_wedge_range_m", "bottle_tilt_range_rad"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo <= hi:
+                raise ConfigError(f"{name} must be (low, high) with 0 <= low <= high, got {(lo, hi)}")
+        if not 0.0 < self.burr_protrusion_m < 0.002:
+            raise ConfigError(f"burr_protrusion_m must be in (0, 0.002) m, got {self.burr_protrusion_m}")
+        if self.disturbance == "grasp_offset" and self.flow != "pinned":
+            # measured: a table pick 2-6 mm low puts the fingertips on the table (69-521 N on
+            # the Franka hand) or keeps the 2F-140 from closing; the fault pins the grip instead
+            raise ConfigError(f"the grasp_offset disturbance runs in the pinned flow only, not {self.flow!r}")
         if self.disturbance == "slip_tilt":
             object.__setattr__(self, "slip_mode", "hand_set_tilt")  # what the name says
         if not self.slip_skill_window_s >= self.ctrl_dt_s:

@@ -1,4 +1,4 @@
-"""Seeded disturbances: the gear's in-grip slip and the bottle's base-aim error."""
+"""Seeded disturbances: the gear's in-grip slip, a hand-set grip tilt and the bottle's base-aim error."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -9,7 +9,7 @@ import numpy as np
 from .sensing import GEOM_GRIPPER, GEOM_PAD, GEOM_PART
 from .world import World, quat_tilt_rad
 
-__all__ = ["ArmedSlip", "SlipEvent", "apply_slip", "draw_aim_error", "grip_tilt_rad"]
+__all__ = ["ArmedSlip", "SlipEvent", "apply_grip_tilt", "apply_slip", "draw_aim_error", "grip_tilt_rad"]
 
 
 def grip_tilt_rad(world: World) -> float:
@@ -59,14 +59,9 @@ def apply_slip(world: World, rng: np.random.Generator) -> SlipEvent:
     if cfg.slip_mode == "hand_set_tilt":
         lo, hi = cfg.slip_tilt_range_rad
         hand_set = float(rng.uniform(lo, hi)) * (1.0 if rng.random() < 0.5 else -1.0)
-        rot = np.empty(9)
-        q_tilt = np.empty(4)
-        mujoco.mju_axisAngle2Quat(q_tilt, tcp_rot[:, 1], hand_set)
-        mujoco.mju_quat2Mat(rot, q_tilt)
         # rotate about the grip point (the TCP), then slide along the approach axis
-        new_pos = tcp_pos + rot.reshape(3, 3) @ (truth.part_pos_m - tcp_pos) + slide
-        new_quat = np.empty(4)
-        mujoco.mju_mulQuat(new_quat, q_tilt, truth.part_quat)
+        new_pos, new_quat = _tilted_about_grip(truth.part_pos_m, truth.part_quat, tcp_pos, tcp_rot, hand_set)
+        new_pos = new_pos + slide
     else:
         new_pos, new_quat = truth.part_pos_m + slide, truth.part_quat
     world.set_part_pose(new_pos, new_quat, keep_velocity=True)
@@ -74,6 +69,33 @@ def apply_slip(world: World, rng: np.random.Generator) -> SlipEvent:
     return SlipEvent(time_s=float(world.data.time), mode=cfg.slip_mode, during=cfg.slip_during,
                      slide_m=cfg.slip_m, tilt_before_rad=before, tilt_rad=grip_tilt_rad(world),
                      hand_set_tilt_rad=hand_set)
+
+
+def _tilted_about_grip(part_pos: np.ndarray, part_quat: np.ndarray, tcp_pos: np.ndarray, tcp_rot: np.ndarray,
+                       tilt_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """The part pose rotated by ``tilt_rad`` about the TCP y (pinch) axis through the TCP."""
+    rot = np.empty(9)
+    q_tilt = np.empty(4)
+    mujoco.mju_axisAngle2Quat(q_tilt, tcp_rot[:, 1], tilt_rad)
+    mujoco.mju_quat2Mat(rot, q_tilt)
+    new_pos = tcp_pos + rot.reshape(3, 3) @ (part_pos - tcp_pos)
+    new_quat = np.empty(4)
+    mujoco.mju_mulQuat(new_quat, q_tilt, part_quat)
+    return new_pos, new_quat
+
+
+def apply_grip_tilt(world: World, tilt_rad: float) -> tuple[float, float]:
+    """Rotate the held part by ``tilt_rad`` (signed) about the pinch axis through the grip
+    point, keeping its velocity: the hand-set tilt of :func:`apply_slip` without the slide
+    (a labelled, non-physical fault: this world's pads do not make the tilt). Returns the
+    grip tilt [rad] measured just before and right after (truth)."""
+    mujoco.mj_forward(world.model, world.data)
+    truth = world.truth()
+    before = grip_tilt_rad(world)
+    pos, quat = _tilted_about_grip(truth.part_pos_m, truth.part_quat, truth.tcp_pos_m, truth.tcp_rot, tilt_rad)
+    world.set_part_pose(pos, quat, keep_velocity=True)
+    mujoco.mj_forward(world.model, world.data)
+    return before, grip_tilt_rad(world)
 
 
 PENETRATION_LIMIT_M = 0.0002  # a skill slip may not push the part deeper than this into the fixture
@@ -146,13 +168,14 @@ class ArmedSlip:
                 f"blocked_ticks={self.blocked_ticks}, event={self.event!r})")
 
 
-def draw_aim_error(world: World, rng: np.random.Generator) -> np.ndarray:
+def draw_aim_error(world: World, rng: np.random.Generator, range_m: tuple[float, float] | None = None) -> np.ndarray:
     """A lateral base-aim error [m] (world xy) toward one of the four cell walls.
 
-    Its length is drawn from ``aim_error_range_m``, larger than the cell's clearance
-    around the bottle, so that a straight descent lands the bottle's base on the rim.
+    Its length is drawn from ``range_m`` (``aim_error_range_m`` unless given: the
+    rim_wedge's wider range), larger than the cell's clearance around the bottle, so
+    that a straight descent lands the bottle's base on the rim.
     """
-    lo, hi = world.config.aim_error_range_m
+    lo, hi = world.config.aim_error_range_m if range_m is None else range_m
     length = float(rng.uniform(lo, hi))
     angle = float(rng.integers(4)) * np.pi / 2 + float(rng.uniform(-0.35, 0.35))
     return np.array([length * np.cos(angle), length * np.sin(angle), 0.0])

@@ -31,7 +31,7 @@ def task_model(config: WorldConfig) -> TaskModel:
     mass = object_identity(config.object_class).nominal_mass_kg
     assert mass is not None  # load_catalog requires every entry's mass
     if config.task == "gear":
-        return gear_task(mass)
+        return gear_task(mass, config.burr_protrusion_m if config.disturbance == "stall" else None)
     return bottle_task(mass, config.target_cell)
 
 

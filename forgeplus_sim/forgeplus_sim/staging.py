@@ -7,9 +7,9 @@ space (< 0.5 N contact on the tool), every engage compensates droop (the referen
 corrected by the residual joint error until the pose holds), and a place descent gates
 on the realised part height, not on the arm pose.
 
-Its length (about 400 lines) is the two flows with the moves they share: splitting the
-flows apart would leave their shared moves (engage, carry, place) in a third module that
-only they read.
+Its length (about 470 lines) is the two flows with the moves they share and the points
+where the faults strike: splitting the flows apart would leave their shared moves
+(engage, carry, place) in a third module that only they read.
 """
 from __future__ import annotations
 
@@ -19,9 +19,10 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
-from .disturbances import ArmedSlip, SlipEvent, apply_slip, draw_aim_error
+from .disturbances import ArmedSlip, SlipEvent, apply_grip_tilt, apply_slip, draw_aim_error, grip_tilt_rad
 from .drive import DRIVE_KD, DRIVE_KP, joint_drive_torque
 from .errors import StagingError
+from .faults import FaultDraw, draw_fault, fault_record, place_burr
 from .kinematics import levelling_rotvec, rotation_error, solve_tcp_ik, tcp_down_rot
 from .models.panda import HOME_QPOS
 from .world import Observation, World
@@ -88,6 +89,9 @@ class StagingResult:
     # slip_during "skill": the slip the world will apply itself during the skill (its
     # ``event`` is set when it has struck); it is one of ``world.tick_observers``
     armed_slip: ArmedSlip | None = None
+    # the fault of the episode: {"family": the disturbance, its drawn magnitudes and what
+    # staging measured of it} (forgeplus_sim.faults.fault_record), plain JSON-able values
+    fault: dict[str, object] = field(default_factory=dict)
 
 
 def nominal_grip(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -205,42 +209,77 @@ def _grip_errors(world: World) -> tuple[float, float]:
     return dp, da
 
 
-def _handoff_offsets(world: World, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    r = world.config.handoff_xy_noise_m * np.sqrt(rng.random())
+def _handoff_offsets(world: World, rng: np.random.Generator, fault: FaultDraw) -> tuple[np.ndarray, np.ndarray]:
+    cfg = world.config
+    r = cfg.handoff_xy_noise_m * np.sqrt(rng.random())
     a = rng.uniform(0.0, 2 * np.pi)
     xy = np.array([r * np.cos(a), r * np.sin(a), 0.0])
-    aim = draw_aim_error(world, rng) if world.config.disturbance == "aim_error" else np.zeros(3)
+    # the bottle's aim_error draws on the staging stream (as it always has); the other aim
+    # faults (gear aim_error, rim_wedge) were drawn on the fault stream
+    aim = draw_aim_error(world, rng) if cfg.task == "bottle" and cfg.disturbance == "aim_error" else fault.aim_m.copy()
     world.set_target_offset(aim)
     return xy + aim, aim
 
 
 def _carry_with_slip(
-    world: World, drive: JointDrive, rng: np.random.Generator, pos: np.ndarray, rot: np.ndarray, duration_s: float
+    world: World, drive: JointDrive, rng: np.random.Generator, pos: np.ndarray, rot: np.ndarray, duration_s: float,
+    tilt_rad: float | None = None,
 ) -> tuple[int, SlipEvent | None]:
+    """A carry in which the slip, or the hand-set grip tilt ``tilt_rad`` (the gear's tilt
+    fault), strikes half way."""
     slip: list[SlipEvent] = []
+    tilted: list[bool] = []
 
     def on_tick(k: int, n: int) -> None:
         cfg = world.config
         if cfg.has_slip and cfg.slip_during == "carry" and not slip and k >= n // 2:
             slip.append(apply_slip(world, rng))
+        if tilt_rad is not None and not tilted and k >= n // 2:
+            apply_grip_tilt(world, tilt_rad)
+            tilted.append(True)
 
     ticks = _move(drive, pos, rot, duration_s, on_tick=on_tick)
     return ticks, (slip[0] if slip else None)
 
 
-def _stage_pinned(world: World, seed: int) -> StagingResult:
+HANDOFF_TILT_SETTLE_S = 0.15  # the drives hold the hand-off this long after the bottle's hand-set tilt
+
+
+def _carry_tilt(fault: FaultDraw) -> float | None:
+    """The hand-set grip tilt that strikes mid-carry (the gear's tilt fault), if any."""
+    return fault.tilt_rad if fault.family == "tilt" else None
+
+
+def _at_handoff(world: World, drive: JointDrive, fault: FaultDraw) -> int:
+    """The bottle's hand-set tilt strikes at the hand-off; the drives then hold a moment."""
+    if fault.family != "bottle_tilt":
+        return 0
+    apply_grip_tilt(world, fault.tilt_rad)
+    n = round(HANDOFF_TILT_SETTLE_S / world.config.ctrl_dt_s)
+    for _ in range(n):
+        drive.tick()
+    return n
+
+
+def _stage_pinned(world: World, seed: int, fault: FaultDraw) -> StagingResult:
     """The part starts in the closed grip just above the seat window and is carried in."""
     rng = np.random.default_rng([seed, 1])
     world.reset(seed)
-    offset, aim = _handoff_offsets(world, rng)
+    offset, aim = _handoff_offsets(world, rng, fault)
     handoff_pos, rot = handoff_tcp_pose(world, offset)
+    if fault.grasp_offset_m:  # the TCP rides that much higher on the part: the part's bottom at the usual clearance
+        handoff_pos = handoff_pos + np.array([0.0, 0.0, fault.grasp_offset_m])
     pre_pos = handoff_pos + np.array([0.0, 0.0, PREWINDOW_M])
     q_pre = _ik(world, pre_pos, rot, np.array(HOME_QPOS))
     world.reset(seed, arm_qpos=q_pre)
     world.set_target_offset(aim)
+    place_burr(world, fault)
     # The part is pinned in the grip window: held at the nominal grip (its pose restored
-    # every tick) only while the fingers close on it; then physics alone holds it.
+    # every tick) only while the fingers close on it; then physics alone holds it. The
+    # grasp_offset fault pins it with the pads that far up (+) or down (-) the part.
     gpos, grot = nominal_grip(world)
+    if fault.grasp_offset_m:
+        gpos = gpos + np.array([0.0, 0.0, fault.grasp_offset_m])
     truth = world.truth()
     part_pos = truth.tcp_pos_m + truth.tcp_rot @ gpos
     quat = np.empty(4)
@@ -255,8 +294,9 @@ def _stage_pinned(world: World, seed: int) -> StagingResult:
     ticks = _grip_until_closed(world, drive, pin=pin)
     ticks += _settle(drive, q_pre, 0.15)
     world.tare_ft()
-    moved, slip = _carry_with_slip(world, drive, rng, handoff_pos, rot, 0.4)
+    moved, slip = _carry_with_slip(world, drive, rng, handoff_pos, rot, 0.4, _carry_tilt(fault))
     ticks += moved
+    ticks += _at_handoff(world, drive, fault)
     dp, da = _grip_errors(world)
     return StagingResult("pinned", handoff_pos, dp, da, aim, slip, ticks, world.observe(), drive.q_ref.copy())
 
@@ -286,11 +326,13 @@ def pick_from_table(drive: JointDrive) -> int:
 
 
 def carry_to_handoff(
-    drive: JointDrive, xy_offset_m: np.ndarray, rng: np.random.Generator | None = None
+    drive: JointDrive, xy_offset_m: np.ndarray, rng: np.random.Generator | None = None,
+    tilt_rad: float | None = None,
 ) -> tuple[int, SlipEvent | None]:
     """Carry the held part high over to the hand-off pose and lower it there.
 
-    The slip disturbance (if configured and ``rng`` is given) strikes mid-carry. The
+    The slip disturbance (if configured and ``rng`` is given) strikes mid-carry, and so
+    does a hand-set grip tilt ``tilt_rad`` (the gear's tilt fault; with ``rng`` too). The
     final descent is gated on the realised part height, not on the arm pose.
     """
     world = drive.world
@@ -302,7 +344,7 @@ def carry_to_handoff(
     high_pos[2] = max(start[2], handoff_pos[2] + PREWINDOW_M)
     carry_s = max(1.0, float(np.linalg.norm(high_pos - start)) / CARRY_SPEED_M_S)
     if rng is not None:
-        ticks, slip = _carry_with_slip(world, drive, rng, high_pos, rot, carry_s)
+        ticks, slip = _carry_with_slip(world, drive, rng, high_pos, rot, carry_s, tilt_rad)
     else:
         ticks, slip = _move(drive, high_pos, rot, carry_s), None
     truth = world.truth()
@@ -355,7 +397,7 @@ def _levelling_rotation(up: np.ndarray, max_rad: float = np.radians(20.0)) -> np
     return r.reshape(3, 3)
 
 
-def _stage_table_pick(world: World, seed: int) -> StagingResult:
+def _stage_table_pick(world: World, seed: int, fault: FaultDraw) -> StagingResult:
     """Fully physical: descend open, close a friction grip, lift, carry, hand off."""
     rng = np.random.default_rng([seed, 2])
     world.reset(seed)
@@ -363,12 +405,14 @@ def _stage_table_pick(world: World, seed: int) -> StagingResult:
     above_pos = part0 + np.array([0.0, 0.0, world.task.grip_height_m + 0.10])
     q_above = _ik(world, above_pos, tcp_down_rot(), np.array(HOME_QPOS))
     world.reset(seed, arm_qpos=q_above)
-    offset, aim = _handoff_offsets(world, rng)
+    place_burr(world, fault)
+    offset, aim = _handoff_offsets(world, rng, fault)
     drive = JointDrive(world, q_ref=q_above.copy())
     ticks = _settle(drive, q_above, 0.3)  # part settles on the table, arm holds open
     ticks += pick_from_table(drive)
-    moved, slip = carry_to_handoff(drive, offset, rng)
+    moved, slip = carry_to_handoff(drive, offset, rng, _carry_tilt(fault))
     ticks += moved
+    ticks += _at_handoff(world, drive, fault)
     dp, da = _grip_errors(world)
     handoff_pos, _ = handoff_tcp_pose(world, offset)
     return StagingResult("table_pick", handoff_pos, dp, da, aim, slip, ticks, world.observe(), drive.q_ref.copy())
@@ -403,14 +447,21 @@ def stage(world: World, seed: int) -> StagingResult:
     With the slip disturbance and ``slip_during="skill"``, the carry has no slip; the
     result's ``armed_slip`` (added to ``world.tick_observers``) strikes at a seeded tick
     within ``slip_skill_window_s`` after the hand-off, whatever then ticks the world.
+    The other fault families are drawn first (:func:`~forgeplus_sim.faults.draw_fault`, a
+    stream of their own) and strike where they belong; ``fault`` names the disturbance,
+    what was drawn and what staging measured.
     """
     world.tick_observers[:] = [o for o in world.tick_observers if not isinstance(o, ArmedSlip)]
     cfg = world.config
-    result = _stage_pinned(world, seed) if cfg.flow == "pinned" else _stage_table_pick(world, seed)
+    fault = draw_fault(world, seed)
+    flow = _stage_pinned if cfg.flow == "pinned" else _stage_table_pick
+    result = flow(world, seed, fault)
+    armed: ArmedSlip | None = None
     if cfg.has_slip and cfg.slip_during == "skill":
         rng = np.random.default_rng([seed, 3])
         at_tick = int(rng.integers(1, max(1, round(cfg.slip_skill_window_s / cfg.ctrl_dt_s)) + 1))
         armed = ArmedSlip(world, at_tick, rng)
         world.tick_observers.append(armed)
-        result = replace(result, armed_slip=armed)
-    return result
+    record = fault_record(cfg, fault, aim_m=result.aim_error_m, slip=result.slip,
+                          slip_at_tick=None if armed is None else armed.at_tick, grip_tilt_end_rad=grip_tilt_rad(world))
+    return replace(result, armed_slip=armed, fault=record)

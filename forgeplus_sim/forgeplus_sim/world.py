@@ -157,7 +157,7 @@ class World:
                 cat[g] = GEOM_GRIPPER
             elif b in arm_bodies:
                 cat[g] = GEOM_ARM
-            elif int(m.body_weldid[b]) == 0:
+            elif int(m.body_weldid[b]) == 0 or int(m.body_mocapid[b]) >= 0:  # static, or placed (the burr)
                 cat[g] = GEOM_ENV
         cat[self.pad_geom_ids] = GEOM_PAD
         self._geom_cat = cat

@@ -43,6 +43,8 @@ __all__ = [
     "HUB_RADIUS_M",
     "GEAR_HEIGHT_M",
     "BORE_SEGMENTS",
+    "BURR_BODY",
+    "burr_home_pos_m",
     "gear_task",
 ]
 
@@ -61,6 +63,13 @@ FOOT_RADIUS_M = 0.001
 FOOT_RING_M = HUB_RADIUS_M - 0.0012  # the spheres' outer edge 0.2 mm inside the hub
 NEIGHBOUR_RADIUS_M = {"small": 0.0095, "large": 0.0295}
 NEIGHBOUR_HEIGHT_M = 0.010
+# The stall's burr: a small box on the medium shaft's straight section, in a mocap body of its
+# own (its seeded height and azimuth are the body's mocap pose, which travels in the
+# integration state to a physics server), protruding radially into the bore's clearance.
+BURR_BODY = "shaft_burr"
+BURR_RADIAL_M = 0.0015  # the box's radial length (most of it inside the shaft)
+BURR_HALF_WIDTH_M = 0.001  # tangential half width
+BURR_HALF_HEIGHT_M = 0.0005  # vertical half height: a 1 mm tall, 2 mm wide raised lip
 
 _TIGHT = 'margin="0" solref="0.004 1" solimp="0.95 0.99 0.001"'
 _GRIPPER_BIT = 4  # the contype of every gripper geom (models/gripper.py, the Franka hand's and 2F-140's links)
@@ -116,8 +125,33 @@ def _gear_part(mass_kg: float) -> str:
     )
 
 
-def gear_task(part_mass_kg: float) -> TaskModel:
-    """The GearMesh scene with the medium gear of mass ``part_mass_kg`` as the part."""
+def burr_home_pos_m() -> tuple[float, float, float]:
+    """World position [m] of the burr body's origin at height 0: the medium shaft's axis at
+    the top of the base plate (the burr sits at +x of it in the body frame)."""
+    bx, by, bz = BASE_POS_M
+    return (bx + SHAFT_X_M["medium"], by, bz + PLATE_THICKNESS_M)
+
+
+def _burr(protrusion_m: float) -> str:
+    """The burr's mocap body (at mid height of the straight shaft until staging places it)."""
+    x0, y0, z0 = burr_home_pos_m()
+    centre = SHAFT_RADIUS_M + protrusion_m - BURR_RADIAL_M / 2
+    z = (SHAFT_HEIGHT_M - SHAFT_CHAMFER_M) / 2
+    return (
+        f'<body name="{BURR_BODY}" mocap="true" pos="{vec((x0, y0, z0 + z))}">'
+        f'<geom name="burr" class="world_static" type="box" {_TIGHT} '
+        f'size="{vec((BURR_RADIAL_M / 2, BURR_HALF_WIDTH_M, BURR_HALF_HEIGHT_M))}" pos="{centre:.9g} 0 0" '
+        'rgba="0.85 0.2 0.2 1"/></body>'
+    )
+
+
+def gear_task(part_mass_kg: float, burr_protrusion_m: float | None = None) -> TaskModel:
+    """The GearMesh scene with the medium gear of mass ``part_mass_kg`` as the part.
+
+    ``burr_protrusion_m`` (the stall disturbance only) adds the burr: a mocap body whose
+    box protrudes that far [m] radially from the medium shaft's surface into the bore's
+    0.2 mm radial clearance; staging places it at its seeded height and azimuth.
+    """
     bx, by, bz = BASE_POS_M
     neighbours = "".join(
         f'<geom name="{n}_gear" class="world_static" type="cylinder" '
@@ -136,6 +170,8 @@ def gear_task(part_mass_kg: float) -> TaskModel:
         + f'<site name="target" pos="{SHAFT_X_M["medium"]} 0 {PLATE_THICKNESS_M}" size="0.003"/>'
         "</body>"
     )
+    if burr_protrusion_m is not None:
+        fixtures += _burr(burr_protrusion_m)
     asset = frustum_mesh("shaft_tip", SHAFT_RADIUS_M, SHAFT_RADIUS_M - SHAFT_CHAMFER_M, SHAFT_CHAMFER_M)
     return TaskModel(
         name="gear",
