@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import EvalError
-from .files import append_line
+from .files import append_line, write_atomic
 
 __all__ = ["EpisodeSpec", "OracleRun", "episode_specs", "main", "oracle_episode"]
 
@@ -183,19 +183,44 @@ def _differences(spec: EpisodeSpec, result: Any) -> list[str]:
     return diffs
 
 
+class _Stop(Exception):
+    """The replay has branched its last decision point (``max_attempt``)."""
+
+
+def _window_differences(request: Any, recorded: dict[str, Any] | None) -> list[str]:
+    """The decision window of a replayed decision point against the recorded one (exact floats)."""
+    attempt = request.attempt
+    if recorded is None:
+        return [f"decision {attempt}: not in the record"]
+    replayed = {"failure": request.failure, "peak_axial_n": request.window.peak_axial_n,
+                "net_descent_mm": request.window.net_descent_m * 1000}
+    return [f"decision {attempt} {k}: recorded {recorded.get(k)!r}, replayed {v!r}" for k, v in replayed.items()
+            if recorded.get(k) != v]
+
+
 def oracle_episode(spec: EpisodeSpec, worlds: _Worlds, actions: Sequence[str],
-                   cache: dict[tuple[Any, ...], dict[str, dict[str, Any]]]) -> dict[str, Any]:
+                   cache: dict[tuple[Any, ...], dict[str, dict[str, Any]]],
+                   max_attempt: int | None = None) -> dict[str, Any]:
     """Replay one recorded episode and branch every decision point into each of ``actions``.
 
-    Returns ``{"reproduced": bool, "differences": [...], "points": [row, ...], "branches": n}``."""
+    Each decision point's window (failure, peak axial force, net descent) must be the recorded
+    one to the bit, and the replay's result the recorded result. With ``max_attempt``, the replay
+    stops after branching that decision point (the rest of the episode is not run: only the
+    windows up to it are compared).
+
+    Returns ``{"reproduced": bool, "differences": [...], "points": [row, ...], "branches": n,
+    "replayed_to": "end" or "decision N"}``."""
     from forgeplus_control.episode import EpisodeSettings, RecoveryDecision, fixed_decision, run_episode
 
     world, skill = worlds.get(spec)
     branched = {"n": 0}
     points: list[dict[str, Any]] = []
+    decisions = list(spec.control.get("decisions", []))
+    diffs: list[str] = []
 
     def at_decision(point: Any) -> None:
         attempt = point.request.attempt
+        diffs.extend(_window_differences(point.request, decisions[attempt - 1] if attempt <= len(decisions) else None))
         key = _prefix_key(spec, attempt)
         if key not in cache:
             outcomes = {}
@@ -206,13 +231,18 @@ def oracle_episode(spec: EpisodeSpec, worlds: _Worlds, actions: Sequence[str],
                 branched["n"] += 1
             cache[key] = outcomes
         points.append({"attempt": attempt, "failure": point.request.failure, "outcomes": cache[key]})
+        if max_attempt is not None and attempt >= max_attempt:
+            raise _Stop
 
     settings = EpisodeSettings(k_max=spec.k_max, step_cap_s=spec.step_cap_s,
                                allow_force_escalation=spec.allow_force_escalation)
-    decisions = list(spec.control.get("decisions", []))
-    result = run_episode(world, spec.seed, spec.f_max_n, _recorded_hook(decisions), settings, skill=skill,
-                         at_decision=at_decision)
-    diffs = _differences(spec, result)
+    replayed_to = "end"
+    try:
+        result = run_episode(world, spec.seed, spec.f_max_n, _recorded_hook(decisions), settings, skill=skill,
+                             at_decision=at_decision)
+        diffs.extend(_differences(spec, result))
+    except _Stop:
+        replayed_to = f"decision {max_attempt}"
     rows = []
     for p, d in zip(points, decisions):
         works = sorted(a for a, o in p["outcomes"].items() if o["success"])
@@ -221,7 +251,8 @@ def oracle_episode(spec: EpisodeSpec, worlds: _Worlds, actions: Sequence[str],
                      "fault": spec.fault, "failure": p["failure"], "chosen": str(d["action"]),
                      "chosen_by": str(d.get("source", "")), "works": works,
                      "chosen_works": str(d["action"]) in works, "actions": p["outcomes"]})
-    return {"reproduced": not diffs, "differences": diffs, "points": rows, "branches": branched["n"]}
+    return {"reproduced": not diffs, "differences": diffs, "points": rows, "branches": branched["n"],
+            "replayed_to": replayed_to}
 
 
 # ---- a run over many episodes -----------------------------------------------------------
@@ -229,13 +260,14 @@ def oracle_episode(spec: EpisodeSpec, worlds: _Worlds, actions: Sequence[str],
 _WORLDS: _Worlds | None = None
 
 
-def _run_group(specs: list[EpisodeSpec], actions: tuple[str, ...]) -> list[tuple[EpisodeSpec, dict[str, Any]]]:
+def _run_group(specs: list[EpisodeSpec], actions: tuple[str, ...],
+               max_attempt: int | None = None) -> list[tuple[EpisodeSpec, dict[str, Any]]]:
     """A worker's task: the episodes of one world and seed (their first decision points shared)."""
     global _WORLDS
     if _WORLDS is None:
         _WORLDS = _Worlds()
     cache: dict[tuple[Any, ...], dict[str, dict[str, Any]]] = {}
-    return [(spec, oracle_episode(spec, _WORLDS, actions, cache)) for spec in specs]
+    return [(spec, oracle_episode(spec, _WORLDS, actions, cache, max_attempt)) for spec in specs]
 
 
 def _groups(specs: Iterable[EpisodeSpec]) -> list[list[EpisodeSpec]]:
@@ -253,8 +285,9 @@ class OracleRun:
     """The oracle over the episodes of ``results``, written to ``out`` as it goes."""
 
     def __init__(self, results: Path, out: Path, actions: Sequence[str], workers: int, resume: bool,
-                 limit: int | None = None) -> None:
+                 limit: int | None = None, max_attempt: int | None = None) -> None:
         self.results, self.out, self.actions = Path(results), Path(out), tuple(actions)
+        self.max_attempt = max_attempt
         self.workers, self.resume, self.limit = max(1, workers), resume, limit
         self.jsonl, self.episodes_jsonl = self.out / "oracle.jsonl", self.out / "oracle_episodes.jsonl"
 
@@ -279,6 +312,15 @@ class OracleRun:
     def run(self) -> int:
         self.out.mkdir(parents=True, exist_ok=True)
         todo, without, _ = self._pending()
+        config = {"results": str(self.results), "actions": list(self.actions), "max_attempt": self.max_attempt}
+        config_path = self.out / "oracle_config.json"
+        if self.resume and config_path.exists():
+            was = json.loads(config_path.read_text())
+            changed = [k for k in ("actions", "max_attempt") if was.get(k) != config[k]]
+            if changed:
+                raise EvalError(f"--resume with another oracle run in {self.out}: "
+                                + ", ".join(f"{k} was {was.get(k)!r}, now {config[k]!r}" for k in changed))
+        write_atomic(config_path, json.dumps(config, indent=1))
         groups = _groups(todo)
         total, finished, t0 = len(todo), 0, time.monotonic()
         print(f"oracle: {total} episode(s) with decision points to branch ({without} without any), "
@@ -301,11 +343,11 @@ class OracleRun:
     def _results(self, groups: list[list[EpisodeSpec]]) -> Iterator[tuple[EpisodeSpec, dict[str, Any]]]:
         if self.workers == 1 or len(groups) <= 1:
             for g in groups:
-                yield from _run_group(g, self.actions)
+                yield from _run_group(g, self.actions, self.max_attempt)
             return
         with ProcessPoolExecutor(max_workers=self.workers) as pool:
             running: set[Future[list[tuple[EpisodeSpec, dict[str, Any]]]]] = {
-                pool.submit(_run_group, g, self.actions) for g in groups}
+                pool.submit(_run_group, g, self.actions, self.max_attempt) for g in groups}
             while running:
                 finished, running = wait(running, return_when=FIRST_COMPLETED)
                 for f in finished:
@@ -318,7 +360,8 @@ class OracleRun:
         append_line(self.episodes_jsonl, json.dumps({
             "cell": spec.cell, "selector": spec.selector, "seed": spec.seed, "fault": spec.fault,
             "reproduced": out["reproduced"], "differences": out["differences"], "decision_points": len(out["points"]),
-            "branches": out["branches"], "recorded_success": spec.recorded_success}, sort_keys=True) + "\n")
+            "branches": out["branches"], "replayed_to": out["replayed_to"],
+            "recorded_success": spec.recorded_success}, sort_keys=True) + "\n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -332,6 +375,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default one per core)")
     p.add_argument("--resume", action="store_true", help="continue an oracle run in --out")
     p.add_argument("--limit", type=int, default=None, help="branch at most this many episodes")
+    p.add_argument("--max-attempt", type=int, default=None,
+                   help="branch only the decision points of attempts 1..N (the replay stops there; its windows are "
+                        "still checked against the record); default: every decision point")
     p.add_argument("--tables", action="store_true", help="only write oracle.md again from --out's oracle.jsonl")
     return p
 
@@ -351,7 +397,10 @@ def main(argv: list[str] | None = None) -> int:
 
             write_oracle_tables(out)
             return 0
-        return OracleRun(args.results, out, args.actions, args.workers, args.resume, args.limit).run()
+        if args.max_attempt is not None and args.max_attempt < 1:
+            raise EvalError(f"--max-attempt is an attempt number, 1 or more, not {args.max_attempt}")
+        return OracleRun(args.results, out, args.actions, args.workers, args.resume, args.limit,
+                         args.max_attempt).run()
     except EvalError as err:
         print(f"oracle: {err}", file=sys.stderr)
         return 2

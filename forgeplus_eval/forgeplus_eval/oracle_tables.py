@@ -105,12 +105,18 @@ def write_oracle_tables(folder: Path) -> dict[str, Any]:
         except json.JSONDecodeError:
             continue
     not_reproduced = [e for e in episodes if not e.get("reproduced")]
+    config_path = folder / "oracle_config.json"
+    config = json.loads(config_path.read_text()) if config_path.exists() else {}
+    scope = ("every decision point" if config.get("max_attempt") is None
+             else f"the decision points of attempts 1-{config['max_attempt']} only (each replay stopped there, its "
+                  "decision windows checked against the record to the bit)")
     regrets = regret_rows(points)
     actions = [*MENU, NOTHING]
     totals = Counter(family(p) for p in points)
     lines = ["# The oracle: the best action of every decision point, by simulation", "",
              f"- Episodes branched: {len(episodes)}; reproduced bit for bit: {len(episodes) - len(not_reproduced)}"
              + (f"; **not reproduced: {len(not_reproduced)}** (their decision points are left out)" if not_reproduced else ""),
+             f"- Scope: {scope}; results: {config.get('results', '?')}",
              f"- Decision points: {len(points)}; branches: each menu action from the copied episode to its end, every "
              "later decision of the branch answered by the same action; an action works where the task ends done and the "
              "part unbroken.",

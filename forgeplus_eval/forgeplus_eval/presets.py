@@ -134,6 +134,33 @@ _BOTTLE = (
           {"task": ["bottle"], "gripper": list(GRIPPERS), "object-class": ["glass_bottle", "robust_bottle"],
            "disturbance": ["aim_error"], "recovery": ["supervisor", "none"], "budget": ["supervisor"]}, (1, 8, 25)),
 )
+# The recovery suite (issue 25): faults a selector must tell apart, every family drawn per seed
+# (forgeplus_sim.faults; the drawn magnitudes are in every record's control.fault), on both
+# grippers and both classes, each selector on the same seeds (pairs), so that one table shows
+# which selector tells them apart; `sweep --oracle` then finds what would have worked.
+SUITE_GEAR = ("tilt", "grasp_offset", "aim_error", "stall", "slip")
+SUITE_BOTTLE = ("rim_wedge", "bottle_tilt")
+
+
+def _suite(task: str, local: bool) -> Group:
+    gear = task == "gear"
+    classes = (["abs_gear", "steel_gear"] if gear else ["glass_bottle", "robust_bottle"])[: 1 if local else 2]
+    options = {"task": [task], "gripper": list(GRIPPERS), "object-class": classes,
+               "disturbance": list(SUITE_GEAR if gear else SUITE_BOTTLE),
+               "recovery": ["supervisor"] if local else list(SELECTORS), "budget": ["supervisor"]}
+    if gear:
+        options["step-cap-s"] = [f"{RECOVERY_STEP_CAP_S['franka_hand']:g}"]
+    return Group(f"suite-{task}{'-local' if local else ''}",
+                 f"the recovery suite, {task}" + (" (the local model as the supervisor, the fragile class)" if local else ""),
+                 "section 5.4's claim: a force signature tells failures apart (issue 25's fault suite)",
+                 options, (1, 2, 6) if local else (1, 4, 12), local_model=local,
+                 notes=("faults: " + ", ".join(SUITE_GEAR if gear else SUITE_BOTTLE) + " (forgeplus_sim.faults); tilt and "
+                        "bottle_tilt are hand-set (labelled), the others physical",
+                        *((f"step cap {RECOVERY_STEP_CAP_S['franka_hand']:g} s: about three regrasp cycles",) if gear else ()),
+                        *(("the local model's rows: fewer episodes, since a decision takes 3-70 s",) if local else ())))
+
+
+_SUITE = (_suite("gear", False), _suite("bottle", False), _suite("gear", True), _suite("bottle", True))
 _IDENTITY = (
     Group("identity", "identity robustness of the budget setter", "section 6 (limitations: LLM scope)", {},
           (0, 0, 0), local_model=True, kind="identity",
@@ -143,6 +170,7 @@ _IDENTITY = (
 PRESETS: dict[str, tuple[Group, ...]] = {
     "clean": _CLEAN, "budget": _BUDGET, "recovery": _RECOVERY, "bottle": _BOTTLE, "identity": _IDENTITY,
     "all": (*_CLEAN, *_BUDGET, *_RECOVERY, *_BOTTLE, *_IDENTITY),
+    "recovery-suite": _SUITE,  # not in "all": issue 25's benchmark, run beside the paper's experiments
 }
 
 
@@ -151,7 +179,8 @@ def describe() -> str:
     lines = ["presets (--preset NAME; episodes per cell at --scale smoke / standard / full):"]
     for name, groups in PRESETS.items():
         if name == "all":
-            lines.append(f"  all: every group above ({sum(1 for _ in groups)} groups)")
+            lines.append(f"  all: every group of the presets above ({sum(1 for _ in groups)} groups); recovery-suite "
+                         "(below) runs on its own")
             continue
         lines.append(f"  {name}:")
         for g in groups:
