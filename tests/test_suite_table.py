@@ -36,6 +36,7 @@ def test_each_selector_of_each_family_with_its_interval_and_its_pairs_with_the_s
     assert (sup["success"], sup["episodes"], sup["success_rate_ci95_lo"]) == (10, 10, 0.722)
     assert (none["success"], none["timeouts"]) == (2, 8)
     assert none["vs_reference"] == "0:8 of 10" and none["p_value"] == 0.0078  # 2 * 0.5^8, exact
+    assert none["breaks_vs_reference"] == "0:0 of 10" and none["breaks_p_value"] == 1.0
     harder = by[("stall", "press_harder")]
     assert (harder["breaks"], harder["vs_reference"]) == (3, None)  # no supervisor ran the stall: no pairs
     md = (tmp_path / "suite.md").read_text()

@@ -11,7 +11,7 @@ falls either way with probability 1/2.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from .metrics import EpisodeFacts
@@ -66,9 +66,11 @@ def _by_seed(facts: Iterable[EpisodeFacts], name: str) -> dict[int, EpisodeFacts
     return out
 
 
-def pair_by_seed(a: Iterable[EpisodeFacts], b: Iterable[EpisodeFacts]) -> PairedComparison:
+def pair_by_seed(a: Iterable[EpisodeFacts], b: Iterable[EpisodeFacts],
+                 outcome: Callable[[EpisodeFacts], bool] = lambda f: f.succeeded) -> PairedComparison:
     """Cell ``a``'s and cell ``b``'s episodes paired by seed (a seed only one of them ran is left
-    out), each counted by success (:attr:`.metrics.EpisodeFacts.succeeded`), and tested.
+    out), each counted by ``outcome`` (default success, :attr:`.metrics.EpisodeFacts.succeeded`;
+    e.g. ``lambda f: f.broken`` for breaks), and tested.
 
     Raises ``ValueError`` if a seed appears twice in one cell, or if a pair's ``F_break`` differ:
     then the two did not meet the same part (another class, or another fragility table)."""
@@ -78,7 +80,7 @@ def pair_by_seed(a: Iterable[EpisodeFacts], b: Iterable[EpisodeFacts]) -> Paired
         if by_a[seed].f_break_n != by_b[seed].f_break_n:
             raise ValueError(f"seed {seed}: F_break {by_a[seed].f_break_n} N in {by_a[seed].cell} but "
                              f"{by_b[seed].f_break_n} N in {by_b[seed].cell}: not the same part, not a pair")
-    outcomes = [(by_a[s].succeeded, by_b[s].succeeded) for s in common]
+    outcomes = [(outcome(by_a[s]), outcome(by_b[s])) for s in common]
     only_a, only_b = outcomes.count((True, False)), outcomes.count((False, True))
     return PairedComparison(pairs=len(common), both=outcomes.count((True, True)), only_a=only_a, only_b=only_b,
                             neither=outcomes.count((False, False)), p_value=mcnemar_exact(only_a, only_b))

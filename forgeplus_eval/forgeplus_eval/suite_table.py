@@ -88,10 +88,14 @@ def suite_rows(episodes: Iterable[SuiteEpisode], reference: str | None = None) -
             out[rate + "_rate"] = round(c[rate] / c["episodes"], 3)
             out[rate + "_rate_ci95_lo"], out[rate + "_rate_ci95_hi"] = round(lo, 3), round(hi, 3)
         out["vs_reference"], out["p_value"] = None, None
+        out["breaks_vs_reference"], out["breaks_p_value"] = None, None
         if ref is not None and selector != ref and (row, ref) in cells:
             pair = pair_by_seed(facts, cells[(row, ref)])
             out["vs_reference"] = f"{pair.only_a}:{pair.only_b} of {pair.pairs}"
             out["p_value"] = round(pair.p_value, 4)
+            broke = pair_by_seed(facts, cells[(row, ref)], lambda f: f.broken)
+            out["breaks_vs_reference"] = f"{broke.only_a}:{broke.only_b} of {broke.pairs}"
+            out["breaks_p_value"] = round(broke.p_value, 4)
         rows.append(out)
     return rows, selectors
 
@@ -106,8 +110,9 @@ def _markdown(rows: list[dict[str, Any]], selectors: list[str]) -> str:
         by[(r["family"], r["gripper"], r["object_class"])][r["selector"]] = r
     ref = next((s for s in selectors if s.startswith("supervisor")), None)
     lines = ["# The recovery suite: fault family x selector", "",
-             "Each entry: k/n episodes (Wilson 95% interval). Paired with the supervisor on the same seeds (the same "
-             f"F_break draws): only-this:only-supervisor of the pairs, exact McNemar p; `*` where p < {ALPHA:g}.", ""]
+             "Each entry: k/n episodes (Wilson 95% interval). Success and breaks are paired with the supervisor's on "
+             "the same seeds (the same F_break draws): [only-this:only-supervisor of the pairs, exact McNemar p]; `*` "
+             f"where p < {ALPHA:g}, elsewhere the difference is not significant.", ""]
     for rate in RATES:
         lines += [f"## {rate}", "", "| fault | gripper | class | " + " | ".join(selectors) + " |",
                   "|---|---|---|" + "---|" * len(selectors)]
@@ -119,8 +124,10 @@ def _markdown(rows: list[dict[str, Any]], selectors: list[str]) -> str:
                     entries.append("-")
                     continue
                 mark = ""
-                if rate == "success" and cell["p_value"] is not None:
-                    mark = f" [{cell['vs_reference']}, p={cell['p_value']:.3g}{' *' if cell['p_value'] < ALPHA else ''}]"
+                key_vs, key_p = {"success": ("vs_reference", "p_value"),
+                                 "breaks": ("breaks_vs_reference", "breaks_p_value")}.get(rate, ("", ""))
+                if key_p and cell[key_p] is not None:
+                    mark = f" [{cell[key_vs]}, p={cell[key_p]:.3g}{' *' if cell[key_p] < ALPHA else ''}]"
                 entries.append(_entry(cell, rate) + mark)
             lines.append(f"| {key[0]} | {key[1]} | {key[2]} | " + " | ".join(entries) + " |")
         lines.append("")
@@ -135,7 +142,7 @@ def write_suite(results: Path, out: Path | None = None) -> list[dict[str, Any]]:
     rows, selectors = suite_rows(read_suite(results))
     columns = ["family", "gripper", "object_class", "selector", "episodes", "success", "breaks", "timeouts",
                *(c for rate in RATES for c in (rate + "_rate", rate + "_rate_ci95_lo", rate + "_rate_ci95_hi")),
-               "vs_reference", "p_value"]
+               "vs_reference", "p_value", "breaks_vs_reference", "breaks_p_value"]
     write_tables(out, "suite", columns, rows)
     write_atomic(out / "suite.md", _markdown(rows, selectors))
     write_atomic(out / "suite.json", json.dumps({"selectors": selectors, "rows": rows}, indent=1))
