@@ -601,10 +601,13 @@ def _extra_tables(run: Run) -> list[str]:
             ("identity/identity_robustness_summary.md", "identity/identity_robustness.md",
              "Identity robustness of the budget setter"),
             ("counterfactual/counterfactual.md", "counterfactual/counterfactual_failures.md",
-             "Counterfactual replay of the recovery failures")):
+             "Counterfactual replay of the recovery failures"),
+            ("suite.md", "suite.csv", "The recovery suite: fault family x selector"),
+            ("oracle/oracle.md", "oracle/oracle.jsonl", "The oracle: what would have worked at each decision point")):
         path = run.folder / stem
         if path.exists():
-            lines += [f"## {title}", "", path.read_text().strip(), "",
+            body = re.sub(r"^# .*\n+", "", path.read_text().strip() + "\n").replace("\n## ", "\n### ").strip()
+            lines += [f"## {title}", "", body, "",
                       f"Every row: `{run.folder / full}`.", ""]
     return lines
 
