@@ -106,8 +106,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=6, help="episodes per cell")
     p.add_argument("--seed", type=int, default=SEED0, help="first seed")
     p.add_argument("--step-cap-s", type=float, default=30.0, help="the gate's default")
+    p.add_argument("--policy", default="learned",
+                   help="learned (the registered checkpoints), or a folder holding <task>_<gripper>.pt (e.g. a "
+                        "train_all --out: a labelled ablation)")
     p.add_argument("--report", action="store_true", help="only rebuild the table from episodes.jsonl")
     return p
+
+
+def _policy(policy: str, task: str, gripper: str) -> str:
+    """The policy to load for one cell: ``learned``, or the cell's checkpoint in a folder."""
+    if policy == "learned":
+        return policy
+    path = Path(policy) / f"{task}_{gripper}.pt"
+    if not path.exists():
+        raise SystemExit(f"probe_faults: no checkpoint {path} (--policy is 'learned' or a folder of <task>_<gripper>.pt)")
+    return str(path.resolve())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     for n, (family, g, seed) in enumerate(todo, 1):
         task = FAMILIES[family]
         if (task, g) not in skills:
-            skills[task, g] = load_skill("learned", task, g)
+            skills[task, g] = load_skill(_policy(args.policy, task, g), task, g)
         skill, note = skills[task, g]
         cfg = default_config(task, g, FRAGILE[task], disturbance=family)
         f_max = default_budget_n(cfg.object_class)

@@ -40,7 +40,7 @@ def test_each_selector_of_each_family_with_its_interval_and_its_pairs_with_the_s
     harder = by[("stall", "press_harder")]
     assert (harder["breaks"], harder["vs_reference"]) == (3, None)  # no supervisor ran the stall: no pairs
     md = (tmp_path / "suite.md").read_text()
-    assert "| tilt | franka_hand | abs_gear | 10/10 (0.72-1.00) | 2/10 (0.06-0.51) [0:8 of 10, p=0.0078 *] | - |" in md
+    assert "| tilt | franka_hand | abs_gear | 30 | 10/10 (0.72-1.00) | 2/10 (0.06-0.51) [0:8 of 10, p=0.0078 *] | - |" in md
     assert (tmp_path / "suite.csv").exists() and json.loads((tmp_path / "suite.json").read_text())["rows"]
 
 

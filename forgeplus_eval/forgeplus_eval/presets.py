@@ -161,6 +161,27 @@ def _suite(task: str, local: bool) -> Group:
 
 
 _SUITE = (_suite("gear", False), _suite("bottle", False), _suite("gear", True), _suite("bottle", True))
+
+# The step budget in regrasp cycles (issue 25). The cycle measured here (docs/findings-recovery.md
+# section 2: benchmarks/probe_regrasp_cycle.py, slip_tilt, seeds 920000-920011): detection 3.6-3.9 s +
+# regrasp 10.25-10.46 s = 13.9 s (Franka hand) and 14.3 s (2F-140) on average, then 2.3-3.0 s of
+# skill to the seat. A cap of n cycles: n x 14 s + 3 s, the same on both grippers (the paper sized
+# its cap to about three of its own cycles of ~450 steps).
+CYCLE_S, SEAT_S = 14.0, 3.0
+STEP_CAPS_S = {n: n * CYCLE_S + SEAT_S for n in (1, 2, 3)}
+
+
+def _cap_group(cycles: int) -> Group:
+    cap = STEP_CAPS_S[cycles]
+    return Group(f"cap-{cycles}-cycle{'s' if cycles > 1 else ''}", f"the tilt at a step cap of {cycles} regrasp "
+                 f"cycle{'s' if cycles > 1 else ''} ({cap:g} s)", "section 5.4's step budget (table 4's protocol)",
+                 {"task": ["gear"], "gripper": list(GRIPPERS), "object-class": ["abs_gear"], "disturbance": ["tilt"],
+                  "recovery": list(SELECTORS), "budget": ["supervisor"], "step-cap-s": [f"{cap:g}"]}, (1, 6, 25),
+                 notes=(f"step cap {cap:g} s = {cycles} x {CYCLE_S:g} s (a measured regrasp cycle) + {SEAT_S:g} s "
+                        "(the skill from the hand-off to the seat)",))
+
+
+_CAPS = tuple(_cap_group(n) for n in (1, 2, 3))
 _IDENTITY = (
     Group("identity", "identity robustness of the budget setter", "section 6 (limitations: LLM scope)", {},
           (0, 0, 0), local_model=True, kind="identity",
@@ -171,6 +192,7 @@ PRESETS: dict[str, tuple[Group, ...]] = {
     "clean": _CLEAN, "budget": _BUDGET, "recovery": _RECOVERY, "bottle": _BOTTLE, "identity": _IDENTITY,
     "all": (*_CLEAN, *_BUDGET, *_RECOVERY, *_BOTTLE, *_IDENTITY),
     "recovery-suite": _SUITE,  # not in "all": issue 25's benchmark, run beside the paper's experiments
+    "step-caps": _CAPS,  # not in "all": the tilt at caps of one, two and three regrasp cycles
 }
 
 
@@ -179,8 +201,8 @@ def describe() -> str:
     lines = ["presets (--preset NAME; episodes per cell at --scale smoke / standard / full):"]
     for name, groups in PRESETS.items():
         if name == "all":
-            lines.append(f"  all: every group of the presets above ({sum(1 for _ in groups)} groups); recovery-suite "
-                         "(below) runs on its own")
+            lines.append(f"  all: every group of the presets above ({sum(1 for _ in groups)} groups); those below run "
+                         "on their own")
             continue
         lines.append(f"  {name}:")
         for g in groups:

@@ -3,7 +3,7 @@
     .venv/bin/python -m forgeplus_eval.suite_table RESULTS [--out DIR]
 
 ``RESULTS`` is a sweep's ``--out`` or a preset's (``--preset recovery-suite``: its groups). A row
-per fault family, gripper and object class; a column per selector (the cell's recovery; the
+per fault family, gripper, object class and step cap; a column per selector (the cell's recovery; the
 supervisor's named by its backend, and the local model's rows by their group). Each entry is
 ``k/n`` with its Wilson 95% interval. Selectors that ran a family on the same seeds met the same
 parts (the same ``F_break`` draws), so each is compared with the supervisor as pairs (the exact
@@ -36,7 +36,8 @@ RATES = ("success", "breaks", "timeouts")
 class SuiteEpisode:
     """One episode of the suite: its row (family, gripper, class), its selector, its facts."""
 
-    def __init__(self, row: tuple[str, str, str], selector: str, facts: EpisodeFacts, fault: Mapping[str, Any]) -> None:
+    def __init__(self, row: tuple[str, str, str, float], selector: str, facts: EpisodeFacts,
+                 fault: Mapping[str, Any]) -> None:
         self.row, self.selector, self.facts, self.fault = row, selector, facts, dict(fault)
 
 
@@ -60,7 +61,8 @@ def read_suite(results: Path) -> list[SuiteEpisode]:
         for rec in read_journal(folder / "journal.jsonl"):
             vconf = rec["verdict"]["config"]
             fault = rec["control"].get("fault") or {"family": vconf["disturbance"]}
-            row = (str(fault.get("family", vconf["disturbance"])), str(vconf["gripper"]), str(vconf["object_class"]))
+            row = (str(fault.get("family", vconf["disturbance"])), str(vconf["gripper"]), str(vconf["object_class"]),
+                   float(config.get("step_cap_s") or 30.0))
             out.append(SuiteEpisode(row, _selector(str(vconf["recovery"]), config),
                                     facts_from_record(str(rec["cell"]), rec), fault))
     return out
@@ -74,7 +76,7 @@ def _counts(facts: list[EpisodeFacts]) -> dict[str, int]:
 def suite_rows(episodes: Iterable[SuiteEpisode], reference: str | None = None) -> tuple[list[dict[str, Any]], list[str]]:
     """A row per (family, gripper, class) and selector: counts, rates with intervals, and the paired
     comparison of success with ``reference`` (default: the supervisor's selector, if one ran)."""
-    cells: dict[tuple[tuple[str, str, str], str], list[EpisodeFacts]] = defaultdict(list)
+    cells: dict[tuple[tuple[str, str, str, float], str], list[EpisodeFacts]] = defaultdict(list)
     for e in episodes:
         cells[(e.row, e.selector)].append(e.facts)
     selectors = sorted({s for _, s in cells}, key=lambda s: (not s.startswith("supervisor"), s))
@@ -82,7 +84,8 @@ def suite_rows(episodes: Iterable[SuiteEpisode], reference: str | None = None) -
     rows = []
     for (row, selector), facts in sorted(cells.items(), key=lambda kv: (kv[0][0], selectors.index(kv[0][1]))):
         c = _counts(facts)
-        out: dict[str, Any] = {"family": row[0], "gripper": row[1], "object_class": row[2], "selector": selector, **c}
+        out: dict[str, Any] = {"family": row[0], "gripper": row[1], "object_class": row[2], "step_cap_s": row[3],
+                               "selector": selector, **c}
         for rate in RATES:
             lo, hi = wilson_interval(c[rate], c["episodes"])
             out[rate + "_rate"] = round(c[rate] / c["episodes"], 3)
@@ -105,17 +108,17 @@ def _entry(r: Mapping[str, Any], rate: str) -> str:
 
 
 def _markdown(rows: list[dict[str, Any]], selectors: list[str]) -> str:
-    by: dict[tuple[str, str, str], dict[str, dict[str, Any]]] = defaultdict(dict)
+    by: dict[tuple[str, str, str, float], dict[str, dict[str, Any]]] = defaultdict(dict)
     for r in rows:
-        by[(r["family"], r["gripper"], r["object_class"])][r["selector"]] = r
+        by[(r["family"], r["gripper"], r["object_class"], r["step_cap_s"])][r["selector"]] = r
     ref = next((s for s in selectors if s.startswith("supervisor")), None)
     lines = ["# The recovery suite: fault family x selector", "",
              "Each entry: k/n episodes (Wilson 95% interval). Success and breaks are paired with the supervisor's on "
              "the same seeds (the same F_break draws): [only-this:only-supervisor of the pairs, exact McNemar p]; `*` "
              f"where p < {ALPHA:g}, elsewhere the difference is not significant.", ""]
     for rate in RATES:
-        lines += [f"## {rate}", "", "| fault | gripper | class | " + " | ".join(selectors) + " |",
-                  "|---|---|---|" + "---|" * len(selectors)]
+        lines += [f"## {rate}", "", "| fault | gripper | class | step cap s | " + " | ".join(selectors) + " |",
+                  "|---|---|---|---|" + "---|" * len(selectors)]
         for key in sorted(by):
             entries = []
             for s in selectors:
@@ -129,7 +132,7 @@ def _markdown(rows: list[dict[str, Any]], selectors: list[str]) -> str:
                 if key_p and cell[key_p] is not None:
                     mark = f" [{cell[key_vs]}, p={cell[key_p]:.3g}{' *' if cell[key_p] < ALPHA else ''}]"
                 entries.append(_entry(cell, rate) + mark)
-            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | " + " | ".join(entries) + " |")
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]:g} | " + " | ".join(entries) + " |")
         lines.append("")
     if ref is None:
         lines.append("(no supervisor row: no paired comparison)")
@@ -140,7 +143,7 @@ def write_suite(results: Path, out: Path | None = None) -> list[dict[str, Any]]:
     out = results if out is None else out
     out.mkdir(parents=True, exist_ok=True)
     rows, selectors = suite_rows(read_suite(results))
-    columns = ["family", "gripper", "object_class", "selector", "episodes", "success", "breaks", "timeouts",
+    columns = ["family", "gripper", "object_class", "step_cap_s", "selector", "episodes", "success", "breaks", "timeouts",
                *(c for rate in RATES for c in (rate + "_rate", rate + "_rate_ci95_lo", rate + "_rate_ci95_hi")),
                "vs_reference", "p_value", "breaks_vs_reference", "breaks_p_value"]
     write_tables(out, "suite", columns, rows)

@@ -226,7 +226,7 @@ def _command(given: list[str], resume: bool) -> str:
 
 def _sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
     rc = _run_preset(args) if args.preset else _sweep_cells(args, argv)
-    if args.preset == "recovery-suite" and rc in (0, 1):
+    if args.preset in ("recovery-suite", "step-caps") and rc in (0, 1):
         from .suite_table import write_suite
 
         write_suite(args.out)  # fault family x selector: suite.md
