@@ -69,3 +69,13 @@ def test_the_oracle_refuses_an_unknown_action_and_a_folder_without_a_sweep(
     assert "unknown action(s) press_on; the menu is: retract_and_reapproach" in capsys.readouterr().err
     assert oracle.main([str(tmp_path)]) == 2
     assert "holds no sweep" in capsys.readouterr().err
+
+
+def test_a_signature_is_classed_by_what_a_selector_can_tell_apart() -> None:
+    from forgeplus_eval.oracle_tables import signature_class
+
+    hover = "HOVER peak_axial=0.0N net_insert=-5.3mm axial=flat lateral=none contact_persist=0ms slip_events=0"
+    wedge = "JAM peak_axial=9.6N net_insert=0.1mm axial=rising lateral=+x_steady contact_persist=500ms slip_events=2"
+    assert signature_class({"signature": hover}) == "HOVER axial=flat lateral=none no-force"
+    assert signature_class({"signature": wedge}) == "JAM axial=rising lateral=biased force slip"
+    assert signature_class({"signature": ""}) == "(not recorded)"

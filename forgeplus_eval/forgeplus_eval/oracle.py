@@ -250,6 +250,7 @@ def oracle_episode(spec: EpisodeSpec, worlds: _Worlds, actions: Sequence[str],
                      "object_class": spec.object_class, "seed": spec.seed, "attempt": p["attempt"],
                      "fault": spec.fault, "failure": p["failure"], "chosen": str(d["action"]),
                      "chosen_by": str(d.get("source", "")), "works": works,
+                     "signature": str((d.get("slow_layer") or {}).get("signature_text", "")),
                      "chosen_works": str(d["action"]) in works, "actions": p["outcomes"]})
     return {"reproduced": not diffs, "differences": diffs, "points": rows, "branches": branched["n"],
             "replayed_to": replayed_to}

@@ -42,6 +42,20 @@ def family(point: Mapping[str, Any]) -> str:
     return f"{fault.get('family', '?')} ({point.get('gripper', '?')})"
 
 
+def signature_class(point: Mapping[str, Any]) -> str:
+    """A coarse class of the decision's recorded signature (what a selector could tell apart):
+    the failure, the axial and lateral patterns, whether there was force and whether the part
+    slipped; ``(not recorded)`` for a decision the slow layer did not see (a fixed action)."""
+    text = str(point.get("signature", ""))
+    if not text:
+        return "(not recorded)"
+    fields = dict(f.split("=", 1) for f in text.split()[1:] if "=" in f)
+    peak = float(fields.get("peak_axial", "0N").rstrip("N") or 0.0)
+    lateral = fields.get("lateral", "?")
+    return (f"{text.split()[0]} axial={fields.get('axial', '?')} lateral={'none' if lateral == 'none' else 'biased'} "
+            f"{'force' if peak >= 0.5 else 'no-force'}{' slip' if fields.get('slip_events', '0') != '0' else ''}")
+
+
 def oracle_pick(point: Mapping[str, Any]) -> str:
     """The working action whose branch ended soonest (fewest ticks), or :data:`NOTHING`."""
     works = list(point.get("works", []))
@@ -92,6 +106,33 @@ def _matrix_md(title: str, matrix: Mapping[str, Counter[str]], actions: Sequence
     return [*lines, ""]
 
 
+def _signature_md(points: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Signature class x fault family, and what works from each class: what a selector that sees
+    only the signature could tell apart, and what it should then choose."""
+    seen = [p for p in points if p.get("signature")]
+    if not seen:
+        return []
+    families = sorted({str((p.get("fault") or {}).get("family", "?")) for p in seen})
+    by: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
+    for p in seen:
+        by[signature_class(p)].append(p)
+    from forgeplus_control.primitives import MENU
+
+    lines = ["## What the signature shows", "",
+             "Decision points whose signature the slow layer recorded (one per decision, first attempts and later), by a "
+             "coarse class of the signature: how many of each fault family fell in it, and how often each action works "
+             "from it.", "",
+             "| signature | points | " + " | ".join(families) + " | " + " | ".join(f"{a} works" for a in MENU) + " |",
+             "|---|---|" + "---|" * (len(families) + len(MENU))]
+    for cls in sorted(by, key=lambda c: -len(by[c])):
+        ps = by[cls]
+        fam = Counter(str((p.get("fault") or {}).get("family", "?")) for p in ps)
+        works = Counter(a for p in ps for a in p["works"])
+        lines.append(f"| {cls} | {len(ps)} | " + " | ".join(str(fam[f] or "") for f in families) + " | "
+                     + " | ".join(str(works[a] or "") for a in MENU) + " |")
+    return [*lines, ""]
+
+
 def write_oracle_tables(folder: Path) -> dict[str, Any]:
     """``oracle.md`` and ``oracle.json`` from the folder's ``oracle.jsonl`` (and its episodes' file)."""
     from forgeplus_control.primitives import MENU
@@ -132,6 +173,7 @@ def write_oracle_tables(folder: Path) -> dict[str, Any]:
     lines += _matrix_md("Actions that work (a decision point counts once for each)", confusion(points, "works"), actions, totals)
     lines += _matrix_md("The oracle's pick (the working action whose episode ended soonest)", confusion(points, "pick"),
                         actions, totals)
+    lines += _signature_md(points)
     lines += ["## What each selector chose", ""]
     by_selector: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for p in points:
