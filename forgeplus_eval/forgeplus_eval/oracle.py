@@ -297,12 +297,9 @@ class OracleRun:
         with_points = [s for s in specs if s.control.get("decisions")]
         done: set[str] = set()
         if self.resume and self.episodes_jsonl.exists():
-            for line in self.episodes_jsonl.read_text().splitlines():
-                try:
-                    r = json.loads(line)
-                except json.JSONDecodeError:
-                    continue
-                done.add(_episode_id(r["cell"], int(r["seed"])))
+            from .sweep_results import read_journal
+
+            done = {_episode_id(r["cell"], int(r["seed"])) for r in read_journal(self.episodes_jsonl)}
         elif self.jsonl.exists() or self.episodes_jsonl.exists():
             raise EvalError(f"{self.out} already holds an oracle run: give --resume to continue it, or another --out")
         todo = [s for s in with_points if _episode_id(s.cell, s.seed) not in done]

@@ -19,6 +19,7 @@ from typing import Any
 
 from .files import write_atomic
 from .intervals import wilson_interval
+from .sweep_results import read_journal
 
 __all__ = ["confusion", "family", "read_points", "regret_rows", "write_oracle_tables"]
 
@@ -26,14 +27,8 @@ NOTHING = "(none works)"
 
 
 def read_points(folder: Path) -> list[dict[str, Any]]:
-    path = folder / "oracle.jsonl"
-    rows = []
-    for line in (path.read_text().splitlines() if path.exists() else []):
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
+    """The decision points of an oracle run (a torn last line, of a run killed, skipped)."""
+    return read_journal(folder / "oracle.jsonl")
 
 
 def family(point: Mapping[str, Any]) -> str:
@@ -138,13 +133,7 @@ def write_oracle_tables(folder: Path) -> dict[str, Any]:
     from forgeplus_control.primitives import MENU
 
     points = read_points(folder)
-    episodes = []
-    ep_path = folder / "oracle_episodes.jsonl"
-    for line in (ep_path.read_text().splitlines() if ep_path.exists() else []):
-        try:
-            episodes.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
+    episodes = read_journal(folder / "oracle_episodes.jsonl")
     not_reproduced = [e for e in episodes if not e.get("reproduced")]
     config_path = folder / "oracle_config.json"
     config = json.loads(config_path.read_text()) if config_path.exists() else {}
