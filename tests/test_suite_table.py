@@ -13,8 +13,9 @@ def _record(recovery: str, family: str, seed: int, seated: bool, broken: bool = 
             "control": {"completed": seated, "seated": seated, "timed_out": not seated, "attempts": 1, "decisions": [],
                         "fault": {"family": family, "tilt_deg": 6.0}},
             "verdict": {"broken": broken, "f_break_n": 20.0 + seed % 7, "peak_contact_n": 5.0,
+                        # a baseline is served by the supervisor node: the evaluator's record says "supervisor"
                         "config": {"disturbance": family, "gripper": "franka_hand", "object_class": "abs_gear",
-                                   "recovery": recovery}}}
+                                   "recovery": "supervisor"}}}
 
 
 def _sweep(folder: Path, records: list[dict[str, object]]) -> None:

@@ -50,7 +50,7 @@ from .intervals import wilson_interval
 from .tables import CI, write_tables
 
 __all__ = ["CELL_KEYS", "backend_failures", "completed", "EpisodeFacts", "METRIC_COLUMNS", "RATES", "RUN_KEYS",
-           "TRANSFER_COLUMNS", "UNUSED", "cell_metrics", "facts_from_record", "interval", "split_cell",
+           "TRANSFER_COLUMNS", "UNUSED", "cell_metrics", "facts_from_record", "interval", "selector_name", "split_cell",
            "transfer_rows", "uses_backend", "with_intervals", "with_run", "write_metric_tables"]
 
 CELL_KEYS = ("budget", "recovery", "gripper", "object_class", "disturbance")
@@ -145,6 +145,17 @@ def split_cell(cell: str) -> dict[str, str]:
     """A sweep's cell name (budget-recovery-gripper-class-disturbance) as its parts."""
     parts = cell.split("-")
     return dict(zip(CELL_KEYS, parts, strict=True)) if len(parts) == len(CELL_KEYS) else {}
+
+
+def selector_name(cell: str, config: Mapping[str, Any]) -> str:
+    """Who chose the recoveries of a sweep's cell: its recovery (a baseline or a fixed action,
+    which the supervisor node may serve: the evaluator's record then says "supervisor"), or for
+    the supervisor's own, ``supervisor:<backend>[/<model>]`` from the sweep's config."""
+    recovery = split_cell(cell).get("recovery", "supervisor")
+    if recovery != "supervisor":
+        return recovery
+    name = f"supervisor:{config.get('backend', 'reasoned')}"
+    return f"{name}/{config['model']}" if config.get("model") else name
 
 
 def _r(x: Any, nd: int = 3) -> float:

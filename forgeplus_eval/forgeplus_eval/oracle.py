@@ -90,6 +90,7 @@ def _sweep_dirs(results: Path) -> list[Path]:
 
 def episode_specs(results: Path) -> list[EpisodeSpec]:
     """Every episode recorded under ``results`` (a sweep or a preset), in the journals' order."""
+    from .metrics import selector_name
     from .sweep_results import read_journal
 
     specs = []
@@ -97,14 +98,9 @@ def episode_specs(results: Path) -> list[EpisodeSpec]:
         config = json.loads((folder / "sweep.json").read_text())["config"]
         for rec in read_journal(folder / "journal.jsonl"):
             vconf, control = rec["verdict"]["config"], rec["control"]
-            recovery = str(vconf["recovery"])
-            selector = recovery
-            if recovery == "supervisor":
-                selector = f"supervisor:{config.get('backend', 'reasoned')}"
-                if config.get("model"):
-                    selector += f"/{config['model']}"
             specs.append(EpisodeSpec(
-                cell=str(rec["cell"]), selector=selector, task=str(vconf["task"]), gripper=str(vconf["gripper"]),
+                cell=str(rec["cell"]), selector=selector_name(str(rec["cell"]), config), task=str(vconf["task"]),
+                gripper=str(vconf["gripper"]),
                 object_class=str(vconf["object_class"]), disturbance=str(vconf["disturbance"]),
                 flow=str(vconf["flow"]), policy=str(control.get("policy", config.get("policy", "learned"))),
                 f_max_n=float(rec["f_max_n"]), step_cap_s=float(config.get("step_cap_s") or 30.0),

@@ -24,7 +24,7 @@ from typing import Any
 from .errors import EvalError
 from .files import write_atomic
 from .intervals import wilson_interval
-from .metrics import EpisodeFacts, facts_from_record
+from .metrics import EpisodeFacts, facts_from_record, selector_name
 from .pairs import ALPHA, pair_by_seed
 from .tables import write_tables
 
@@ -39,13 +39,6 @@ class SuiteEpisode:
     def __init__(self, row: tuple[str, str, str, float], selector: str, facts: EpisodeFacts,
                  fault: Mapping[str, Any]) -> None:
         self.row, self.selector, self.facts, self.fault = row, selector, facts, dict(fault)
-
-
-def _selector(recovery: str, config: Mapping[str, Any]) -> str:
-    if recovery != "supervisor":
-        return recovery
-    name = f"supervisor:{config.get('backend', 'reasoned')}"
-    return f"{name}/{config['model']}" if config.get("model") else name
 
 
 def read_suite(results: Path) -> list[SuiteEpisode]:
@@ -63,7 +56,7 @@ def read_suite(results: Path) -> list[SuiteEpisode]:
             fault = rec["control"].get("fault") or {"family": vconf["disturbance"]}
             row = (str(fault.get("family", vconf["disturbance"])), str(vconf["gripper"]), str(vconf["object_class"]),
                    float(config.get("step_cap_s") or 30.0))
-            out.append(SuiteEpisode(row, _selector(str(vconf["recovery"]), config),
+            out.append(SuiteEpisode(row, selector_name(str(rec["cell"]), config),
                                     facts_from_record(str(rec["cell"]), rec), fault))
     return out
 
