@@ -15,7 +15,7 @@ import numpy as np
 
 from forgeplus_sim.errors import StagingError
 from forgeplus_sim.kinematics import levelling_rotvec
-from forgeplus_sim.staging import JointDrive, carry_to_handoff, pick_from_table, place_on_table
+from forgeplus_sim.staging import JointDrive, Pace, carry_to_handoff, pick_from_table, place_on_table
 from forgeplus_sim.world import World
 
 from .errors import ControlError
@@ -134,12 +134,20 @@ def _rotate_align(ctx: PrimitiveContext, p: dict[str, float]) -> int:
     return used + _hold(ctx, 12)
 
 
+# The regrasp's moves are timed by distance under the Panda's joint speed limits and a TCP
+# speed no higher than the fixed-duration carry's own peak, and its holds end on convergence
+# (staging.Pace). With fixed durations it took 10.25 s (Franka hand) / 10.46 s (2F-140); paced,
+# 9.66 / 9.42 s (benchmarks/probe_regrasp_cycle.py, seeds 920000-920011; docs/findings-recovery.md
+# section 2). Its first carry is now slower: it no longer outruns the joint speed limits.
+REGRASP_PACE = Pace()
+
+
 def _regrasp(ctx: PrimitiveContext, p: dict[str, float]) -> int:
     """Fully physical: lift clear, place the part on the table, re-pick it upright, carry back."""
     del p
     world = ctx.world
     used = _lift(ctx, 0.02)
-    drive = JointDrive(world, q_ref=world.arm_q())
+    drive = JointDrive(world, q_ref=world.arm_q(), pace=REGRASP_PACE)
     drive.engage()  # refuses unless the tool is in free space
     place_on_table(drive, world.task.pick_xy_m)
     pick_from_table(drive)

@@ -32,6 +32,8 @@ __all__ = [
     "DRIVE_KD",
     "FREE_SPACE_N",
     "JointDrive",
+    "PANDA_JOINT_SPEED_LIMIT_RAD_S",
+    "Pace",
     "StagingResult",
     "nominal_grip",
     "handoff_tcp_pose",
@@ -50,6 +52,47 @@ PLACE_DROP_M = 0.0008  # a placed part is let go this far above the table
 TOUCH_GRIP_N = 4.0  # the grip closes with this force until both pads touch the part
 TOUCH_ZONE_M = 0.006  # ...from this far outside the part's width on
 GRIP_RAMP_S = 0.15  # then ramps to the configured grip force over this time
+# The Panda's published joint speed limits [rad/s] (Franka Emika, "Robot and interface
+# specifications": 2.175 for joints 1-4, 2.61 for joints 5-7). The sim enforces torque
+# limits only, so a paced move keeps its own peak under a share of these.
+PANDA_JOINT_SPEED_LIMIT_RAD_S = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+MIN_JERK_PEAK = 1.875  # a minimum-jerk move's peak speed over its mean speed
+
+
+@dataclass(frozen=True)
+class Pace:
+    """Moves timed by how far they go instead of by fixed durations, and holds that end
+    on convergence (a drive's option; the recovery primitives' regrasp uses it, staging
+    does not).
+
+    A paced move never outruns ``joint_speed_share`` of the Panda's joint speed limits
+    (which may lengthen it); otherwise it lasts what its TCP distance needs at
+    ``tcp_speed_m_s`` peak, but no less than ``min_move_s`` and no more than its fixed
+    duration. The floor is the joint drive's tracking: a 30 mm move in 0.4 s ends 4 mrad
+    behind its goal and the droop-compensating hold then rings for 44 ticks, in 0.6 s it
+    ends 1.6 mrad behind and converges in 11 (at 0.8 s: 0.8 mrad, 3 ticks). A hold ends
+    once every joint is within ``settle_tol_rad`` of its goal and slower than
+    ``still_rad_s`` for ``still_ticks`` ticks (at most its fixed length); the wait after
+    opening ends once no pad touches the part and the opening is still for ``still_ticks``
+    ticks (at most its fixed length).
+    """
+
+    joint_speed_share: float = 0.7
+    tcp_speed_m_s: float = 0.3  # the fixed-duration carry's own peak (0.15 m/s mean)
+    min_move_s: float = 0.6
+    settle_tol_rad: float = 1e-3
+    still_rad_s: float = 0.02
+    still_ticks: int = 3
+
+    def move_s(self, dq_rad: np.ndarray, tcp_distance_m: float, fixed_s: float) -> float:
+        """The paced duration of a move of ``dq_rad`` (reference) and ``tcp_distance_m``
+        whose fixed duration is ``fixed_s``."""
+        joints = MIN_JERK_PEAK * float(np.max(np.abs(dq_rad) / (self.joint_speed_share * PANDA_JOINT_SPEED_LIMIT_RAD_S)))
+        by_distance = max(self.min_move_s, MIN_JERK_PEAK * tcp_distance_m / self.tcp_speed_m_s)
+        return max(joints, min(fixed_s, by_distance))
+
+    def converged(self, error_rad: np.ndarray, speed_rad_s: np.ndarray) -> bool:
+        return float(np.max(np.abs(error_rad))) < self.settle_tol_rad and float(np.max(np.abs(speed_rad_s))) < self.still_rad_s
 
 
 @dataclass
@@ -58,6 +101,7 @@ class JointDrive:
 
     world: World
     q_ref: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    pace: Pace | None = None  # None: the fixed durations and holds staging has always used
 
     def law(self, world: World) -> np.ndarray:
         return joint_drive_torque(world, self.q_ref)
@@ -139,6 +183,8 @@ def _move(
     world = drive.world
     q0 = drive.q_ref.copy()
     q_goal = _ik(world, pos, rot, world.arm_q())
+    if drive.pace is not None:
+        duration_s = drive.pace.move_s(q_goal - q0, float(np.linalg.norm(pos - world.truth().tcp_pos_m)), duration_s)
     n = max(1, round(duration_s / world.config.ctrl_dt_s))
     ticks = 0
     for k in range(1, n + 1):
@@ -154,14 +200,20 @@ def _move(
 
 
 def _settle(drive: JointDrive, q_goal: np.ndarray, settle_s: float) -> int:
-    """Hold ``q_goal``, shifting the reference by the residual error (droop compensation)."""
+    """Hold ``q_goal``, shifting the reference by the residual error (droop compensation);
+    a paced drive stops holding once the joints have converged."""
     world = drive.world
     n = max(1, round(settle_s / world.config.ctrl_dt_s))
     bias = drive.q_ref - q_goal
-    for _ in range(n):
+    still = 0
+    for k in range(1, n + 1):
         bias += 0.3 * (q_goal - world.arm_q())
         drive.q_ref = q_goal + bias
         drive.tick()
+        if drive.pace is not None:
+            still = still + 1 if drive.pace.converged(q_goal - world.arm_q(), world.arm_qd()) else 0
+            if still >= drive.pace.still_ticks:
+                return k
     return n
 
 
@@ -375,13 +427,27 @@ def place_on_table(drive: JointDrive, xy_m: tuple[float, float]) -> int:
     pos, _ = world.tcp_pose()
     ticks += _move(drive, pos - np.array([0.0, 0.0, part_z - PLACE_DROP_M]), rot, 0.4, settle_s=0.1)
     world.set_grip(closed=False)
-    for _ in range(round(0.4 / world.config.ctrl_dt_s)):
-        drive.tick()
-        ticks += 1
+    ticks += _open_wait(drive, 0.4)
     world.clear_tare_ft()
     pos, _ = world.tcp_pose()
     ticks += _move(drive, pos + np.array([0.0, 0.0, 0.06]), rot, 0.6, settle_s=0.1)
     return ticks
+
+
+def _open_wait(drive: JointDrive, wait_s: float) -> int:
+    """Hold while the grip opens: ``wait_s``, or for a paced drive until no pad touches the
+    part and the opening is still."""
+    world = drive.world
+    still, last = 0, world.gripper_opening_m()
+    for k in range(1, round(wait_s / world.config.ctrl_dt_s) + 1):
+        drive.tick()
+        if drive.pace is not None:
+            now = world.gripper_opening_m()
+            moving = abs(now - last) >= 2e-5 or world.last_contact.pads_touching > 0
+            still, last = (0 if moving else still + 1), now
+            if still >= drive.pace.still_ticks:
+                return k
+    return round(wait_s / world.config.ctrl_dt_s)
 
 
 def _levelling_rotation(up: np.ndarray, max_rad: float = np.radians(20.0)) -> np.ndarray:
