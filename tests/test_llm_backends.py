@@ -183,7 +183,7 @@ def test_options_from_the_environment(monkeypatch, server):
 
 
 def test_unknown_backend_and_options_name_the_valid_choices():
-    with pytest.raises(Exception, match="valid backends: reasoned, openai, ollama"):
+    with pytest.raises(Exception, match="valid backends: reasoned, reasoned_v2, openai, ollama"):
         make_backend("gpt5")
     with pytest.raises(Exception, match="valid: api, base_url"):
         make_backend("openai", temprature=0.3)

@@ -106,8 +106,8 @@ def test_f_break_in_a_history_object_is_refused():
         ENC.encode(leaky)
 
 
-def ask(sig: ForceSignature, failure: str, attempt: int = 1, previous=()) -> str:
-    selector = RecoverySelector(make_backend("reasoned"))
+def ask(sig: ForceSignature, failure: str, attempt: int = 1, previous=(), backend: str = "reasoned") -> str:
+    selector = RecoverySelector(make_backend(backend))
     out = selector.select(RecoveryRequest("gear", failure, attempt, 5, 10.0, sig, tuple(previous)))
     assert out.valid and out.keep_F_max_N == 10.0
     return out.action
@@ -123,6 +123,24 @@ def test_reasoned_routes_each_face():
     assert ask(ENC.encode(trace(fz=4.0)), "jam") == "wiggle_search"  # flat, centred: search
     tilt = np.r_[np.full(40, 0.3), np.full(N - 40, 8.5)]
     assert ask(ENC.encode(trace(fz=2.0, tilt=tilt)), "jam") == "regrasp"  # slip
+
+
+def test_reasoned_v2_regrasps_at_the_first_hover_and_otherwise_answers_as_the_first_chain():
+    """The revised chain (section 4 of the recovery findings): a contactless hover is answered
+    with regrasp at once, then rotate_align if it survives; every other face as ``reasoned``."""
+    hover = ENC.encode(trace())
+    assert ask(hover, "hover", backend="reasoned_v2") == "regrasp"
+    assert ask(hover, "hover", 2, [("hover", "regrasp")], backend="reasoned_v2") == "rotate_align"
+    assert ask(hover, "hover", 3, [("hover", "regrasp"), ("hover", "rotate_align")], backend="reasoned_v2") == "regrasp"
+    tilt = np.r_[np.full(40, 0.3), np.full(N - 40, 8.5)]
+    for sig, failure, previous in ((ENC.encode(trace(fx=2.5, fz=6.0)), "jam", ()),
+                                   (ENC.encode(trace(fx=2.5, fz=6.0)), "jam", (("jam", "rotate_align"),)),
+                                   (ENC.encode(trace(fz=np.linspace(3, 6, N))), "jam", ()),
+                                   (ENC.encode(trace(fz=4.0)), "jam", ()),
+                                   (ENC.encode(trace(fz=2.0, tilt=tilt)), "jam", ())):
+        assert ask(sig, failure, 1 + len(previous), previous, backend="reasoned_v2") == ask(sig, failure, 1 + len(previous),
+                                                                                          previous)
+    assert make_backend("reasoned_v2").name == "reasoned_v2" and make_backend("reasoned").name == "reasoned"
 
 
 def test_reasoned_reads_text_only():

@@ -38,7 +38,7 @@ __all__ = ["FailurePoint", "failure_points", "ask_selectors", "main", "summary_r
 
 HOVER_WINDOW_TICKS, JAM_WINDOW_TICKS = 300, 60  # forgeplus_control.detector's defaults
 K_MAX = 5  # the episode's attempt limit (forgeplus_control.episode.EpisodeSettings.k_max)
-SELECTOR_NAMES = ("reasoned", "rules", "vision_proxy", "press_harder", "openai", "ollama")
+SELECTOR_NAMES = ("reasoned", "reasoned_v2", "rules", "vision_proxy", "press_harder", "openai", "ollama")
 
 
 @dataclass(frozen=True)

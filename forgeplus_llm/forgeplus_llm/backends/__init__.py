@@ -14,7 +14,7 @@ from typing import Any, Protocol
 from ..errors import LlmError
 from ..prompts import Prompt
 
-__all__ = ["Backend", "BACKENDS", "make_backend"]
+__all__ = ["Backend", "BACKENDS", "REASONED", "make_backend"]
 
 
 class Backend(Protocol):
@@ -24,15 +24,18 @@ class Backend(Protocol):
                  deadline: float | None = None) -> str: ...
 
 
-BACKENDS: tuple[str, ...] = ("reasoned", "openai", "ollama")
+# the deterministic chains: ``reasoned`` (the chain as the paper's CI backend was written) and
+# ``reasoned_v2`` (revised from what the signature showed the oracle, docs/findings-recovery.md section 4)
+REASONED: tuple[str, ...] = ("reasoned", "reasoned_v2")
+BACKENDS: tuple[str, ...] = (*REASONED, "openai", "ollama")
 
 
 def make_backend(name: str, **options: Any) -> Backend:
     """The backend called ``name``; ``options`` are its settings (base_url, model, ...)."""
-    if name == "reasoned":
+    if name in REASONED:  # no settings: options for a server are ignored
         from .reasoned import ReasonedBackend
 
-        return ReasonedBackend()
+        return ReasonedBackend(version=REASONED.index(name) + 1)
     if name in ("openai", "ollama"):
         from .http import HttpBackend, HttpSettings
 

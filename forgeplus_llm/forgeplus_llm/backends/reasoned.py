@@ -1,4 +1,5 @@
-"""``reasoned``: the deterministic force-reasoned heuristic (the paper's CI backend).
+"""``reasoned``: the deterministic force-reasoned heuristic (the paper's CI backend), and
+``reasoned_v2``, the same chain revised from what the oracle found (:mod:`.reasoned_v2`).
 
 It reads the same text as any LLM (the request JSON in the user message, whose
 signature is the compact token) and answers the same JSON. Recovery, from the signature alone:
@@ -31,14 +32,22 @@ from ..judgement import judge_identity
 from ..prompts import Prompt
 from ..signature import ForceSignature
 
-__all__ = ["ReasonedBackend"]
+__all__ = ["ReasonedBackend", "recovery_v1"]
 
 _NO_FORCE_N = 1.0  # below this the window is "zero force"
 _NO_DESCENT_MM = 0.5
 
 
 class ReasonedBackend:
-    name = "reasoned"
+    """The deterministic chain: ``version`` 1 (``reasoned``, as written before the fault suite)
+    or 2 (``reasoned_v2``: its recovery rules revised from the oracle's signature table; the
+    budget is the same)."""
+
+    def __init__(self, version: int = 1) -> None:
+        if version not in (1, 2):
+            raise BackendError(f"the reasoned chain has versions 1 and 2, not {version!r}")
+        self.version = version
+        self.name = "reasoned" if version == 1 else "reasoned_v2"
 
     def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str, *,
                  deadline: float | None = None) -> str:
@@ -50,7 +59,11 @@ class ReasonedBackend:
         if schema_name == "budget":
             return json.dumps(_budget(request))
         if schema_name == "recovery":
-            return json.dumps(_recovery(request))
+            if self.version == 2:
+                from .reasoned_v2 import recovery_v2
+
+                return json.dumps(recovery_v2(request))
+            return json.dumps(recovery_v1(request))
         raise BackendError(f"reasoned backend has no answer for {schema_name!r}; it answers budget, recovery")
 
 
@@ -71,7 +84,7 @@ def _budget(request: dict[str, Any]) -> dict[str, Any]:
             "rationale": f"{why} ({j.reason}{ignored})"}
 
 
-def _recovery(request: dict[str, Any]) -> dict[str, Any]:
+def recovery_v1(request: dict[str, Any]) -> dict[str, Any]:
     sig = ForceSignature.from_token(str(request.get("signature", "")))
     f_max = float(request.get("F_max_N", 0.0))
     attempt = int(request.get("attempt", 1))

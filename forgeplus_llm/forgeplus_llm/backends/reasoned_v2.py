@@ -1,0 +1,55 @@
+"""``reasoned_v2``: the reasoned chain's recovery, revised from what the signature showed the
+oracle (issue 25; ``docs/findings-recovery.md`` section 4).
+
+The oracle (:mod:`forgeplus_eval.oracle`) ran every menu action from every first decision
+point of the fault suite with the first chain (``reasoned``, seeds 7200-7203) and tabled, by a
+coarse class of the recorded signature, which actions ended seated without a break. Only what
+a signature class shows was used here, never the fault family it came from: a selector sees
+the signature and the attempts so far, nothing else.
+
+One rule changed. From a contactless hover (no force, no descent) ``regrasp`` worked at 8 of
+the 12 hover points, ``rotate_align`` at 4, ``retract_and_reapproach`` at none. The first
+chain answers a first hover with ``retract_and_reapproach`` (an arm maneuver meant to tell a
+pose error from a grip error) and regrasps only when the hover recurs; the maneuver never
+cured a hover, so it spends an attempt and a detection window (about 4 s) to learn nothing.
+``reasoned_v2`` regrasps at the first hover; if the hover survives a regrasp it levels the
+part (``rotate_align``), then falls back to the first chain's order.
+
+Everything else is the first chain's: a slip event means regrasp; from a jam whose axial force
+rises without lateral bias ``retract_and_reapproach`` was the action that worked most often
+(12 of 24 points; the class mixes jams that a regrasp or a search cured instead, which its
+signature does not tell apart); the rim-wedge and abort rules are unchanged. The evaluation
+of both versions is on seeds the revision did not see (section 4).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from ..signature import ForceSignature
+from .reasoned import recovery_v1
+
+__all__ = ["recovery_v2"]
+
+_NO_FORCE_N = 1.0  # below this the window is "zero force" (as the first chain)
+_NO_DESCENT_MM = 0.5
+
+
+def recovery_v2(request: dict[str, Any]) -> dict[str, Any]:
+    """The recovery reply to ``request`` (the recovery prompt's JSON), from its signature alone."""
+    sig = ForceSignature.from_token(str(request.get("signature", "")))
+    f_max = float(request.get("F_max_N", 0.0))
+    previous = [(str(p.get("failure")), str(p.get("action"))) for p in request.get("previous_attempts", [])]
+    zero_force = sig.peak_axial_N < _NO_FORCE_N and sig.contact_persist_ms < 100.0
+    hover = str(request.get("failure", "")) == "hover" or sig.net_insert_mm < _NO_DESCENT_MM
+    if sig.slip_events == 0 and zero_force and hover:
+        after = [a for f, a in previous if f == "hover"]
+        if "regrasp" not in after:
+            return _answer("regrasp", f_max, "a contactless hover: the part cannot start down the bore as held; "
+                                             "re-seat it in the grip")
+        if "rotate_align" not in after:
+            return _answer("rotate_align", f_max, "the hover survived a regrasp: level the part by the wrist")
+    return recovery_v1(request)
+
+
+def _answer(action: str, f_max: float, why: str) -> dict[str, Any]:
+    return {"action": action, "params": {}, "keep_F_max_N": f_max, "rationale": why}
