@@ -7,7 +7,10 @@ per fault family, gripper, object class and step cap; a column per selector (the
 supervisor's named by its backend, and the local model's rows by their group). Each entry is
 ``k/n`` with its Wilson 95% interval. Selectors that ran a family on the same seeds met the same
 parts (the same ``F_break`` draws), so each is compared with the supervisor as pairs (the exact
-McNemar test, :mod:`.pairs`); a difference is called significant at p < 0.05 only.
+McNemar test, :mod:`.pairs`); a difference is called significant at p < 0.05 only. A family's
+pooled row (gripper and class ``all``) sums its rows' counts and their discordant pairs (each
+pair still one seed of one gripper and class), so a family run at a few episodes per cell is
+still tested on all of them.
 
 Written to ``suite.md``, ``suite.csv`` and ``suite.json`` in ``--out`` (default ``RESULTS``).
 """
@@ -25,7 +28,7 @@ from .errors import EvalError
 from .files import write_atomic
 from .intervals import wilson_interval
 from .metrics import EpisodeFacts, facts_from_record, selector_name
-from .pairs import ALPHA, pair_by_seed
+from .pairs import ALPHA, mcnemar_exact, pair_by_seed
 from .tables import write_tables
 
 __all__ = ["SuiteEpisode", "main", "read_suite", "suite_rows"]
@@ -75,25 +78,48 @@ def suite_rows(episodes: Iterable[SuiteEpisode], reference: str | None = None) -
     selectors = sorted({s for _, s in cells}, key=lambda s: (not s.startswith("supervisor"), s))
     ref = reference if reference is not None else next((s for s in selectors if s.startswith("supervisor")), None)
     rows = []
+    pooled: dict[tuple[str, float, str], dict[str, Any]] = {}
     for (row, selector), facts in sorted(cells.items(), key=lambda kv: (kv[0][0], selectors.index(kv[0][1]))):
-        c = _counts(facts)
-        out: dict[str, Any] = {"family": row[0], "gripper": row[1], "object_class": row[2], "step_cap_s": row[3],
-                               "selector": selector, **c}
-        for rate in RATES:
-            lo, hi = wilson_interval(c[rate], c["episodes"])
-            out[rate + "_rate"] = round(c[rate] / c["episodes"], 3)
-            out[rate + "_rate_ci95_lo"], out[rate + "_rate_ci95_hi"] = round(lo, 3), round(hi, 3)
-        out["vs_reference"], out["p_value"] = None, None
-        out["breaks_vs_reference"], out["breaks_p_value"] = None, None
+        out = _row(row, selector, _counts(facts))
         if ref is not None and selector != ref and (row, ref) in cells:
             pair = pair_by_seed(facts, cells[(row, ref)])
-            out["vs_reference"] = f"{pair.only_a}:{pair.only_b} of {pair.pairs}"
-            out["p_value"] = round(pair.p_value, 4)
             broke = pair_by_seed(facts, cells[(row, ref)], lambda f: f.broken)
-            out["breaks_vs_reference"] = f"{broke.only_a}:{broke.only_b} of {broke.pairs}"
-            out["breaks_p_value"] = round(broke.p_value, 4)
+            _set_pairs(out, (pair.only_a, pair.only_b, pair.pairs), (broke.only_a, broke.only_b, broke.pairs))
+        rows.append(out)
+        total = pooled.setdefault((row[0], row[3], selector), {"episodes": 0, "success": 0, "breaks": 0, "timeouts": 0,
+                                                                "pairs": [0, 0, 0], "break_pairs": [0, 0, 0]})
+        for key in ("episodes", *RATES):
+            total[key] += out[key]
+        if out["vs_reference"] is not None:
+            for into, counts in (("pairs", (pair.only_a, pair.only_b, pair.pairs)),
+                                 ("break_pairs", (broke.only_a, broke.only_b, broke.pairs))):
+                total[into] = [a + b for a, b in zip(total[into], counts)]
+    for (fam, cap, selector), total in sorted(pooled.items(), key=lambda kv: (kv[0][0], kv[0][1], selectors.index(kv[0][2]))):
+        out = _row((fam, "all", "all", cap), selector, {k: total[k] for k in ("episodes", *RATES)})
+        if selector != ref and total["pairs"][2]:
+            _set_pairs(out, tuple(total["pairs"]), tuple(total["break_pairs"]))
         rows.append(out)
     return rows, selectors
+
+
+def _row(row: tuple[str, str, str, float], selector: str, c: Mapping[str, int]) -> dict[str, Any]:
+    out: dict[str, Any] = {"family": row[0], "gripper": row[1], "object_class": row[2], "step_cap_s": row[3],
+                           "selector": selector, **c}
+    for rate in RATES:
+        lo, hi = wilson_interval(c[rate], c["episodes"])
+        out[rate + "_rate"] = round(c[rate] / c["episodes"], 3)
+        out[rate + "_rate_ci95_lo"], out[rate + "_rate_ci95_hi"] = round(lo, 3), round(hi, 3)
+    out["vs_reference"], out["p_value"] = None, None
+    out["breaks_vs_reference"], out["breaks_p_value"] = None, None
+    return out
+
+
+def _set_pairs(out: dict[str, Any], success: tuple[int, ...], breaks: tuple[int, ...]) -> None:
+    """``(only this, only the reference, pairs)`` of success and of breaks, and their exact McNemar p."""
+    out["vs_reference"] = f"{success[0]}:{success[1]} of {success[2]}"
+    out["p_value"] = round(mcnemar_exact(success[0], success[1]), 4)
+    out["breaks_vs_reference"] = f"{breaks[0]}:{breaks[1]} of {breaks[2]}"
+    out["breaks_p_value"] = round(mcnemar_exact(breaks[0], breaks[1]), 4)
 
 
 def _entry(r: Mapping[str, Any], rate: str) -> str:
@@ -112,7 +138,7 @@ def _markdown(rows: list[dict[str, Any]], selectors: list[str]) -> str:
     for rate in RATES:
         lines += [f"## {rate}", "", "| fault | gripper | class | step cap s | " + " | ".join(selectors) + " |",
                   "|---|---|---|---|" + "---|" * len(selectors)]
-        for key in sorted(by):
+        for key in sorted(by, key=lambda k: (k[0], k[1] == "all", k)):  # a family's pooled row last
             entries = []
             for s in selectors:
                 cell = by[key].get(s)
