@@ -35,7 +35,7 @@ def test_config_errors_name_the_valid_keys(tmp_path: Path):
 @pytest.mark.parametrize("yaml_text, message", [
     ("k_max: many\n", r"k_max: .*valid integer.*got 'many'"),
     ("gripper: robotiq_2f85\n", r"gripper: Input should be 'franka_hand' or 'robotiq_2f140' \(got 'robotiq_2f85'\)"),
-    ("backend: gpt\n", r"backend: Input should be 'reasoned', 'openai', 'ollama', 'vision_proxy', 'rules' or "
+    ("backend: gpt\n", r"backend: Input should be 'reasoned', 'reasoned_v2', 'openai', 'ollama', 'vision_proxy', 'rules' or "
                        r"'press_harder'"),
     ("f_max: 500\n", r"f_max: Input should be less than or equal to 120"),
     ("disturbance: rim_wedge\n", r"disturbance 'rim_wedge' is not one of none, slip, slip_tilt, tilt, grasp_offset, "

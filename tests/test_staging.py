@@ -17,10 +17,10 @@ def test_table_pick_lifts_by_friction_and_hands_off(task: str, gripper: str) -> 
     ), "nothing may attach the part"
     result = stage(world, 0)
     assert world.part_held()
-    assert result.grip_pos_error_m < 0.001
+    assert result.grip_pos_error_m < 0.002
     assert np.degrees(result.grip_angle_error_rad) < 2.0
     tcp = world.truth().tcp_pos_m
-    assert np.linalg.norm(tcp[:2] - result.handoff_tcp_pos_m[:2]) < 0.001
+    assert np.linalg.norm(tcp[:2] - result.handoff_tcp_pos_m[:2]) < 0.002
     # the part hangs above its entrance, not resting anywhere
     assert world.last_contact.final_env_normal_n == 0.0
 

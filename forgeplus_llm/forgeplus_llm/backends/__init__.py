@@ -32,10 +32,14 @@ BACKENDS: tuple[str, ...] = (*REASONED, "openai", "ollama")
 
 def make_backend(name: str, **options: Any) -> Backend:
     """The backend called ``name``; ``options`` are its settings (base_url, model, ...)."""
-    if name in REASONED:  # no settings: options for a server are ignored
+    if name == "reasoned":  # no settings: options for a server are ignored
         from .reasoned import ReasonedBackend
 
-        return ReasonedBackend(version=REASONED.index(name) + 1)
+        return ReasonedBackend()
+    if name == "reasoned_v2":
+        from .reasoned_v2 import ReasonedV2Backend
+
+        return ReasonedV2Backend()
     if name in ("openai", "ollama"):
         from .http import HttpBackend, HttpSettings
 

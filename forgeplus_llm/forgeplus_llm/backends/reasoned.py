@@ -39,15 +39,11 @@ _NO_DESCENT_MM = 0.5
 
 
 class ReasonedBackend:
-    """The deterministic chain: ``version`` 1 (``reasoned``, as written before the fault suite)
-    or 2 (``reasoned_v2``: its recovery rules revised from the oracle's signature table; the
-    budget is the same)."""
+    """The deterministic chain as it was written before the fault suite (``reasoned``);
+    :class:`~.reasoned_v2.ReasonedV2Backend` is its revision (``reasoned_v2``: the recovery
+    rules revised from the oracle's signature table; the budget is the same)."""
 
-    def __init__(self, version: int = 1) -> None:
-        if version not in (1, 2):
-            raise BackendError(f"the reasoned chain has versions 1 and 2, not {version!r}")
-        self.version = version
-        self.name = "reasoned" if version == 1 else "reasoned_v2"
+    name = "reasoned"
 
     def complete(self, prompt: Prompt, schema: dict[str, Any], schema_name: str, *,
                  deadline: float | None = None) -> str:
@@ -55,16 +51,15 @@ class ReasonedBackend:
         try:
             request = json.loads(prompt.user)
         except json.JSONDecodeError as e:
-            raise BackendError(f"reasoned backend cannot read the request: {e}") from e
+            raise BackendError(f"{self.name} backend cannot read the request: {e}") from e
         if schema_name == "budget":
             return json.dumps(_budget(request))
         if schema_name == "recovery":
-            if self.version == 2:
-                from .reasoned_v2 import recovery_v2
+            return json.dumps(self.recovery(request))
+        raise BackendError(f"{self.name} backend has no answer for {schema_name!r}; it answers budget, recovery")
 
-                return json.dumps(recovery_v2(request))
-            return json.dumps(recovery_v1(request))
-        raise BackendError(f"reasoned backend has no answer for {schema_name!r}; it answers budget, recovery")
+    def recovery(self, request: dict[str, Any]) -> dict[str, Any]:
+        return recovery_v1(request)
 
 
 def _budget(request: dict[str, Any]) -> dict[str, Any]:

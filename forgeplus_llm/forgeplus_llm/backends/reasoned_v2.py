@@ -26,12 +26,21 @@ from __future__ import annotations
 from typing import Any
 
 from ..signature import ForceSignature
-from .reasoned import recovery_v1
+from .reasoned import ReasonedBackend, recovery_v1
 
-__all__ = ["recovery_v2"]
+__all__ = ["ReasonedV2Backend", "recovery_v2"]
 
 _NO_FORCE_N = 1.0  # below this the window is "zero force" (as the first chain)
 _NO_DESCENT_MM = 0.5
+
+
+class ReasonedV2Backend(ReasonedBackend):
+    """``reasoned_v2``: the first chain with its hover rule revised (this module's docstring)."""
+
+    name = "reasoned_v2"
+
+    def recovery(self, request: dict[str, Any]) -> dict[str, Any]:
+        return recovery_v2(request)
 
 
 def recovery_v2(request: dict[str, Any]) -> dict[str, Any]:
