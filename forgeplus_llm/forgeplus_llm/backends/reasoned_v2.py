@@ -7,19 +7,22 @@ coarse class of the recorded signature, which actions ended seated without a bre
 a signature class shows was used here, never the fault family it came from: a selector sees
 the signature and the attempts so far, nothing else.
 
-One rule changed. From a contactless hover (no force, no descent) ``regrasp`` worked at 8 of
-the 12 hover points, ``rotate_align`` at 4, ``retract_and_reapproach`` at none. The first
-chain answers a first hover with ``retract_and_reapproach`` (an arm maneuver meant to tell a
-pose error from a grip error) and regrasps only when the hover recurs; the maneuver never
-cured a hover, so it spends an attempt and a detection window (about 4 s) to learn nothing.
-``reasoned_v2`` regrasps at the first hover; if the hover survives a regrasp it levels the
-part (``rotate_align``), then falls back to the first chain's order.
+One rule changed. From a contactless hover (no force, no descent) ``regrasp`` worked at 16 of
+the 28 hover points, ``rotate_align`` at 8, ``retract_and_reapproach`` at none (the oracle's
+table over the 136 first decision points branched of the suite's 400 gear episodes; the rule
+was written when the first 10 had been, and the rest held it). The first chain answers a first
+hover with ``retract_and_reapproach`` (an arm maneuver meant to tell a pose error from a grip
+error) and regrasps only when the hover recurs; the maneuver never cured a hover, so it spends
+an attempt and a detection window to learn nothing. ``reasoned_v2`` regrasps at the first
+hover; if the hover survives a regrasp it levels the part (``rotate_align``), then falls back
+to the first chain's order.
 
-Everything else is the first chain's: a slip event means regrasp; from a jam whose axial force
-rises without lateral bias ``retract_and_reapproach`` was the action that worked most often
-(12 of 24 points; the class mixes jams that a regrasp or a search cured instead, which its
-signature does not tell apart); the rim-wedge and abort rules are unchanged. The evaluation
-of both versions is on seeds the revision did not see (section 4).
+Everything else is the first chain's. A slip event means regrasp. From a jam whose axial force
+rises without lateral bias, ``retract_and_reapproach`` worked at 20 of 63 points and
+``wiggle_search`` at 22: no action stands out, and the signature does not tell those jams
+apart (aim errors, low grasps and burrs all fall in that class), so the first chain's rules
+are kept there, as are its rim-wedge and abort rules. Both versions were then run on seeds
+the revision did not see (``docs/findings-recovery.md`` section 4).
 """
 from __future__ import annotations
 
