@@ -14,7 +14,7 @@ from typing import Any, Protocol
 from ..errors import LlmError
 from ..prompts import Prompt
 
-__all__ = ["Backend", "BACKENDS", "REASONED", "make_backend"]
+__all__ = ["Backend", "BACKENDS", "make_backend"]
 
 
 class Backend(Protocol):
@@ -26,8 +26,7 @@ class Backend(Protocol):
 
 # the deterministic chains: ``reasoned`` (the chain as the paper's CI backend was written) and
 # ``reasoned_v2`` (revised from what the signature showed the oracle, docs/findings-recovery.md section 4)
-REASONED: tuple[str, ...] = ("reasoned", "reasoned_v2")
-BACKENDS: tuple[str, ...] = (*REASONED, "openai", "ollama")
+BACKENDS: tuple[str, ...] = ("reasoned", "reasoned_v2", "openai", "ollama")
 
 
 def make_backend(name: str, **options: Any) -> Backend:

@@ -32,7 +32,7 @@ from ..judgement import judge_identity
 from ..prompts import Prompt
 from ..signature import ForceSignature
 
-__all__ = ["ReasonedBackend", "recovery_v1"]
+__all__ = ["ReasonedBackend", "contactless_hover", "recovery_reply", "recovery_v1"]
 
 _NO_FORCE_N = 1.0  # below this the window is "zero force"
 _NO_DESCENT_MM = 0.5
@@ -79,23 +79,32 @@ def _budget(request: dict[str, Any]) -> dict[str, Any]:
             "rationale": f"{why} ({j.reason}{ignored})"}
 
 
+def contactless_hover(request: dict[str, Any], sig: ForceSignature) -> bool:
+    """No force and no descent (backing off is none) in the request's window."""
+    zero_force = sig.peak_axial_N < _NO_FORCE_N and sig.contact_persist_ms < 100.0
+    return zero_force and (str(request.get("failure", "")) == "hover" or sig.net_insert_mm < _NO_DESCENT_MM)
+
+
+def recovery_reply(action: str, f_max: float, why: str, params: dict[str, float] | None = None) -> dict[str, Any]:
+    """The recovery JSON the chains answer: ``action`` under the same ceiling ``f_max``."""
+    return {"action": action, "params": params or {}, "keep_F_max_N": f_max, "rationale": why}
+
+
 def recovery_v1(request: dict[str, Any]) -> dict[str, Any]:
     sig = ForceSignature.from_token(str(request.get("signature", "")))
     f_max = float(request.get("F_max_N", 0.0))
     attempt = int(request.get("attempt", 1))
     k_max = int(request.get("max_attempts", 5))
     previous = [(str(p.get("failure")), str(p.get("action"))) for p in request.get("previous_attempts", [])]
-    peak, insert, bias, slips = sig.peak_axial_N, sig.net_insert_mm, sig.lateral_bias, sig.slip_events
-    zero_force = peak < _NO_FORCE_N and sig.contact_persist_ms < 100.0
+    peak, bias, slips = sig.peak_axial_N, sig.lateral_bias, sig.slip_events
     last = previous[-1] if previous else None
 
     def answer(action: str, why: str, params: dict[str, float] | None = None) -> dict[str, Any]:
-        return {"action": action, "params": params or {}, "keep_F_max_N": f_max, "rationale": why}
+        return recovery_reply(action, f_max, why, params)
 
     if slips > 0:
         return answer("regrasp", "the part moved in the grip: re-seat it")
-    hover = str(request.get("failure", "")) == "hover" or insert < _NO_DESCENT_MM  # no descent (backing off is none)
-    if zero_force and hover:
+    if contactless_hover(request, sig):
         arm_moves = ("retract_and_reapproach", "wiggle_search", "rotate_align")
         if last is not None and last[0] == "hover" and last[1] in arm_moves:
             return answer("regrasp", "a contactless hover survived an arm maneuver: it travels with the part, fix the grip")

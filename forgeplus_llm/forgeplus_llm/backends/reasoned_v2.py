@@ -29,13 +29,9 @@ from __future__ import annotations
 from typing import Any
 
 from ..signature import ForceSignature
-from .reasoned import ReasonedBackend, recovery_v1
+from .reasoned import ReasonedBackend, contactless_hover, recovery_reply, recovery_v1
 
 __all__ = ["ReasonedV2Backend", "recovery_v2"]
-
-_NO_FORCE_N = 1.0  # below this the window is "zero force" (as the first chain)
-_NO_DESCENT_MM = 0.5
-
 
 class ReasonedV2Backend(ReasonedBackend):
     """``reasoned_v2``: the first chain with its hover rule revised (this module's docstring)."""
@@ -51,17 +47,11 @@ def recovery_v2(request: dict[str, Any]) -> dict[str, Any]:
     sig = ForceSignature.from_token(str(request.get("signature", "")))
     f_max = float(request.get("F_max_N", 0.0))
     previous = [(str(p.get("failure")), str(p.get("action"))) for p in request.get("previous_attempts", [])]
-    zero_force = sig.peak_axial_N < _NO_FORCE_N and sig.contact_persist_ms < 100.0
-    hover = str(request.get("failure", "")) == "hover" or sig.net_insert_mm < _NO_DESCENT_MM
-    if sig.slip_events == 0 and zero_force and hover:
+    if sig.slip_events == 0 and contactless_hover(request, sig):
         after = [a for f, a in previous if f == "hover"]
         if "regrasp" not in after:
-            return _answer("regrasp", f_max, "a contactless hover: the part cannot start down the bore as held; "
-                                             "re-seat it in the grip")
+            return recovery_reply("regrasp", f_max, "a contactless hover: the part cannot start down the bore as "
+                                                    "held; re-seat it in the grip")
         if "rotate_align" not in after:
-            return _answer("rotate_align", f_max, "the hover survived a regrasp: level the part by the wrist")
+            return recovery_reply("rotate_align", f_max, "the hover survived a regrasp: level the part by the wrist")
     return recovery_v1(request)
-
-
-def _answer(action: str, f_max: float, why: str) -> dict[str, Any]:
-    return {"action": action, "params": {}, "keep_F_max_N": f_max, "rationale": why}
