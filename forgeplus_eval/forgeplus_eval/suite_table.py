@@ -28,7 +28,7 @@ from .errors import EvalError
 from .files import write_atomic
 from .intervals import wilson_interval
 from .metrics import EpisodeFacts, facts_from_record, selector_name
-from .pairs import ALPHA, mcnemar_exact, pair_by_seed
+from .pairs import ALPHA, PairedComparison, mcnemar_exact, pair_by_seed
 from .tables import write_tables
 
 __all__ = ["SuiteEpisode", "main", "read_suite", "suite_rows"]
@@ -81,19 +81,17 @@ def suite_rows(episodes: Iterable[SuiteEpisode], reference: str | None = None) -
     pooled: dict[tuple[str, float, str], dict[str, Any]] = {}
     for (row, selector), facts in sorted(cells.items(), key=lambda kv: (kv[0][0], selectors.index(kv[0][1]))):
         out = _row(row, selector, _counts(facts))
-        if ref is not None and selector != ref and (row, ref) in cells:
-            pair = pair_by_seed(facts, cells[(row, ref)])
-            broke = pair_by_seed(facts, cells[(row, ref)], lambda f: f.broken)
-            _set_pairs(out, (pair.only_a, pair.only_b, pair.pairs), (broke.only_a, broke.only_b, broke.pairs))
-        rows.append(out)
         total = pooled.setdefault((row[0], row[3], selector), {"episodes": 0, "success": 0, "breaks": 0, "timeouts": 0,
                                                                 "pairs": [0, 0, 0], "break_pairs": [0, 0, 0]})
         for key in ("episodes", *RATES):
             total[key] += out[key]
-        if out["vs_reference"] is not None:
-            for into, counts in (("pairs", (pair.only_a, pair.only_b, pair.pairs)),
-                                 ("break_pairs", (broke.only_a, broke.only_b, broke.pairs))):
-                total[into] = [a + b for a, b in zip(total[into], counts)]
+        if ref is not None and selector != ref and (row, ref) in cells:
+            success, breaks = (_discordant(pair_by_seed(facts, cells[(row, ref)], outcome))
+                               for outcome in (lambda f: f.succeeded, lambda f: f.broken))
+            _set_pairs(out, success, breaks)
+            total["pairs"] = [a + b for a, b in zip(total["pairs"], success)]
+            total["break_pairs"] = [a + b for a, b in zip(total["break_pairs"], breaks)]
+        rows.append(out)
     for (fam, cap, selector), total in sorted(pooled.items(), key=lambda kv: (kv[0][0], kv[0][1], selectors.index(kv[0][2]))):
         out = _row((fam, "all", "all", cap), selector, {k: total[k] for k in ("episodes", *RATES)})
         if selector != ref and total["pairs"][2]:
@@ -112,6 +110,11 @@ def _row(row: tuple[str, str, str, float], selector: str, c: Mapping[str, int]) 
     out["vs_reference"], out["p_value"] = None, None
     out["breaks_vs_reference"], out["breaks_p_value"] = None, None
     return out
+
+
+def _discordant(pair: PairedComparison) -> tuple[int, int, int]:
+    """``(only this, only the reference, pairs)`` of a paired comparison."""
+    return pair.only_a, pair.only_b, pair.pairs
 
 
 def _set_pairs(out: dict[str, Any], success: tuple[int, ...], breaks: tuple[int, ...]) -> None:
