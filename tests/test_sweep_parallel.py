@@ -194,6 +194,7 @@ def test_a_shard_that_fails_for_good_is_named_and_the_rest_finish(tmp_path: Path
     _kill_descendant(run.proc.pid, "forgeplus_sim.sim_node")
     assert run.finish() == 1, "".join(run.lines)  # not a clean sweep: says so
     body = json.loads((out / "sweep.json").read_text())
+    assert len(body["failed_shards"]) == 1, body["failed_shards"]
     [failed] = body["failed_shards"]
     assert failed["shard"] == "supervisor-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201"
     assert "sim (exit code -9) died during episode seed 7201" in failed["error"]
@@ -201,6 +202,33 @@ def test_a_shard_that_fails_for_good_is_named_and_the_rest_finish(tmp_path: Path
         ("slip_tilt", 7200), ("none", 7200), ("none", 7201)]  # what finished is kept; the other cell ran
     assert any("FAILED for good" in line for line in run.lines)
     assert "1 shard(s) FAILED: supervisor-none-franka_hand-abs_gear-slip_tilt.seeds7200-7201" in "".join(run.lines)
+
+
+def test_a_graph_that_does_not_come_up_is_started_again_whatever_the_restarts(tmp_path: Path):
+    from forgeplus_eval.shards import GraphCache, Shard, SweepSpec, run_shard
+
+    class SlowFirstDiscovery(GraphCache):
+        """The first graph's discovery never completes, as seen in CI (nodes up, not seen)."""
+
+        def graph_for(self, spec: SweepSpec, cell: tuple[str, str, str, str, str]) -> object:
+            if self.started == 0:
+                self.dir = self.root / "graph0"
+                self.started = 1
+                raise TimeoutError("the graph did not come up within 90 s (1 rejoin(s) of the bringup node)")
+            return super().graph_for(spec, cell)
+
+    spec = SweepSpec(task="gear", flow="pinned", policy="learned", backend="reasoned", step_cap_s=12.0, seed=7200,
+                     restarts=0)
+    shard = Shard(cell=("class_table", "none", "franka_hand", "abs_gear", "none"), seeds=(7200,))
+    cache = SlowFirstDiscovery(tmp_path)
+    try:
+        result = run_shard(spec, shard, tmp_path, graphs=cache)
+    finally:
+        cache.close()
+    assert [r["seed"] for r in result["records"]] == [7200]  # run on the second graph, though restarts=0
+    assert [(x["seed"], x["graph"]) for x in result["lost"]] == [(7200, "graph0")]
+    assert "did not come up" in result["lost"][0]["error"]
+    assert result["records"][0]["bag"].startswith("graph1/")
 
 
 def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):

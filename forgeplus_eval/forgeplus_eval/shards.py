@@ -11,7 +11,10 @@ A node that dies mid-shard is noticed at once (:class:`~forgeplus_bringup.errors
 the episode is recorded as lost to the infrastructure (``lost``: not an outcome of the policy),
 the graph restarted in a new folder and the episode rerun, up to ``spec.restarts`` times; then
 the shard fails (:class:`ShardFailed`, with what it finished, which is merged) and the
-sweep goes on without the rest of it (``--resume`` runs that).
+sweep goes on without the rest of it (``--resume`` runs that). A graph that does not come up
+(no episode was started on it) is recorded as lost the same way and started again, up to
+:data:`START_ATTEMPTS` in a row, whatever ``spec.restarts`` allows: ``--restarts 0`` means
+"never rerun an episode after a node died", not "fail at the first slow discovery".
 """
 from __future__ import annotations
 
@@ -28,12 +31,15 @@ from .budget_baselines import baseline_budget
 from .errors import EvalError, StorageError
 from .metrics import completed
 
-__all__ = ["Cell", "GRAPH_MODES", "GraphCache", "Shard", "ShardFailed", "SweepSpec", "ask_budgets", "cell_name",
+__all__ = ["Cell", "GRAPH_MODES", "GraphCache", "START_ATTEMPTS", "Shard", "ShardFailed", "SweepSpec", "ask_budgets", "cell_name",
            "episode_budget_n", "plan_shards", "run_shard"]
 
 Cell = tuple[str, str, str, str, str]  # budget setter, recovery, gripper, object class, disturbance
 GRAPH_MODES = ("composed", "split")
 Event = dict[str, Any]
+
+
+START_ATTEMPTS = 3  # graphs in a row that may fail to come up before a shard fails for good
 
 
 class ShardFailed(EvalError, RuntimeError):
@@ -165,24 +171,38 @@ def run_shard(spec: SweepSpec, shard: Shard, work_dir: Path, on_event: Callable[
     todo = list(shard.seeds)
     records: list[dict[str, Any]] = []
     lost: list[dict[str, Any]] = []
-    restarts = 0
+    restarts = 0  # graphs that lost a node: bounded by spec.restarts
+    unstarted = 0  # graphs in a row that did not come up: bounded by START_ATTEMPTS
 
     def result() -> dict[str, Any]:
         return {"shard": shard.model_dump(mode="json"), "records": records, "lost": lost,
                 "wall_s": time.perf_counter() - t0}
 
+    def lose(err: BaseException) -> None:
+        entry = {"cell": shard.name, "seed": todo[0], "graph": cache.dir.name, "error": str(err)}
+        lost.append(entry)
+        tell({"lost": entry})
+
     try:
         while todo:
             try:
-                cache.graph_for(spec, shard.cell)
+                try:
+                    cache.graph_for(spec, shard.cell)
+                except TimeoutError as err:  # discovery never saw it whole: no episode was touched
+                    cache.close()
+                    lose(err)
+                    unstarted += 1
+                    if unstarted >= START_ATTEMPTS:
+                        raise ShardFailed(f"shard {shard.shard_id}: {START_ATTEMPTS} graph(s) in a row did not "
+                                          f"come up; last: {err}", result()) from err
+                    continue
+                unstarted = 0
                 _run_on(spec, cache, Path(work_dir), shard, todo, records, tell)
             except (NodeDied, TimeoutError, _SlowLayerDied, EpisodeMismatch) as err:
                 cache.close()
                 if isinstance(err, NodeDied) and err.storage:  # its folder is full: a restart would be too
                     raise StorageError.from_exit_codes(err.storage, err.log_dir, result()) from err
-                entry = {"cell": shard.name, "seed": todo[0], "graph": cache.dir.name, "error": str(err)}
-                lost.append(entry)
-                tell({"lost": entry})
+                lose(err)
                 restarts += 1
                 if restarts > spec.restarts:
                     raise ShardFailed(f"shard {shard.shard_id}: {len(todo)} episode(s) not run after {restarts} "

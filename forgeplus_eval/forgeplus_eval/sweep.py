@@ -58,7 +58,7 @@ from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
 from .provenance import append_run
 from .runners import PoolRunner, Runner, SerialRunner
-from .shards import GRAPH_MODES, Cell, Shard, SweepSpec, ask_budgets, cell_name, plan_shards
+from .shards import GRAPH_MODES, START_ATTEMPTS, Cell, Shard, SweepSpec, ask_budgets, cell_name, plan_shards
 from .sweep_results import SweepResults
 
 __all__ = ["main", "BUDGETS"]
@@ -131,7 +131,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="episodes per shard (0: a cell per shard when serial, else up to 8, enough for every worker)")
     run.add_argument("--retries", type=int, default=2, help="tries again of a shard whose worker process died")
     run.add_argument("--restarts", type=int, default=2,
-                     help="graph restarts within a shard after one of its nodes died (the episode rerun)")
+                     help="graph restarts within a shard after one of its nodes died (the episode rerun); a graph "
+                          f"that does not come up is started again up to {START_ATTEMPTS} times in a row regardless")
     run.add_argument("--resume", action="store_true",
                      help="continue the sweep in --out from the episodes it finished")
     run.add_argument("--overwrite", action="store_true", help="replace the sweep --out holds (./dev main does)")
