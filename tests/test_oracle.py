@@ -79,3 +79,30 @@ def test_a_signature_is_classed_by_what_a_selector_can_tell_apart() -> None:
     assert signature_class({"signature": hover}) == "HOVER axial=flat lateral=none no-force"
     assert signature_class({"signature": wedge}) == "JAM axial=rising lateral=biased force slip"
     assert signature_class({"signature": ""}) == "(not recorded)"
+
+
+def _point(selector: str, seed: int, chosen: str, works: list[str], ticks: int = 900) -> dict[str, object]:
+    """A decision point as the oracle writes it: each menu action's branch, and what worked."""
+    actions = {a: {"ticks": ticks + i, "peak_contact_n": 3.0, "success": a in works}
+               for i, a in enumerate(("retract_and_reapproach", "regrasp"))}
+    return {"cell": f"supervisor-{selector}-franka_hand-abs_gear-tilt", "seed": seed, "attempt": 1,
+            "selector": selector, "signature": "HOVER peak_axial=0.0N axial=flat lateral=none", "actions": actions,
+            "chosen": chosen, "chosen_works": chosen in works, "works": works,
+            "fault": {"family": "tilt"}, "gripper": "franka_hand"}
+
+
+def test_a_decision_point_two_selectors_met_is_one_state_and_their_choices_are_compared_as_pairs() -> None:
+    from forgeplus_eval.oracle_tables import distinct_points, regret_pairs
+
+    points = [_point("rules", 1, "retract_and_reapproach", ["regrasp"]),
+              _point("supervisor:reasoned", 1, "regrasp", ["regrasp"]),  # the same state: seed 1's first point
+              _point("rules", 2, "regrasp", ["regrasp"]),
+              _point("supervisor:reasoned", 2, "regrasp", ["regrasp"]),
+              _point("rules", 3, "regrasp", ["regrasp"]),
+              _point("supervisor:reasoned", 3, "regrasp", ["regrasp"], ticks=700)]  # branches end elsewhere: another state
+    assert len(distinct_points(points)) == 4
+    [pair] = regret_pairs(points)
+    # only seeds 1 and 2 are common states; on seed 1 only the supervisor's choice worked
+    assert (pair["a"], pair["b"], pair["points"], pair["only_a"], pair["only_b"]) == ("rules", "supervisor:reasoned",
+                                                                                      2, 0, 1)
+    assert pair["p_value"] == 1.0

@@ -7,6 +7,12 @@
   oracle's own, fault family x the actions that work (a decision point may have several), and the
   oracle's pick (the working action whose episode ended soonest).
 
+Selectors run on the same seeds meet the same decision point wherever their episodes agree up
+to it (a first decision, always: the selector has not acted yet). Such a point is one state of
+the world, not one per selector: the oracle's own tables count it once (:func:`distinct_points`),
+and two selectors' regrets are compared as pairs on the points both met (:func:`regret_pairs`,
+the exact McNemar test of :mod:`.pairs`).
+
 Written to ``oracle.md`` and ``oracle.json`` in the oracle's folder, from its ``oracle.jsonl``.
 """
 from __future__ import annotations
@@ -19,9 +25,11 @@ from typing import Any
 
 from .files import write_atomic
 from .intervals import wilson_interval
+from .pairs import mcnemar_exact
 from .sweep_results import read_journal
 
-__all__ = ["confusion", "family", "read_points", "regret_rows", "write_oracle_tables"]
+__all__ = ["confusion", "distinct_points", "family", "point_key", "read_points", "regret_pairs", "regret_rows",
+           "write_oracle_tables"]
 
 NOTHING = "(none works)"
 
@@ -57,6 +65,43 @@ def oracle_pick(point: Mapping[str, Any]) -> str:
     if not works:
         return NOTHING
     return str(min(works, key=lambda a: (int(point["actions"][a]["ticks"]), str(a))))
+
+
+def point_key(point: Mapping[str, Any]) -> tuple[Any, ...]:
+    """What makes two selectors' decision points one state of the world: the same parts and
+    fault (the cell without its budget and selector), seed, attempt and recorded signature,
+    and every branch ending the same (its ticks, peak and outcome, to the bit)."""
+    cell = str(point["cell"]).split("-", 2)[-1]
+    branches = tuple(sorted((a, int(b["ticks"]), float(b["peak_contact_n"]), bool(b["success"]))
+                            for a, b in point["actions"].items()))
+    return (cell, int(point["seed"]), int(point["attempt"]), str(point.get("signature", "")), branches)
+
+
+def distinct_points(points: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """Each decision point once, however many selectors met it (the first met, in order)."""
+    seen: dict[tuple[Any, ...], Mapping[str, Any]] = {}
+    for p in points:
+        seen.setdefault(point_key(p), p)
+    return list(seen.values())
+
+
+def regret_pairs(points: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Every two selectors on the solvable decision points both met: how often only the first's
+    choice worked, only the second's, and the exact McNemar p of those discordant pairs."""
+    by: dict[str, dict[tuple[Any, ...], bool]] = defaultdict(dict)
+    for p in points:
+        if p["works"]:
+            by[str(p["selector"])][point_key(p)] = bool(p["chosen_works"])
+    rows = []
+    names = sorted(by)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            common = by[a].keys() & by[b].keys()
+            only_a = sum(1 for k in common if by[a][k] and not by[b][k])
+            only_b = sum(1 for k in common if by[b][k] and not by[a][k])
+            rows.append({"a": a, "b": b, "points": len(common), "only_a": only_a, "only_b": only_b,
+                         "p_value": round(mcnemar_exact(only_a, only_b), 4)})
+    return rows
 
 
 def regret_rows(points: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -114,9 +159,8 @@ def _signature_md(points: Sequence[Mapping[str, Any]]) -> list[str]:
     from forgeplus_control.primitives import MENU
 
     lines = ["## What the signature shows", "",
-             "Decision points whose signature the slow layer recorded (one per decision, first attempts and later), by a "
-             "coarse class of the signature: how many of each fault family fell in it, and how often each action works "
-             "from it.", "",
+             "Distinct decision points whose signature the slow layer recorded, by a coarse class of the signature: how "
+             "many of each fault family fell in it, and how often each action works from it.", "",
              "| signature | points | " + " | ".join(families) + " | " + " | ".join(f"{a} works" for a in MENU) + " |",
              "|---|---|" + "---|" * (len(families) + len(MENU))]
     for cls in sorted(by, key=lambda c: -len(by[c])):
@@ -142,7 +186,6 @@ def write_oracle_tables(folder: Path) -> dict[str, Any]:
                   "decision windows checked against the record to the bit)")
     regrets = regret_rows(points)
     actions = [*MENU, NOTHING]
-    totals = Counter(family(p) for p in points)
     lines = ["# The oracle: the best action of every decision point, by simulation", "",
              f"- Episodes branched: {len(episodes)}; reproduced bit for bit: {len(episodes) - len(not_reproduced)}"
              + (f"; **not reproduced: {len(not_reproduced)}** (their decision points are left out)" if not_reproduced else ""),
@@ -158,11 +201,23 @@ def write_oracle_tables(folder: Path) -> dict[str, Any]:
         reg = "-" if r["regret"] is None else f"{r['regret']:.3f}"
         lines.append(f"| {r['selector']} | {r['episodes']} | {r['decision_points']} | {r['solvable']} | {r['none_works']} | "
                      f"{r['chosen_works']} | {reg} | {r['regret_ci95_lo']:.3f}-{r['regret_ci95_hi']:.3f} |")
-    lines += ["", "## The oracle's own", ""]
-    lines += _matrix_md("Actions that work (a decision point counts once for each)", confusion(points, "works"), actions, totals)
-    lines += _matrix_md("The oracle's pick (the working action whose episode ended soonest)", confusion(points, "pick"),
-                        actions, totals)
-    lines += _signature_md(points)
+    pairs = regret_pairs(points)
+    if pairs:
+        lines += ["", "Pairs: two selectors on the solvable decision points both met (the same state of the world); only "
+                  "the points where one selector's choice worked and the other's did not enter the exact McNemar test.", "",
+                  "| selector a | selector b | common points | only a works | only b works | p |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['a']} | {r['b']} | {r['points']} | {r['only_a']} | {r['only_b']} | {r['p_value']:.3g} |"
+                  for r in pairs]
+    distinct = distinct_points(points)
+    own_totals = Counter(family(p) for p in distinct)
+    lines += ["", "## The oracle's own", "",
+              f"Each decision point once: {len(distinct)} distinct of the {len(points)} the selectors met (a point two "
+              "selectors met in the same state is counted once).", ""]
+    lines += _matrix_md("Actions that work (a decision point counts once for each)", confusion(distinct, "works"), actions,
+                        own_totals)
+    lines += _matrix_md("The oracle's pick (the working action whose episode ended soonest)", confusion(distinct, "pick"),
+                        actions, own_totals)
+    lines += _signature_md(distinct)
     lines += ["## What each selector chose", ""]
     by_selector: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for p in points:
@@ -178,7 +233,8 @@ def write_oracle_tables(folder: Path) -> dict[str, Any]:
         lines += [f"- {e['cell']} seed {e['seed']}: {'; '.join(e.get('differences', []))}" for e in not_reproduced]
     write_atomic(folder / "oracle.md", "\n".join(lines) + "\n")
     summary = {"episodes": len(episodes), "not_reproduced": len(not_reproduced), "decision_points": len(points),
-               "regret": regrets, "works": {f: dict(c) for f, c in confusion(points, "works").items()},
-               "pick": {f: dict(c) for f, c in confusion(points, "pick").items()}, "chosen": matrices}
+               "distinct_decision_points": len(distinct), "regret": regrets, "regret_pairs": pairs,
+               "works": {f: dict(c) for f, c in confusion(distinct, "works").items()},
+               "pick": {f: dict(c) for f, c in confusion(distinct, "pick").items()}, "chosen": matrices}
     write_atomic(folder / "oracle.json", json.dumps(summary, indent=1, sort_keys=True))
     return summary
