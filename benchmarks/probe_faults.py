@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from probe_threading_limit import CLASSES, run_one
+from probe_threading_limit import CLASSES, POLICY_HELP, checkpoint_for, policy_lines, run_one
 
 from forgeplus_control.budgets import default_budget_n
 from forgeplus_control.episode import EpisodeSettings
@@ -58,7 +58,7 @@ def _range(values: list[float], digits: int = 1) -> str:
 def build_table(out: Path) -> str:
     """``table.md`` from ``episodes.jsonl`` under ``out``; returns the markdown."""
     recs = load_records(out)
-    lines = ["# Recovery faults: the registered learned skill under each family", "",
+    lines = ["# Recovery faults: the learned skill under each family", "", *policy_lines(recs),
              "`benchmarks/probe_faults.py` (its docstring). Fragile class at its class budget, recovery none, step cap",
              "30 s, pinned flow. Counts are episodes; 'peak' is the episode's peak contact [N] (staging included);",
              "'magnitude' is the fault record's drawn value (signed); 'grip tilt' is |grip tilt| at the skill's first",
@@ -106,21 +106,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=6, help="episodes per cell")
     p.add_argument("--seed", type=int, default=SEED0, help="first seed")
     p.add_argument("--step-cap-s", type=float, default=30.0, help="the gate's default")
-    p.add_argument("--policy", default="learned",
-                   help="learned (the registered checkpoints), or a folder holding <task>_<gripper>.pt (e.g. a "
-                        "train_all --out: a labelled ablation)")
+    p.add_argument("--policy", default="learned", help=POLICY_HELP)
     p.add_argument("--report", action="store_true", help="only rebuild the table from episodes.jsonl")
     return p
-
-
-def _policy(policy: str, task: str, gripper: str) -> str:
-    """The policy to load for one cell: ``learned``, or the cell's checkpoint in a folder."""
-    if policy == "learned":
-        return policy
-    path = Path(policy) / f"{task}_{gripper}.pt"
-    if not path.exists():
-        raise SystemExit(f"probe_faults: no checkpoint {path} (--policy is 'learned' or a folder of <task>_<gripper>.pt)")
-    return str(path.resolve())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -140,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     for n, (family, g, seed) in enumerate(todo, 1):
         task = FAMILIES[family]
         if (task, g) not in skills:
-            skills[task, g] = load_skill(_policy(args.policy, task, g), task, g)
+            skills[task, g] = load_skill(checkpoint_for(args.policy, task, g), task, g)
         skill, note = skills[task, g]
         cfg = default_config(task, g, FRAGILE[task], disturbance=family)
         f_max = default_budget_n(cfg.object_class)

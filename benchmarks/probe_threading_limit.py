@@ -197,6 +197,12 @@ def _fmt_range(v: list[float] | None, digits: int = 1) -> str:
     return "-" if v is None else f"{v[0]:.{digits}f}-{v[1]:.{digits}f}"
 
 
+def policy_lines(recs: list[dict[str, Any]]) -> list[str]:
+    """Which policy ran, per gripper, as the records say (``policy_note`` of :func:`load_skill`)."""
+    notes = sorted({(str(r["gripper"]), str(r.get("policy_note", "?"))) for r in recs})
+    return [*(f"- policy ({g}): {note}" for g, note in notes), ""]
+
+
 def build_table(out: Path) -> str:
     """``table.md`` and ``table.json`` from the episode files under ``out``; the markdown."""
     recs = load_records(out)
@@ -204,7 +210,8 @@ def build_table(out: Path) -> str:
     for r in recs:
         cells.setdefault(r["gripper"], {}).setdefault(float(r["tilt_deg"]), []).append(r)
     slips = sorted({float(r.get("slip_m", DEFAULT_SLIP_M)) for r in recs})
-    lines = ["# Threading limit: the registered skill over a fixed grip tilt (issue 25)", "",
+    lines = ["# Threading limit: the skill over a fixed grip tilt (issue 25)", "",
+             *policy_lines(recs),
              "`benchmarks/probe_threading_limit.py` (its docstring has the classification). slip_tilt with the tilt",
              "fixed (`slip_tilt_range_rad=(t, t)`, random sign), the slip's displacement along the approach axis "
              f"`slip_m` = {', '.join(f'{v * 1000:g} mm' for v in slips)}, ABS gear at 10 N, recovery none,",
@@ -238,10 +245,25 @@ def build_table(out: Path) -> str:
     return text
 
 
+POLICY_HELP = ("learned (the registered checkpoints), or a folder holding <task>_<gripper>.pt (e.g. a train_all "
+               "--out: a labelled ablation)")
+
+
+def checkpoint_for(policy: str, task: str, gripper: str) -> str:
+    """The policy to load for one cell: ``learned``, or the cell's checkpoint in a folder."""
+    if policy == "learned":
+        return policy
+    path = Path(policy) / f"{task}_{gripper}.pt"
+    if not path.exists():
+        raise SystemExit(f"no checkpoint {path} (--policy is 'learned' or a folder of <task>_<gripper>.pt)")
+    return str(path.resolve())
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--grippers", nargs="+", choices=GRIPPERS, default=list(GRIPPERS))
+    p.add_argument("--policy", default="learned", help=POLICY_HELP)
     p.add_argument("--tilts", nargs="+", type=float, default=list(TILTS_DEG), help="tilt magnitudes [deg]")
     p.add_argument("--seeds", type=int, default=6, help="episodes per cell")
     p.add_argument("--seed", type=int, default=SEED0, help="first seed")
@@ -264,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     todo = [job for job in todo if not _episode_path(args.out, *job).exists()]
     t_start, done = time.perf_counter(), 0
     for g in args.grippers:
-        skill, note = load_skill("learned", "gear", g)
+        skill, note = load_skill(checkpoint_for(args.policy, "gear", g), "gear", g)
         for t in args.tilts:
             cell = [s for (gg, tt, s) in todo if gg == g and tt == t]
             if not cell:
