@@ -88,6 +88,28 @@ os._exit(3)  # killed mid-episode
     assert not (tmp_path / "run" / "ep_0001" / "metadata.yaml").exists()  # the one in flight is lost
 
 
+def test_a_stop_that_lands_as_the_bag_is_indexed_leaves_no_episode_open(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch):
+    """SIGINT's KeyboardInterrupt may land anywhere in a node's callback: once the episode's
+    index line is written, the recorder must no longer be recording it (the evaluator's on-exit
+    finish would end it a second time, writing into a closed bag)."""
+    from forgeplus_eval import recording
+
+    written = recording.append_line
+
+    def then_interrupted(path: Path, line: str) -> None:
+        written(path, line)
+        raise KeyboardInterrupt
+
+    rec = EpisodeRecorder(tmp_path / "run")
+    monkeypatch.setattr(recording, "append_line", then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        record_episode(rec, "ep_0000", 4, 30.0)
+    assert not rec.recording
+    with Reader(tmp_path / "run" / "ep_0000") as reader:
+        assert reader.message_count == 9
+
+
 def test_recorder_errors_name_the_problem(tmp_path: Path):
     rec = EpisodeRecorder(tmp_path / "run")
     with pytest.raises(Exception, match="call begin"):

@@ -115,10 +115,16 @@ class EpisodeRecorder:
         path = self.run_dir / self._episode
         line = {"episode": self._episode, "bag": str(path.relative_to(self.run_dir)), "messages": self._counts,
                 **(summary or {})}
-        with self._dropped_on_failure():
+        # no episode is being recorded from here on, before the close: a node stopped (SIGINT's
+        # KeyboardInterrupt) once its index line is written must not find the bag still open and
+        # end it a second time (seen in CI: the evaluator's on-exit finish wrote to a closed bag)
+        self._writer = None
+        try:
             writer.close()
             append_line(self.run_dir / "episodes.jsonl", json.dumps(line, sort_keys=True) + "\n")
-        self._writer = None
+        except OSError as err:
+            self._writer = writer  # dropped as any failed write is: closed, its folder removed
+            raise self._drop(err) from err
         return path
 
     @contextlib.contextmanager
