@@ -14,7 +14,6 @@ import itertools
 import os
 import sys
 import tempfile
-import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -39,13 +38,7 @@ _DOMAIN_LO, _DOMAIN_HI = 10, 101  # well inside Fast DDS's valid range (0..232)
 _runs = itertools.count()
 _LOCK_DIR = Path(tempfile.gettempdir()) / "forgeplus-ros-domains"
 _claimed: dict[int, int] = {}  # domain id -> the descriptor holding its lock
-# Domains this process found foreign nodes on, each with the time [monotonic s] until which it is not
-# claimed automatically. Not for good: the sighting may be a stale participant of a graph that just
-# stopped there (its discovery data outlives it), and a process that starts graphs for long beside
-# others (a test worker beside sweeps) had avoided so many that every domain of the range was refused.
-# A domain that still has foreign nodes when tried again is seen by the graph's probe again.
-_avoided: dict[int, float] = {}
-AVOID_S = 120.0
+_avoided: set[int] = set()  # domains this process found foreign nodes on: never claimed automatically again
 
 
 def domain_id_for_run(seed: int | None = None) -> int:
@@ -61,26 +54,16 @@ def domain_id_for_run(seed: int | None = None) -> int:
     start = seed if seed is not None else os.getpid() + 37 * next(_runs)
     for k in range(span):
         domain = _DOMAIN_LO + (start + k) % span
-        if domain not in _claimed and not _avoiding(domain) and _try_lock(domain):
+        if domain not in _claimed and domain not in _avoided and _try_lock(domain):
             return domain
     raise BringupError(f"every ROS domain of {_DOMAIN_LO}-{_DOMAIN_HI - 1} is claimed by a graph of this machine "
                        f"({_LOCK_DIR}); stop one, or give domain_id outside that range")
 
 
-def avoid_domain(domain_id: int, for_s: float = AVOID_S) -> None:
-    """Do not hand out ``domain_id`` automatically in this process for ``for_s`` seconds
-    (foreign nodes are on it: a tool that took no claim, or a graph's stale participants)."""
-    _avoided[domain_id] = time.monotonic() + for_s
-
-
-def _avoiding(domain_id: int) -> bool:
-    until = _avoided.get(domain_id)
-    if until is None:
-        return False
-    if time.monotonic() < until:
-        return True
-    del _avoided[domain_id]
-    return False
+def avoid_domain(domain_id: int) -> None:
+    """Never hand out ``domain_id`` automatically again in this process (foreign nodes are on
+    it: a tool that took no claim)."""
+    _avoided.add(domain_id)
 
 
 def claim_domain(domain_id: int) -> None:
