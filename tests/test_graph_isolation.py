@@ -20,7 +20,7 @@ from forgeplus_bringup.config import GraphConfig  # noqa: E402
 from forgeplus_bringup.errors import BringupError, EpisodeMismatch  # noqa: E402
 from forgeplus_bringup.graph import PROBE_S, Graph  # noqa: E402
 from forgeplus_bringup.process import NodeProcess  # noqa: E402
-from forgeplus_bringup.ros_env import (_DOMAIN_HI, _DOMAIN_LO, claim_domain, confined_env,  # noqa: E402
+from forgeplus_bringup.ros_env import (_DOMAIN_LO, claim_domain, confined_env,  # noqa: E402
                                        domain_id_for_run, release_domain)
 
 pytestmark = pytest.mark.xdist_group("ros_graph")
@@ -100,13 +100,12 @@ def test_an_explicit_domain_is_claimed_and_a_second_graph_on_it_is_refused(tmp_p
                                 f"claim_domain({domain})"], capture_output=True, text=True, cwd=ROOT)
         assert other.returncode != 0
         assert f"ROS domain {domain} is in use by another graph: pid {os.getpid()}" in other.stderr
-        # and no automatic claim hands it out
-        automatic = [domain_id_for_run() for _ in range(_DOMAIN_HI - _DOMAIN_LO - 1)]
-        try:
-            assert domain not in automatic
-        finally:
-            for d in automatic:
-                release_domain(d)
+        # and no automatic claim hands it out, not even one whose search starts at it (claiming the
+        # whole range to show this starved every other process's graphs, and a claim that failed
+        # midway kept them all: the 'every ROS domain is claimed' failures of CI beside sweeps)
+        automatic = domain_id_for_run(seed=domain - _DOMAIN_LO)
+        release_domain(automatic)
+        assert automatic != domain
     finally:
         first.stop()
     claim_domain(domain)  # given back by stop()
