@@ -231,6 +231,17 @@ def test_a_graph_that_does_not_come_up_is_started_again_whatever_the_restarts(tm
     assert result["records"][0]["bag"].startswith("graph1/")
 
 
+def test_a_sweep_of_baselines_alone_takes_its_budgets_from_the_sweeps_backend(tmp_path: Path):
+    from forgeplus_eval.shards import SweepSpec, ask_budgets
+
+    spec = SweepSpec(task="gear", flow="pinned", policy="learned", backend="reasoned", step_cap_s=12.0, seed=7200,
+                     recovery_baselines=("vision_proxy", "rules", "press_harder"))
+    # the first cell a sweep of --recovery vision_proxy rules ... --budget supervisor asks through
+    [answer] = ask_budgets(spec, ("supervisor", "vision_proxy", "franka_hand", "abs_gear", "tilt"), ["abs_gear"],
+                           tmp_path).values()
+    assert answer["backend"] == "reasoned" and answer["valid"] and answer["f_max_n"] == 10.0
+
+
 def test_a_killed_sweep_is_continued_by_resume(tmp_path: Path):
     out = tmp_path / "resumed"
     args = ["--recovery", "none", "--disturbance", "none", "--episodes", "3", "--seed", "7200", "--shard-size", "1",

@@ -279,10 +279,12 @@ def episode_budget_n(spec: SweepSpec, cell: Cell, seed: int) -> float:
 def ask_budgets(spec: SweepSpec, cell: Cell, classes: Sequence[str], out_dir: Path) -> dict[str, dict[str, Any]]:
     """The budget setter's answer for each object class, asked once through the supervisor node
     of ``cell``'s graph, started alone (so every shard of a class gets the same F_max, whichever
-    backend)."""
+    backend). The budget setter is the sweep's backend, also where ``cell``'s recovery is a
+    baseline served by the supervisor node (a baseline sets no budgets)."""
     from forgeplus_bringup.graph import Graph
 
-    with Graph(graph_config(spec, cell, out_dir), only=("supervisor",)) as graph:
+    budget_cell = (cell[0], "supervisor", *cell[2:])
+    with Graph(graph_config(spec, budget_cell, out_dir), only=("supervisor",)) as graph:
         answers = {c: graph.set_budget(c) for c in classes}
     return {c: {k: a[k] for k in ("f_max_n", "valid", "backend", "fallback_reason", "rationale")}
             for c, a in answers.items()}
