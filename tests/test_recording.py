@@ -152,3 +152,24 @@ def test_replay_flags_a_bag_whose_record_disagrees(tmp_path: Path, capsys: pytes
     assert "| cell2/ep_0002_seed5 |" in (tmp_path / "r2" / "replay.md").read_text()
     assert replay.main([str(tmp_path / "empty")]) == 2
     assert "no such folder" in capsys.readouterr().err
+
+
+def test_a_stop_during_the_index_lines_sync_keeps_the_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """A reader (the graph's driver) may take a line as soon as it is written: a stop landing in
+    the sync after it must not cut the line back (CI: a swapped run's second episode was waited
+    for, then missing from episodes.jsonl)."""
+    import os
+
+    from forgeplus_eval import files
+
+    index = tmp_path / "episodes.jsonl"
+    files.append_line(index, '{"seed": 0}\n')
+
+    def interrupted(fd: int) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(files.os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        files.append_line(index, '{"seed": 1}\n')
+    monkeypatch.setattr(files.os, "fsync", os.fsync)
+    assert index.read_text().splitlines() == ['{"seed": 0}', '{"seed": 1}']

@@ -34,12 +34,19 @@ def append_line(path: Path, line: str) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         size = os.fstat(fd).st_size
+        whole = False
         try:
             view = memoryview(data)
             while view:
                 view = view[os.write(fd, view):]
+            whole = True
             os.fsync(fd)
         except BaseException as err:
+            # a stop (KeyboardInterrupt) once the whole line is written keeps it: a reader may
+            # have taken it already (a graph's driver, its verdict); a part line or a failed sync
+            # is cut back
+            if whole and not isinstance(err, OSError):
+                raise
             with contextlib.suppress(OSError):
                 os.ftruncate(fd, size)
             if isinstance(err, OSError):
