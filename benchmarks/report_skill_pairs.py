@@ -6,7 +6,8 @@
 Each ``SWEEP`` is a sweep's ``--out`` (its ``sweep.json``); the episodes of skill A are those of
 the ``--a`` sweeps, skill B's those of the ``--b`` sweeps. A cell is named without its budget
 (recovery, gripper, class, fault), and an episode is paired with the other skill's episode of
-the same cell and seed: the same part, fault draw and ``F_break``. A row per fault family and
+the same cell and seed: the same part, fault draw and ``F_break`` (checked). A later sweep's
+episode of a cell and seed replaces an earlier one's. A row per fault family and
 selector, pooled over grippers and classes: success, breaks and timeouts of each skill with
 Wilson 95% intervals, and the discordant pairs of each (only A : only B) with the exact McNemar
 p. Which policy each sweep ran is printed from its ``config``.
@@ -17,26 +18,26 @@ import argparse
 import json
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
 
 from forgeplus_eval.intervals import wilson_interval
-from forgeplus_eval.pairs import mcnemar_exact
+from forgeplus_eval.metrics import EpisodeFacts, split_cell
+from forgeplus_eval.pairs import PairedComparison, mcnemar_exact, pair_by_seed
+from forgeplus_eval.suite_table import read_suite
 
-OUTCOMES = ("success", "broken", "timed_out")
+OUTCOMES = {"success": lambda f: f.succeeded, "broken": lambda f: f.broken, "timed_out": lambda f: f.timed_out}
+Cell = tuple[str, str, str, str]  # (fault family, selector, gripper, class): the cell without its budget
 
 
-def _episodes(sweeps: list[Path]) -> tuple[dict[tuple[str, str, str, str, int], dict[str, bool]], list[str]]:
-    """(recovery, gripper, class, fault, seed) -> outcomes, and each sweep's policy line."""
-    out: dict[tuple[str, str, str, str, int], dict[str, bool]] = {}
+def _episodes(sweeps: list[Path]) -> tuple[dict[Cell, dict[int, EpisodeFacts]], list[str]]:
+    """Each cell's episodes by seed (a later sweep's episode of a cell and seed replaces an
+    earlier one's), and each sweep's policy line."""
+    out: dict[Cell, dict[int, EpisodeFacts]] = defaultdict(dict)
     policies = []
     for sweep in sweeps:
-        body = json.loads((sweep / "sweep.json").read_text())
-        policies.append(f"{sweep}: policy {body['config'].get('policy')}")
-        for e in body["episodes"]:
-            _budget, recovery, gripper, object_class, fault = str(e["cell"]).split("-")
-            v = e["verdict"]
-            out[recovery, gripper, object_class, fault, int(e["seed"])] = {
-                "success": bool(e["success"]), "broken": bool(v.get("broken")), "timed_out": bool(v.get("timed_out"))}
+        policies.append(f"{sweep}: policy {json.loads((sweep / 'sweep.json').read_text())['config'].get('policy')}")
+        for e in read_suite(sweep):
+            family, gripper, object_class, _cap = e.row
+            out[family, split_cell(e.facts.cell)["recovery"], gripper, object_class][e.facts.seed] = e.facts
     return out, policies
 
 
@@ -45,23 +46,25 @@ def _rate(k: int, n: int) -> str:
     return f"{k}/{n} ({lo:.2f}-{hi:.2f})"
 
 
-def table(a_name: str, a: dict[Any, dict[str, bool]], b_name: str, b: dict[Any, dict[str, bool]]) -> list[str]:
-    common = sorted(set(a) & set(b))
-    rows: dict[tuple[str, str], list[Any]] = defaultdict(list)
-    for key in common:
-        recovery, _gripper, _cls, fault, _seed = key
-        rows[fault, recovery].append(key)
-    lines = [f"Pairs: {len(common)} episodes that both skills ran (same cell and seed).", "",
+def table(a_name: str, a: dict[Cell, dict[int, EpisodeFacts]], b_name: str,
+          b: dict[Cell, dict[int, EpisodeFacts]]) -> list[str]:
+    """A row per fault family, selector and outcome, pooled over the cells both skills ran:
+    each cell's episodes paired by seed (:func:`forgeplus_eval.pairs.pair_by_seed`)."""
+    rows: dict[tuple[str, str], list[Cell]] = defaultdict(list)
+    for cell in sorted(set(a) & set(b)):
+        rows[cell[0], cell[1]].append(cell)
+    pairs = sum(pair_by_seed(a[c].values(), b[c].values()).pairs for c in set(a) & set(b))
+    lines = [f"Pairs: {pairs} episodes that both skills ran (same cell and seed).", "",
              f"| fault | selector | outcome | {a_name} | {b_name} | only {a_name} : only {b_name} | p |",
              "|---|---|---|---|---|---|---|"]
-    for (fault, recovery), keys in sorted(rows.items()):
-        for outcome in OUTCOMES:
-            ka = sum(a[k][outcome] for k in keys)
-            kb = sum(b[k][outcome] for k in keys)
-            only_a = sum(a[k][outcome] and not b[k][outcome] for k in keys)
-            only_b = sum(b[k][outcome] and not a[k][outcome] for k in keys)
-            lines.append(f"| {fault} | {recovery} | {outcome} | {_rate(ka, len(keys))} | {_rate(kb, len(keys))} | "
-                         f"{only_a} : {only_b} | {mcnemar_exact(only_a, only_b):.3g} |")
+    for (fault, recovery), cells in sorted(rows.items()):
+        for outcome, counts in OUTCOMES.items():
+            per_cell: list[PairedComparison] = [pair_by_seed(a[c].values(), b[c].values(), counts) for c in cells]
+            n = sum(p.pairs for p in per_cell)
+            only_a, only_b = sum(p.only_a for p in per_cell), sum(p.only_b for p in per_cell)
+            lines.append(f"| {fault} | {recovery} | {outcome} | {_rate(sum(p.successes_a for p in per_cell), n)} | "
+                         f"{_rate(sum(p.successes_b for p in per_cell), n)} | {only_a} : {only_b} | "
+                         f"{mcnemar_exact(only_a, only_b):.3g} |")
     return lines
 
 
