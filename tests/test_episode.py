@@ -114,7 +114,7 @@ def test_a_decision_that_never_comes_becomes_the_safe_default() -> None:
     waiting: list[int] = []
     world = World(cfg)
     world.tick_observers.append(lambda w: waiting.append(1))
-    settings = EpisodeSettings(step_cap_s=6.0, k_max=1, decision_timeout_s=0.3, decision_clock="realtime")
+    settings = EpisodeSettings(step_cap_s=6.0, k_max=1, decision_timeout_s=0.3, clock="realtime")
     result = run_episode(world, 0, 10.0, lambda req: _Slow(None, 0), settings)
     decision = result.decisions[0]
     assert decision["action"] == "retract_and_reapproach" and decision["source"] == "timeout"

@@ -10,13 +10,14 @@ from typing import Any
 
 import pytest
 
+from forgeplus_eval.cells import Cell
 from forgeplus_eval.errors import EvalError
 from forgeplus_eval.progress import SweepProgress
 from forgeplus_eval.shards import Shard, plan_shards
 from forgeplus_eval.sweep_results import SweepResults
 
-CELL_A = ("default", "none", "franka_hand", "abs_gear", "none")
-CELL_B = ("default", "none", "franka_hand", "abs_gear", "slip_tilt")
+CELL_A = Cell("default", "none", "franka_hand", "abs_gear", "none")
+CELL_B = Cell("default", "none", "franka_hand", "abs_gear", "slip_tilt")
 CONFIG = {"seed": 100, "task": "gear", "policy": "learned", "workers": 2, "out": "x", "episodes": 3}
 
 
@@ -135,7 +136,7 @@ def test_an_episode_of_another_cell_or_seed_is_never_taken():
     from forgeplus_eval.shards import SweepSpec, _check_cell
 
     spec = SweepSpec(task="gear", flow="pinned", policy="learned", backend="reasoned", step_cap_s=30.0, seed=7500)
-    cell = ("supervisor", "supervisor", "franka_hand", "abs_gear", "none")
+    cell = Cell("supervisor", "supervisor", "franka_hand", "abs_gear", "none")
     started = {"task": "gear", "gripper": "franka_hand", "object_class": "abs_gear", "flow": "pinned",
                "disturbance": "none", "recovery": "supervisor"}
     control = {"seed": 7500, "policy": "learned"}

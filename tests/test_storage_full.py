@@ -89,10 +89,11 @@ def test_a_journal_line_is_appended_whole_or_not_at_all(tmpfs: Mount):
 
 
 def test_the_results_raise_a_storage_error_and_keep_what_they_held(tmpfs: Mount):
+    from forgeplus_eval.cells import Cell
     from forgeplus_eval.sweep_results import SweepResults
 
     fs = tmpfs("256k")
-    cell = ("supervisor", "none", "franka_hand", "abs_gear", "none")
+    cell = Cell("supervisor", "none", "franka_hand", "abs_gear", "none")
     results = SweepResults(fs / "out", {"seed": 0, "note": "x" * 100_000}, [cell], lambda name, records: {},
                            lambda out, rows: None)
     results.open(resume=False)

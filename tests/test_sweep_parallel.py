@@ -205,12 +205,13 @@ def test_a_shard_that_fails_for_good_is_named_and_the_rest_finish(tmp_path: Path
 
 
 def test_a_graph_that_does_not_come_up_is_started_again_whatever_the_restarts(tmp_path: Path):
+    from forgeplus_eval.cells import Cell
     from forgeplus_eval.shards import GraphCache, Shard, SweepSpec, run_shard
 
     class SlowFirstDiscovery(GraphCache):
         """The first graph's discovery never completes, as seen in CI (nodes up, not seen)."""
 
-        def graph_for(self, spec: SweepSpec, cell: tuple[str, str, str, str, str]) -> object:
+        def graph_for(self, spec: SweepSpec, cell: Cell) -> object:
             if self.started == 0:
                 self.dir = self.root / "graph0"
                 self.started = 1
@@ -232,12 +233,13 @@ def test_a_graph_that_does_not_come_up_is_started_again_whatever_the_restarts(tm
 
 
 def test_a_sweep_of_baselines_alone_takes_its_budgets_from_the_sweeps_backend(tmp_path: Path):
+    from forgeplus_eval.cells import Cell
     from forgeplus_eval.shards import SweepSpec, ask_budgets
 
     spec = SweepSpec(task="gear", flow="pinned", policy="learned", backend="reasoned", step_cap_s=12.0, seed=7200,
                      recovery_baselines=("vision_proxy", "rules", "press_harder"))
     # the first cell a sweep of --recovery vision_proxy rules ... --budget supervisor asks through
-    [answer] = ask_budgets(spec, ("supervisor", "vision_proxy", "franka_hand", "abs_gear", "tilt"), ["abs_gear"],
+    [answer] = ask_budgets(spec, Cell("supervisor", "vision_proxy", "franka_hand", "abs_gear", "tilt"), ["abs_gear"],
                            tmp_path).values()
     assert answer["backend"] == "reasoned" and answer["valid"] and answer["f_max_n"] == 10.0
 

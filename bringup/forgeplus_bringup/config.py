@@ -10,10 +10,11 @@ import yaml
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
 from forgeplus_control.clamp import GLOBAL_CAP_N
+from forgeplus_control.episode import EpisodeSettings
 from forgeplus_control.primitives import RECOVERIES
 from forgeplus_llm.baselines import SUPERVISOR_BACKENDS
 from forgeplus_sim.catalog import classes_for_task
-from forgeplus_sim.config import CLOCKS, DISTURBANCES
+from forgeplus_sim.config import DISTURBANCES
 from forgeplus_sim.transport.params import CellParameters, validation_errors
 
 from .errors import BringupError
@@ -23,27 +24,23 @@ __all__ = ["GRAPH_RECOVERIES", "GraphConfig", "load_config"]
 GRAPH_RECOVERIES = RECOVERIES  # the control node's (forgeplus_control.primitives)
 
 
-class GraphConfig(CellParameters):
-    """A graph's configuration: the cell (its nodes' own cell parameters), the policy, the slow
-    layer, the run. Every field is checked when it is made (unknown fields, types, ranges,
+class GraphConfig(CellParameters, EpisodeSettings):
+    """A graph's configuration: the cell (its nodes' own cell parameters), how its episodes run
+    (:class:`forgeplus_control.episode.EpisodeSettings`, declared there alone), the policy, the
+    slow layer, the run. Every field is checked when it is made (unknown fields, types, ranges,
     the valid choices), and an error names the field, the value and what it may be."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
 
     policy: str = "learned"  # the registered checkpoint of the cell; expert; or a checkpoint path
     recovery: Literal[GRAPH_RECOVERIES] = "supervisor"  # type: ignore[valid-type]
     backend: Literal[SUPERVISOR_BACKENDS] = "reasoned"  # type: ignore[valid-type]
     backend_options: dict[str, Any] = Field(default_factory=dict)  # base_url, model, timeout_s, retries
     f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget
-    k_max: int = Field(default=5, ge=0)
-    step_cap_s: float = Field(default=30.0, gt=0.0)
-    decision_timeout_s: float = Field(default=10.0, gt=0.0)
     out_dir: str = "results/graph"  # bags and episodes.jsonl
     log_dir: str = ""  # per-node logs; empty: <out_dir>/logs
     domain_id: int = Field(default=-1, ge=-1, le=232)  # -1: one of its own
     compose: bool = False  # sim, control and evaluator in one process (the supervisor apart)
-    allow_force_escalation: bool = False  # the press_harder baseline's cell alone
-    clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]  # realtime: the sim ticks on the wall clock
     realtime_latency_ticks: int = Field(default=1, ge=0)  # real time: how old a command may be (forgeplus_sim.realtime)
 
     @model_validator(mode="after")

@@ -27,8 +27,10 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from forgeplus_control.control_node import ControlParameters
 from forgeplus_sim.identity import parse_identity
 from forgeplus_sim.transport.matching import wait_until
+from forgeplus_sim.transport.params import CellParameters
 from forgeplus_sim.transport.names import (CLOCK, COMMAND, CONTACT, ENCODE_SIGNATURE, EPISODE_EVENTS, GRAPH_SERVICES,
                                            JOINT_STATES, PART_POSE, RUN_EPISODE, SELECT_RECOVERY, SET_BUDGET, WRENCH)
 
@@ -88,13 +90,10 @@ class Graph:
         # record, and an answer that does not carry it is not this graph's (EpisodeMismatch)
         self.graph_id = uuid.uuid4().hex[:12]
         self.skipped_domains: list[tuple[int, list[str]]] = []  # (domain, foreign nodes seen there)
-        cell = {"task": c.task, "gripper": c.gripper, "object_class": c.object_class, "flow": c.flow,
-                "disturbance": c.disturbance, "clock": c.clock}
+        cell = c.model_dump(include={*CellParameters.model_fields, "clock"})  # the sim node's
         evaluator = {"out_dir": str(self.out_dir.resolve()), "graph_id": self.graph_id}
-        control = {**cell, "graph_id": self.graph_id, "policy": c.policy, "recovery": c.recovery,
-                   "f_max": float(c.f_max), "k_max": int(c.k_max),
-                   "step_cap_s": float(c.step_cap_s), "decision_timeout_s": float(c.decision_timeout_s),
-                   "allow_force_escalation": bool(c.allow_force_escalation)}
+        # the control node's own parameters, each as the configuration holds it
+        control = {**c.model_dump(include=set(ControlParameters.model_fields) - {"graph_id"}), "graph_id": self.graph_id}
         self.nodes: dict[str, NodeProcess]
         if c.compose:
             self.nodes = {

@@ -24,12 +24,12 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from typing import Literal
 from dataclasses import asdict
+from typing import Literal
 
 import numpy as np
-from pydantic import Field
 import rclpy
+from pydantic import ConfigDict, Field
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -39,7 +39,6 @@ from forgeplus_sim import World, default_config
 from forgeplus_sim.transport import cdr
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.transport.intra import IntraProcessBus, publish
-from forgeplus_sim.config import CLOCKS
 from forgeplus_sim.transport.lockstep import PhysicsLink, RosPhysicsLink, doubles
 from forgeplus_sim.transport.qos import RECORDED_QOS
 from forgeplus_sim.transport.matching import wait_until
@@ -126,18 +125,19 @@ def _encode_request(task: str, request: DecisionRequest) -> EncodeSignature.Requ
     return out
 
 
-class ControlParameters(CellParameters):
+class ControlParameters(CellParameters, EpisodeSettings):
     """The control node's parameters (their names, defaults and valid values)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
     policy: str = "learned"  # learned, expert or a checkpoint path (checked when loaded)
     recovery: Literal[RECOVERIES] = "none"  # type: ignore[valid-type]
     f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget
-    k_max: int = Field(default=5, ge=0)
-    step_cap_s: float = Field(default=30.0, gt=0.0)
-    decision_timeout_s: float = Field(default=10.0, gt=0.0)
-    clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]
-    allow_force_escalation: bool = False  # the press_harder baseline alone
     graph_id: str = ""  # the graph this node is part of: carried by every episode event and record
+
+    def settings(self) -> EpisodeSettings:
+        """How this node's episodes run."""
+        return EpisodeSettings(**self.model_dump(include=set(EpisodeSettings.model_fields)))
 
 
 class ControlNode(Node):
@@ -155,13 +155,12 @@ class ControlNode(Node):
         self.f_max_n = p.f_max or default_budget_n(self.config.object_class)
         self.recovery = p.recovery
         self.graph_id = p.graph_id
-        self.settings = EpisodeSettings(k_max=p.k_max, step_cap_s=p.step_cap_s, decision_timeout_s=p.decision_timeout_s,
-                                        decision_clock=p.clock, allow_force_escalation=p.allow_force_escalation)
+        self.settings = p.settings()
         # The lockstep link and the supervisor client live on a second node with its own
         # executor, spun from inside the run_episode callback.
         self.io = rclpy.create_node("control_io", context=self.context)
         self.link: PhysicsLink = (link or (lambda io: RosPhysicsLink(
-            io, timeout_s=30.0, realtime=self.settings.decision_clock == "realtime")))(self.io)
+            io, timeout_s=30.0, realtime=self.settings.clock == "realtime")))(self.io)
         self._select = self.io.create_client(SelectRecovery, SELECT_RECOVERY)
         self._encode = self.io.create_client(EncodeSignature, ENCODE_SIGNATURE)
         self._events = self.create_publisher(EpisodeEvent, EPISODE_EVENTS, RECORDED_QOS)
@@ -177,7 +176,7 @@ class ControlNode(Node):
         if self.recovery in MENU:
             return fixed_decision(self.recovery)
         task, k_max, timeout_s = self.config.task, self.settings.k_max, self.settings.decision_timeout_s
-        wait_s = 0.0 if self.settings.decision_clock == "realtime" else 0.005  # in real time the next tick is due
+        wait_s = 0.0 if self.settings.clock == "realtime" else 0.005  # in real time the next tick is due
         asked: list[_PendingAnswer] = []  # the episode's last decision asked
 
         def hook(request: DecisionRequest) -> _PendingAnswer:
@@ -233,7 +232,7 @@ class ControlNode(Node):
             self._event(int(request.seed), run_id, "started", started)
             world = self.link.make_world(self.config)
             self.link.begin_episode()
-            realtime = self.settings.decision_clock == "realtime"
+            realtime = self.settings.clock == "realtime"
             if realtime:
                 pause_gc()  # no collection pauses a tick of the wall clock
             try:
@@ -251,7 +250,7 @@ class ControlNode(Node):
         record = asdict(result)
         record.update({"run_id": run_id, "graph_id": self.graph_id, "f_max_n": f_max, "policy": self.policy,
                        "policy_note": self.policy_note,
-                       "clock": self.settings.decision_clock, "realtime": timing})
+                       "clock": self.settings.clock, "realtime": timing})
         self._event(int(request.seed), run_id, "ended", {"result": record})
         response.ok, response.message, response.result_json = True, "", json.dumps(record)
         self.get_logger().info(f"episode seed {request.seed}: {'task done' if result.completed else 'failed'}, "

@@ -23,10 +23,11 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Literal, Protocol
 
 import mujoco
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from forgeplus_sim.config import CLOCKS
 from forgeplus_sim.outcome import task_outcome
@@ -48,6 +49,7 @@ __all__ = [
     "RecoveryHook",
     "PendingDecision",
     "EpisodeSettings",
+    "episode_default",
     "EpisodeResult",
     "TickCommand",
     "run_episode",
@@ -110,21 +112,27 @@ def fixed_decision(action: str) -> RecoveryHook:
     return hook
 
 
-@dataclass(frozen=True, kw_only=True)
-class EpisodeSettings:
-    k_max: int = 5
-    step_cap_s: float = 30.0  # simulated seconds after staging
-    kill_switch_fraction: float | None = None  # back off when contact > fraction * F_max
+class EpisodeSettings(BaseModel):
+    """How an episode runs: the one declaration of these settings and their defaults (the
+    control node's parameters, a graph's configuration and the sweep's and gate's options all
+    take them from here). Checked when made; an error names the field and the valid values."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    k_max: int = Field(default=5, ge=0)  # recovery attempts
+    step_cap_s: float = Field(default=30.0, gt=0.0)  # simulated seconds after staging
+    kill_switch_fraction: float = Field(default=0.0, ge=0.0)  # 0: off; else back off when contact > fraction * F_max
     allow_force_escalation: bool = False  # the press_harder baseline only: F_max may grow
     # A pending decision (another process) waits at most this long [s of wall time].
-    # "lockstep": the clock stops while it waits (episodes stay deterministic);
+    decision_timeout_s: float = Field(default=10.0, gt=0.0)
+    # "lockstep": the clock stops while a decision is pending (episodes stay deterministic);
     # "realtime": the arm holds under the clamp, one tick after another, meanwhile.
-    decision_timeout_s: float = 10.0
-    decision_clock: str = "lockstep"
+    clock: Literal[CLOCKS] = "lockstep"  # type: ignore[valid-type]
 
-    def __post_init__(self) -> None:
-        if self.decision_clock not in CLOCKS:
-            raise ValueError(f"unknown decision_clock {self.decision_clock!r}; valid: {', '.join(CLOCKS)}")
+
+def episode_default(name: str) -> Any:
+    """The default of one of :class:`EpisodeSettings`' fields (for the options that offer it)."""
+    return EpisodeSettings.model_fields[name].default
 
 
 @dataclass
@@ -330,7 +338,7 @@ class _Run:
         f_cmd = action.f_cmd_n
         dpos = action.dpos_m
         kill = self.cfg.kill_switch_fraction
-        if kill is not None and world.last_contact.peak_env_normal_n > kill * ctrl.clamp.f_max_n:
+        if kill > 0.0 and world.last_contact.peak_env_normal_n > kill * ctrl.clamp.f_max_n:
             dpos = np.array([0.0, 0.0, 0.0005])  # back off, stop pressing
             f_cmd = np.zeros(3)
             self.kill_ticks += 1
@@ -473,5 +481,5 @@ def _await(answer: RecoveryDecision | PendingDecision, cfg: EpisodeSettings, tic
         if time.monotonic() > deadline:
             return RecoveryDecision(SAFE_ACTION, {}, source="timeout",
                                     record={"fallback_reason": f"no decision within {cfg.decision_timeout_s:g} s"})
-        if cfg.decision_clock == "realtime":
+        if cfg.clock == "realtime":
             tick()  # hold under the clamp while the slow layer thinks

@@ -32,12 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from forgeplus_control.episode import episode_default
+
 from .presets import LOCAL_MODEL
 
 __all__ = ["FailurePoint", "failure_points", "ask_selectors", "main", "summary_rows", "SELECTOR_NAMES"]
 
 HOVER_WINDOW_TICKS, JAM_WINDOW_TICKS = 300, 60  # forgeplus_control.detector's defaults
-K_MAX = 5  # the episode's attempt limit (forgeplus_control.episode.EpisodeSettings.k_max)
+K_MAX: int = episode_default("k_max")  # the episode's attempt limit
 SELECTOR_NAMES = ("reasoned", "reasoned_v2", "rules", "vision_proxy", "press_harder", "openai", "ollama")
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from forgeplus_sim import DISTURBANCES, FLOWS, GRIPPERS, TASKS, ForgeplusError, World, default_config
 
 from forgeplus_control.budgets import default_budget_n
-from forgeplus_control.episode import EpisodeSettings, RecoveryHook, fixed_decision, run_episode
+from forgeplus_control.episode import EpisodeSettings, RecoveryHook, episode_default, fixed_decision, run_episode
 from forgeplus_control.policy import POLICY_CHOICES, load_skill
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS, make_backend
@@ -61,10 +61,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--base-url", default=None, help="openai/ollama backends: server URL (or FORGEPLUS_LLM_BASE_URL)")
     p.add_argument("--model", default=None, help="openai/ollama backends: model name (or FORGEPLUS_LLM_MODEL)")
     p.add_argument("--flow", choices=FLOWS, default="pinned")
-    p.add_argument("--k-max", type=int, default=5)
-    p.add_argument("--step-cap-s", type=float, default=30.0, help="simulated seconds after staging")
+    p.add_argument("--k-max", type=int, default=episode_default("k_max"))
+    p.add_argument("--step-cap-s", type=float, default=episode_default("step_cap_s"), help="simulated seconds after staging")
     p.add_argument("--kill-switch", type=float, default=None, metavar="FRACTION",
-                   help="back off when contact passes FRACTION x F_max (off by default)")
+                   help="back off when contact passes FRACTION x F_max (off when not given)")
     p.add_argument("--json", type=Path, default=None, help="write the report here")
     return p
 
@@ -140,7 +140,8 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     f_max = args.f_max if args.f_max is not None else default_budget_n(cfg.object_class)
     world = World(cfg)
     selector = _llm_selector(args)
-    settings = EpisodeSettings(k_max=args.k_max, step_cap_s=args.step_cap_s, kill_switch_fraction=args.kill_switch,
+    kill = {} if args.kill_switch is None else {"kill_switch_fraction": args.kill_switch}
+    settings = EpisodeSettings(k_max=args.k_max, step_cap_s=args.step_cap_s, **kill,
                                allow_force_escalation=args.recovery == "press_harder")
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": code_version(),

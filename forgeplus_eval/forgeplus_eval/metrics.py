@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from .cells import CELL_KEYS, Cell
 from .intervals import wilson_interval
 from .tables import CI, write_tables
 
@@ -53,7 +54,6 @@ __all__ = ["CELL_KEYS", "backend_failures", "completed", "EpisodeFacts", "METRIC
            "TRANSFER_COLUMNS", "UNUSED", "cell_metrics", "facts_from_record", "interval", "selector_name", "split_cell",
            "transfer_rows", "uses_backend", "with_intervals", "with_run", "write_metric_tables"]
 
-CELL_KEYS = ("budget", "recovery", "gripper", "object_class", "disturbance")
 # each rate of a cell's row: (its count, its denominator), both columns of the row
 RATES = {"success_rate": ("success", "episodes"), "breakage_rate": ("breaks", "episodes"),
          "recovery_efficacy": ("recovered", "with_recovery")}
@@ -143,8 +143,8 @@ def completed(control: Mapping[str, Any]) -> bool:
 
 def split_cell(cell: str) -> dict[str, str]:
     """A sweep's cell name (budget-recovery-gripper-class-disturbance) as its parts."""
-    parts = cell.split("-")
-    return dict(zip(CELL_KEYS, parts, strict=True)) if len(parts) == len(CELL_KEYS) else {}
+    parsed = Cell.parse(cell)
+    return {} if parsed is None else parsed._asdict()
 
 
 def selector_name(cell: str, config: Mapping[str, Any]) -> str:

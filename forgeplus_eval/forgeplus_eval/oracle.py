@@ -41,6 +41,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from forgeplus_control.episode import episode_default
+
 from .errors import EvalError
 from .files import append_line, write_atomic
 
@@ -103,8 +105,9 @@ def episode_specs(results: Path) -> list[EpisodeSpec]:
                 gripper=str(vconf["gripper"]),
                 object_class=str(vconf["object_class"]), disturbance=str(vconf["disturbance"]),
                 flow=str(vconf["flow"]), policy=str(control.get("policy", config.get("policy", "learned"))),
-                f_max_n=float(rec["f_max_n"]), step_cap_s=float(config.get("step_cap_s") or 30.0),
-                k_max=int(config.get("k_max", 5)), allow_force_escalation=bool(vconf.get("allow_force_escalation")),
+                f_max_n=float(rec["f_max_n"]), step_cap_s=float(config.get("step_cap_s") or episode_default("step_cap_s")),
+                k_max=int(config.get("k_max", episode_default("k_max"))),
+                allow_force_escalation=bool(vconf.get("allow_force_escalation")),
                 seed=int(rec["seed"]), clock=str(control.get("clock", "lockstep")), control=control,
                 fault=dict(control.get("fault") or {"family": str(vconf["disturbance"])}),
                 recorded_success=bool(rec["verdict"].get("success"))))

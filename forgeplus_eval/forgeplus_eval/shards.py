@@ -27,14 +27,16 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from forgeplus_control.episode import episode_default
+
 from .budget_baselines import baseline_budget
+from .cells import Cell
 from .errors import EvalError, StorageError
 from .metrics import completed
 
-__all__ = ["Cell", "GRAPH_MODES", "GraphCache", "START_ATTEMPTS", "Shard", "ShardFailed", "SweepSpec", "ask_budgets", "cell_name",
+__all__ = ["GRAPH_MODES", "GraphCache", "START_ATTEMPTS", "Shard", "ShardFailed", "SweepSpec", "ask_budgets",
            "episode_budget_n", "plan_shards", "run_shard"]
 
-Cell = tuple[str, str, str, str, str]  # budget setter, recovery, gripper, object class, disturbance
 GRAPH_MODES = ("composed", "split")
 Event = dict[str, Any]
 
@@ -63,7 +65,7 @@ class SweepSpec(BaseModel):
     base_url: str | None = None
     model: str | None = None
     step_cap_s: float
-    decision_timeout_s: float = 10.0  # how long the control node waits for a recovery decision [s]
+    decision_timeout_s: float = episode_default("decision_timeout_s")  # how long the control node waits for a decision [s]
     llm_timeout_s: float | None = None  # the HTTP backend's per-request timeout [s] (None: the backend's own)
     seed: int  # episode i of a cell: seed + i
     graph: Literal["composed", "split"] = "composed"
@@ -77,20 +79,16 @@ class Shard(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    cell: tuple[str, str, str, str, str]
+    cell: Cell
     seeds: tuple[int, ...]
 
     @property
     def name(self) -> str:
-        return cell_name(self.cell)
+        return self.cell.name
 
     @property
     def shard_id(self) -> str:
         return f"{self.name}.seeds{self.seeds[0]}-{self.seeds[-1]}"
-
-
-def cell_name(cell: Sequence[str]) -> str:
-    return "-".join(cell)
 
 
 def plan_shards(cells: Iterable[Cell], seeds_of: Callable[[Cell], Sequence[int]], shard_size: int) -> list[Shard]:
@@ -258,7 +256,7 @@ def _check_cell(spec: SweepSpec, cell: Cell, seed: int, control: dict[str, Any],
     if control.get("policy") != spec.policy:
         wrong["policy"] = control.get("policy")
     if wrong:
-        raise EpisodeMismatch(f"episode seed {seed} of {cell_name(cell)} came back as another episode: "
+        raise EpisodeMismatch(f"episode seed {seed} of {cell.name} came back as another episode: "
                               + ", ".join(f"{k} {v!r} where {expected.get(k, seed if k == 'seed' else spec.policy)!r} "
                                           "was asked" for k, v in wrong.items()))
 
@@ -266,7 +264,7 @@ def _check_cell(spec: SweepSpec, cell: Cell, seed: int, control: dict[str, Any],
 def episode_budget_n(spec: SweepSpec, cell: Cell, seed: int) -> float:
     """The F_max [N] an episode of ``cell`` is given: the budget setter's for its class
     (``supervisor``), 0 for the control node's class table (``class_table``), or a baseline's."""
-    budget, object_class = cell[0], cell[3]
+    budget, object_class = cell.budget, cell.object_class
     if budget == "supervisor":
         if object_class not in spec.budgets:
             raise EvalError(f"no budget of the budget setter for {object_class!r} (ask_budgets first)")
@@ -283,7 +281,7 @@ def ask_budgets(spec: SweepSpec, cell: Cell, classes: Sequence[str], out_dir: Pa
     baseline served by the supervisor node (a baseline sets no budgets)."""
     from forgeplus_bringup.graph import Graph
 
-    budget_cell = (cell[0], "supervisor", *cell[2:])
+    budget_cell = cell._replace(recovery="supervisor")
     with Graph(graph_config(spec, budget_cell, out_dir), only=("supervisor",)) as graph:
         answers = {c: graph.set_budget(c) for c in classes}
     return {c: {k: a[k] for k in ("f_max_n", "valid", "backend", "fallback_reason", "rationale")}

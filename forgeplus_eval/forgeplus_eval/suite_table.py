@@ -24,6 +24,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from forgeplus_control.episode import episode_default
+
 from .errors import EvalError
 from .files import write_atomic
 from .intervals import wilson_interval
@@ -58,7 +60,7 @@ def read_suite(results: Path) -> list[SuiteEpisode]:
             vconf = rec["verdict"]["config"]
             fault = rec["control"].get("fault") or {"family": vconf["disturbance"]}
             row = (str(fault.get("family", vconf["disturbance"])), str(vconf["gripper"]), str(vconf["object_class"]),
-                   float(config.get("step_cap_s") or 30.0))
+                   float(config.get("step_cap_s") or episode_default("step_cap_s")))
             out.append(SuiteEpisode(row, selector_name(str(rec["cell"]), config),
                                     facts_from_record(str(rec["cell"]), rec), fault))
     return out

@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 
+from forgeplus_control.episode import episode_default
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS
 from forgeplus_llm.baselines import SELECTOR_BASELINES
@@ -58,7 +59,8 @@ from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
 from .provenance import append_run
 from .runners import PoolRunner, Runner, SerialRunner
-from .shards import GRAPH_MODES, START_ATTEMPTS, Cell, Shard, SweepSpec, ask_budgets, cell_name, plan_shards
+from .cells import Cell
+from .shards import GRAPH_MODES, START_ATTEMPTS, Shard, SweepSpec, ask_budgets, plan_shards
 from .sweep_results import SweepResults
 
 __all__ = ["main", "BUDGETS"]
@@ -103,8 +105,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="learned",
                    help="learned (the default: each gripper's registered checkpoint), expert (the training-only "
                         "scripted expert) or the path of a learned-policy checkpoint")
-    p.add_argument("--step-cap-s", type=float, default=None, help="simulated seconds after staging (default 30)")
-    p.add_argument("--decision-timeout-s", type=float, default=10.0,
+    p.add_argument("--step-cap-s", type=float, default=None,
+                   help=f"simulated seconds after staging (default {episode_default('step_cap_s'):g})")
+    p.add_argument("--decision-timeout-s", type=float, default=episode_default("decision_timeout_s"),
                    help="how long the control node waits for a recovery decision before its safe default [s]")
     p.add_argument("--llm-timeout-s", type=float, default=None,
                    help="the HTTP backend's per-request timeout [s] (default: the backend's, 10 s)")
@@ -153,8 +156,8 @@ def _note_budget_failures(budgets: dict[str, dict[str, Any]], cells: list[Cell])
     """Mark each budget the setter gave for want of a usable reply, with the cells that count it."""
     for object_class, b in budgets.items():
         b["backend_failure"] = budget_backend_failed(b)
-        b["backend_failure_counted_in"] = sorted(cell_name(c) for c in cells if c[0] == "supervisor"
-                                                 and c[3] == object_class) if b["backend_failure"] else []
+        b["backend_failure_counted_in"] = sorted(c.name for c in cells if c.budget == "supervisor"
+                                                 and c.object_class == object_class) if b["backend_failure"] else []
 
 
 def _warn_backend_failures(rows: list[dict[str, Any]]) -> int:
@@ -191,7 +194,7 @@ def _check(args: argparse.Namespace) -> str:
 # the options that say which cells a sweep runs (a preset sets them) and their defaults
 CELL_DEFAULTS: dict[str, Any] = {"task": "gear", "gripper": ["franka_hand"], "object_class": ["abs_gear"],
                                  "disturbance": ["slip"], "recovery": ["supervisor"], "budget": ["supervisor"],
-                                 "episodes": 4, "flow": "pinned", "step_cap_s": 30.0}
+                                 "episodes": 4, "flow": "pinned", "step_cap_s": episode_default("step_cap_s")}
 # what every group of a preset takes from the command line: how it runs, the policy, the seeds, the backend
 PRESET_PASSED = ("graph", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts", "overwrite", "seed",
                  "policy", "backend", "base_url", "model", "strict_backend")
@@ -284,8 +287,8 @@ def _sweep_cells(args: argparse.Namespace, argv: list[str] | None) -> int:
     config["policy_note"] = note
     for key in ("strict_backend", "oracle"):  # how the sweep ends, not what it measures (--resume may differ)
         del config[key]
-    cells: list[Cell] = list(itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
-                                               args.disturbance))
+    cells = [Cell(*axes) for axes in itertools.product(args.budget, args.recovery, args.gripper, args.object_class,
+                                                       args.disturbance)]
     results = SweepResults(args.out, config, cells, lambda name, records: _row(name, records, results.budgets),
                            lambda out, rows: write_metric_tables(out, "sweep", rows, f"Policy: {note}.",
                                                                      config=config))
@@ -309,9 +312,9 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
                      llm_timeout_s=args.llm_timeout_s, seed=args.seed, graph=args.graph, restarts=args.restarts,
                      policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
                      recovery_baselines=tuple(RECOVERY_BASELINES))
-    classes = sorted({c[3] for c in cells if c[0] == "supervisor"} - set(results.budgets))
+    classes = sorted({c.object_class for c in cells if c.budget == "supervisor"} - set(results.budgets))
     if classes and shards:
-        results.budgets.update(ask_budgets(spec, next(c for c in cells if c[0] == "supervisor"), classes,
+        results.budgets.update(ask_budgets(spec, next(c for c in cells if c.budget == "supervisor"), classes,
                                            args.out / "shards" / "budgets"))
         for object_class in classes:
             b = results.budgets[object_class]
@@ -319,8 +322,8 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
                   f"{'' if b['valid'] else ', fallback: ' + b['fallback_reason']})", file=sys.stderr, flush=True)
         _note_budget_failures(results.budgets, cells)
     spec = spec.model_copy(update={"budgets": {k: float(v["f_max_n"]) for k, v in results.budgets.items()}})
-    progress = SweepProgress({cell_name(c): len(seeds) for c in cells},
-                             {cell_name(c): len(results.done_seeds(c)) for c in cells})
+    progress = SweepProgress({c.name: len(seeds) for c in cells},
+                             {c.name: len(results.done_seeds(c)) for c in cells})
     print(f"sweep: {len(cells)} cell(s) x {len(seeds)} episode(s) on the {args.graph} graph, {len(shards)} "
           f"shard(s) of {f'up to {shard_size} episodes' if shard_size else 'a cell each'} on {runner.description}"
           f"{f'; {already} episode(s) resumed' if already else ''}", file=sys.stderr, flush=True)

@@ -27,7 +27,8 @@ from typing import Any
 from .bag_files import move_bag
 from .errors import EvalError, StorageError
 from .files import append_line, write_atomic
-from .shards import Cell, cell_name, summary
+from .cells import Cell
+from .shards import summary
 
 __all__ = ["RUNNER_KEYS", "SweepResults", "read_journal"]
 
@@ -96,7 +97,7 @@ class SweepResults:
         _cut_torn_line(self.journal)  # a driver killed mid-line: the next line starts on its own
         self.lost = list(before.get("lost_to_infrastructure", []))
         self.budgets = dict(before.get("budgets", {}))  # a resumed sweep keeps the budgets it ran with
-        names = {cell_name(c) for c in self.cells}
+        names = {c.name for c in self.cells}
         for record in read_journal(self.journal):
             bag = self.out / record["cell"] / record["verdict"]["bag"]
             if record["cell"] in names and (bag / "metadata.yaml").exists():
@@ -104,7 +105,7 @@ class SweepResults:
         return len(self.records)
 
     def done_seeds(self, cell: Cell) -> set[int]:
-        name = cell_name(cell)
+        name = cell.name
         return {seed for (c, seed) in self.records if c == name}
 
     def commit(self, result: dict[str, Any], work_dir: Path) -> list[dict[str, Any]]:
@@ -134,7 +135,7 @@ class SweepResults:
         self.failed.append({"shard": shard_id, "error": error})
 
     def ordered(self, cell: Cell) -> list[dict[str, Any]]:
-        name = cell_name(cell)
+        name = cell.name
         return [self.records[k] for k in sorted(k for k in self.records if k[0] == name)]
 
     def write(self) -> None:
@@ -145,11 +146,11 @@ class SweepResults:
             records = self.ordered(cell)
             if not records:
                 continue
-            rows.append(self._row(cell_name(cell), records))
+            rows.append(self._row(cell.name, records))
             episodes += [summary(r) for r in records]
             index = "".join(json.dumps(r["verdict"], sort_keys=True) + "\n" for r in records)
             with _storage():
-                write_atomic(self.out / cell_name(cell) / "episodes.jsonl", index)
+                write_atomic(self.out / cell.name / "episodes.jsonl", index)
         self.rows = rows
         body = {"config": self.config, "budgets": self.budgets, "cells": rows, "episodes": episodes,
                 "lost_to_infrastructure": self.lost, "failed_shards": self.failed,
