@@ -35,8 +35,8 @@ from forgeplus_eval.files import write_atomic
 from forgeplus_eval.provenance import append_run, code_version
 from forgeplus_sim import World, default_config
 from forgeplus_sim.staging import stage
+from forgeplus_sim.config import GRIPPERS
 
-GRIPPERS = ("franka_hand", "robotiq_2f140")
 FAMILIES = {"tilt": "gear", "grasp_offset": "gear", "aim_error": "gear", "stall": "gear",
             "rim_wedge": "bottle", "bottle_tilt": "bottle"}
 FRAGILE = {"gear": "abs_gear", "bottle": "glass_bottle"}

@@ -50,8 +50,8 @@ from forgeplus_eval.judge import judge_episode
 from forgeplus_eval.presets import RECOVERY_STEP_CAP_S
 from forgeplus_eval.provenance import append_run, code_version
 from forgeplus_sim import World, default_config
+from forgeplus_sim.config import GRIPPERS
 
-GRIPPERS = ("franka_hand", "robotiq_2f140")
 SEED0 = 920_000
 # Franka Emika Panda joint velocity limits [rad/s] (Franka Control Interface docs, "Robot and
 # interface specifications": 2.175 for joints 1-4, 2.61 for joints 5-7)

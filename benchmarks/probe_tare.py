@@ -30,9 +30,9 @@ from forgeplus_control.budgets import default_budget_n
 from forgeplus_control.episode import EpisodeSettings, run_episode
 from forgeplus_control.policy import load_skill
 from forgeplus_sim import World, default_config, sensing, staging
+from forgeplus_sim.config import GRIPPERS
 
 TASKS = {"bottle": ("glass_bottle", "robust_bottle"), "gear": ("abs_gear", "steel_gear")}
-GRIPPERS = ("franka_hand", "robotiq_2f140")
 SEEDS = (7300, 7301, 7302, 7303)
 GRIP_SETTLE_S = 0.15  # the pinned staging's settle before its tare (staging._stage_pinned)
 

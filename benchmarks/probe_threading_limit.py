@@ -54,8 +54,8 @@ from forgeplus_eval.judge import judge_episode
 from forgeplus_eval.provenance import append_run, code_version
 from forgeplus_sim import World, default_config
 from forgeplus_sim.disturbances import grip_tilt_rad
+from forgeplus_sim.config import GRIPPERS
 
-GRIPPERS = ("franka_hand", "robotiq_2f140")
 TILTS_DEG = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
 SEED0 = 910_000
 CLASSES = ("seated", "hover", "press", "touch")

@@ -32,8 +32,8 @@ from typing import Any
 
 from forgeplus_eval.gate import _parser as gate_parser
 from forgeplus_eval.gate import run_gate
+from forgeplus_sim.config import GRIPPERS
 
-GRIPPERS = ("franka_hand", "robotiq_2f140")
 CLASSES = ("abs_gear", "steel_gear")
 BOTTLE_CLASSES = ("glass_bottle", "robust_bottle")
 SECTIONS = ("clean", "bottle", "force", "slip")

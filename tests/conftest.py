@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from forgeplus_sim import World, default_config
+from forgeplus_sim.config import GRIPPERS
 from forgeplus_sim.staging import JointDrive, StagingResult, stage
 
-GRIPPER_NAMES = ("franka_hand", "robotiq_2f140")
+GRIPPER_NAMES = GRIPPERS  # forgeplus_sim.config's
 
 
 def staged(task: str, gripper: str, seed: int = 0, **overrides: object) -> tuple[World, StagingResult, JointDrive]:

@@ -40,7 +40,7 @@ from .errors import ControlError
 from .expert import ScriptedExpert
 from .impedance import ImpedanceController
 from .policy import Skill, SkillFactory
-from .primitives import MENU, SAFE_ACTION, PrimitiveContext, run_primitive
+from .primitives import SAFE_ACTION, PrimitiveContext, check_action, run_primitive
 
 __all__ = [
     "Phase",
@@ -102,8 +102,7 @@ RecoveryHook = Callable[[DecisionRequest], "RecoveryDecision | PendingDecision"]
 
 def fixed_decision(action: str) -> RecoveryHook:
     """A hook that always answers ``action`` (for tests and baselines)."""
-    if action not in MENU:
-        raise ValueError(f"unknown recovery action {action!r}; the menu is: {', '.join(MENU)}")
+    check_action(action)
 
     def hook(request: DecisionRequest) -> RecoveryDecision:
         del request

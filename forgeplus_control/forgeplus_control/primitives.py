@@ -21,34 +21,28 @@ from forgeplus_sim.world import World
 from .errors import ControlError
 from .impedance import ImpedanceController
 
-__all__ = ["MENU", "RECOVERIES", "SAFE_ACTION", "PARAM_BOUNDS", "PrimitiveContext", "PrimitiveResult", "bounded_params",
-           "run_primitive"]
-
-MENU: tuple[str, ...] = ("retract_and_reapproach", "wiggle_search", "rotate_align", "regrasp", "abort")
-# what a control node may be told to recover with: the supervisor's decision, none, or one menu action
-RECOVERIES: tuple[str, ...] = ("supervisor", "none", *MENU)
+__all__ = ["MENU", "PARAM_BOUNDS", "PRIMITIVES", "RECOVERIES", "SAFE_ACTION", "Primitive", "PrimitiveContext",
+           "PrimitiveResult", "bounded_params", "check_action", "run_primitive"]
 
 # What a decision that is missing, late or unusable becomes: a lift and re-approach under
 # the same F_max, which never adds force.
 SAFE_ACTION = "retract_and_reapproach"
 
-# name -> {param: (min, max, default)}; lengths [m], angles [deg], times [s]
-PARAM_BOUNDS: dict[str, dict[str, tuple[float, float, float]]] = {
-    "retract_and_reapproach": {"lift_m": (0.005, 0.03, 0.015)},
-    "wiggle_search": {"radius_m": (0.0002, 0.002, 0.0008), "duration_s": (0.5, 2.0, 1.0)},
-    "rotate_align": {"max_tilt_deg": (0.0, 5.0, 5.0), "shift_m": (0.0, 0.03, 0.02)},
-    "regrasp": {},
-    "abort": {},
-}
+Bounds = dict[str, tuple[float, float, float]]  # param -> (min, max, default); lengths [m], angles [deg], times [s]
+
+
+def check_action(action: str) -> None:
+    """Raise a ControlError naming the menu unless ``action`` is on it."""
+    if action not in PRIMITIVES:
+        raise ControlError(f"unknown recovery action {action!r}; the menu is: {', '.join(PRIMITIVES)}")
 
 
 def bounded_params(action: str, params: dict[str, float] | None = None) -> dict[str, float]:
     """The primitive's parameters with defaults filled in and every value clamped to its bounds."""
-    if action not in MENU:
-        raise ControlError(f"unknown recovery action {action!r}; the menu is: {', '.join(MENU)}")
+    check_action(action)
     out: dict[str, float] = {}
     given = params or {}
-    for name, (lo, hi, default) in PARAM_BOUNDS[action].items():
+    for name, (lo, hi, default) in PRIMITIVES[action].bounds.items():
         v = given.get(name, default)
         try:
             v = float(v)
@@ -161,13 +155,32 @@ def _abort(ctx: PrimitiveContext, p: dict[str, float]) -> int:
     return _lift(ctx, 0.03) + _hold(ctx, 24)
 
 
-_RUN: dict[str, Callable[[PrimitiveContext, dict[str, float]], int]] = {
-    "retract_and_reapproach": _retract_and_reapproach,
-    "wiggle_search": _wiggle_search,
-    "rotate_align": _rotate_align,
-    "regrasp": _regrasp,
-    "abort": _abort,
-}
+@dataclass(frozen=True)
+class Primitive:
+    """One menu action: its name, its parameters' bounds, what runs it, and what it does."""
+
+    name: str
+    bounds: Bounds
+    run: Callable[[PrimitiveContext, dict[str, float]], int]
+    description: str
+
+
+# The menu, in its order: the one list from which MENU, PARAM_BOUNDS, the reply schema's enum
+# and the recovery prompt's menu text derive.
+PRIMITIVES: dict[str, Primitive] = {p.name: p for p in (
+    Primitive("retract_and_reapproach", {"lift_m": (0.005, 0.03, 0.015)}, _retract_and_reapproach,
+              "lift by lift_m and hand back to the skill, which approaches again"),
+    Primitive("wiggle_search", {"radius_m": (0.0002, 0.002, 0.0008), "duration_s": (0.5, 2.0, 1.0)}, _wiggle_search,
+              "two circles of radius_m over duration_s, pressing at 0.3 x F_max"),
+    Primitive("rotate_align", {"max_tilt_deg": (0.0, 5.0, 5.0), "shift_m": (0.0, 0.03, 0.02)}, _rotate_align,
+              "lift 10 mm, level the part by at most max_tilt_deg, shift shift_m away from the lateral bias"),
+    Primitive("regrasp", {}, _regrasp, "lift 20 mm, place the part on the table, pick it again, carry it back to the hand-off"),
+    Primitive("abort", {}, _abort, "lift 30 mm and end the episode"),
+)}
+MENU: tuple[str, ...] = tuple(PRIMITIVES)
+PARAM_BOUNDS: dict[str, Bounds] = {name: p.bounds for name, p in PRIMITIVES.items()}
+# what a control node may be told to recover with: the supervisor's decision, none, or one menu action
+RECOVERIES: tuple[str, ...] = ("supervisor", "none", *MENU)
 
 
 def run_primitive(ctx: PrimitiveContext, action: str, params: dict[str, float] | None = None) -> PrimitiveResult:
@@ -176,7 +189,7 @@ def run_primitive(ctx: PrimitiveContext, action: str, params: dict[str, float] |
     f_max_before = ctx.controller.clamp.f_max_n
     t0 = ctx.world.data.time
     try:
-        _RUN[action](ctx, p)
+        PRIMITIVES[action].run(ctx, p)
         completed = True
     except StagingError:
         completed = False

@@ -18,9 +18,14 @@ from forgeplus_control.clamp import GLOBAL_CAP_N
 from .errors import EvalError
 from .fragility import draw_f_break
 
-__all__ = ["BUDGET_BASELINES", "ORACLE_MARGIN_N", "FIXED_BUDGET_N", "NO_CEILING_N", "BaselineBudget", "baseline_budget"]
+__all__ = ["BUDGETS", "BUDGET_BASELINES", "ORACLE_MARGIN_N", "FIXED_BUDGET_N", "NO_CEILING_N", "BaselineBudget",
+           "baseline_budget"]
 
 BUDGET_BASELINES: tuple[str, ...] = ("oracle", "fixed", "no_ceiling")
+# every budget setter a sweep offers, in the tables' order. supervisor (the default): the budget
+# setter's F_max from the object's identity, asked once per class before the shards run;
+# class_table: the paper's class budgets (forgeplus_control.budgets), a labelled baseline like the others
+BUDGETS: tuple[str, ...] = ("supervisor", "class_table", *BUDGET_BASELINES)
 ORACLE_MARGIN_N = 5.0  # the paper's epsilon
 FIXED_BUDGET_N = 60.0
 NO_CEILING_N = GLOBAL_CAP_N  # the ForceClamp's global cap alone

@@ -27,14 +27,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from forgeplus_llm.baselines import SELECTORS
+from forgeplus_sim.config import GRIPPERS
+
 from .errors import EvalError
 from .files import write_atomic
 
 __all__ = ["PRESETS", "SCALES", "Group", "RECOVERY_STEP_CAP_S", "LOCAL_MODEL", "describe", "run_preset"]
 
 SCALES = ("smoke", "standard", "full")
-GRIPPERS = ("franka_hand", "robotiq_2f140")
-SELECTORS = ("supervisor", "vision_proxy", "rules", "press_harder", "none")
 LOCAL_MODEL = "smollm2-135m-local"  # the label of the local model's rows (--model of the openai backend)
 # The local model (SmolLM2-135M on llama-server, 2 CPU threads) took 3-70 s per recovery decision and
 # 17 s per budget on this 2-core machine, depending on what else ran (forgeplus_llm.ask and a sweep

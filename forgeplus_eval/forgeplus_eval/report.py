@@ -44,8 +44,11 @@ from typing import Any
 
 import yaml
 
+from forgeplus_llm.baselines import SELECTORS
+
 from . import figures
 from .bag_read import BagError
+from .budget_baselines import BUDGETS
 from .errors import EvalError
 from .intervals import wilson_interval
 from .metrics import (CELL_KEYS, METRIC_COLUMNS, RATES, TRANSFER_COLUMNS, EpisodeFacts, completed, facts_from_record,
@@ -57,8 +60,6 @@ from .sweep_results import read_journal
 __all__ = ["Run", "load_run", "main", "write_report"]
 
 PAPER = Path(__file__).with_name("data") / "paper_tables.yaml"
-SELECTOR_ORDER = ("supervisor", "vision_proxy", "rules", "press_harder", "none")
-BUDGET_ORDER = ("supervisor", "class_table", "oracle", "fixed", "no_ceiling")
 TRACES_PER_SWEEP = 6  # the most cells of a sweep (not a preset) whose chosen episode's trace is drawn
 
 
@@ -178,7 +179,7 @@ def _budget_section(run: Run, paper: dict[str, Any]) -> list[str]:
         s = run.group(g)
         if s is None:
             continue
-        for r in sorted(s.rows, key=lambda r: BUDGET_ORDER.index(split_cell(r["cell"])["budget"])):
+        for r in sorted(s.rows, key=lambda r: BUDGETS.index(split_cell(r["cell"])["budget"])):
             budget = split_cell(r["cell"])["budget"]
             p = paper["budget"]["rows"].get(budget, {}) if g == "budget" else {}  # the paper has no local model
             label = s.label(budget)
@@ -206,7 +207,7 @@ def _recovery_section(run: Run, paper: dict[str, Any]) -> list[str]:
             if s is None:
                 continue
             cap = s.doc["config"].get("step_cap_s")
-            for r in sorted(s.rows, key=lambda r: SELECTOR_ORDER.index(split_cell(r["cell"])["recovery"])):
+            for r in sorted(s.rows, key=lambda r: SELECTORS.index(split_cell(r["cell"])["recovery"])):
                 sel = split_cell(r["cell"])["recovery"]
                 p = paper["recovery"][gripper].get(sel, {}) if g.endswith(short) else {}
                 n = r["episodes"]
@@ -264,7 +265,7 @@ class _Arm:
 
 def _order(factor: str, arm: _Arm) -> tuple[bool, int, str]:
     """The selectors (budgets) in the report's order, another backend's after them (as in the recovery table)."""
-    order = SELECTOR_ORDER if factor == "recovery" else BUDGET_ORDER
+    order = SELECTORS if factor == "recovery" else BUDGETS
     value, _, backend = arm.name.partition(" ")
     return (bool(backend), order.index(value) if value in order else len(order), arm.name)
 
@@ -357,7 +358,7 @@ def _fig_recovery(run: Run, paper: dict[str, Any], out: Path) -> Path | None:
         local = run.group(f"recovery-{short}-local")
         if local is not None and local.rows:
             by_sel["local model"] = local.rows[0]
-        names = [n for n in (*SELECTOR_ORDER, "local model") if n in by_sel]
+        names = [n for n in (*SELECTORS, "local model") if n in by_sel]
         width = 0.27
         for k, (metric, color) in enumerate(figures.OUTCOMES):
             xs = [i + (k - 1) * width for i in range(len(names))]
@@ -391,7 +392,7 @@ def _fig_overshoot(run: Run, out: Path) -> Path | None:
     over, ratio, labels = [], [], []
     for s in groups:
         for cell in sorted({r["cell"] for r in s.records},
-                           key=lambda c: BUDGET_ORDER.index(split_cell(c)["budget"])):
+                           key=lambda c: BUDGETS.index(split_cell(c)["budget"])):
             recs = [r for r in s.records if r["cell"] == cell]
             peaks = [(float(r["verdict"]["peak_contact_n"]), float(r["f_max_n"])) for r in recs]
             over.append([p - f for p, f in peaks])

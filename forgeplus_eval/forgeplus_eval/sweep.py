@@ -52,7 +52,7 @@ from forgeplus_llm.baselines import SELECTOR_BASELINES
 from forgeplus_llm.budget import budget_backend_failed
 from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
-from .budget_baselines import BUDGET_BASELINES
+from .budget_baselines import BUDGETS
 from .errors import EvalError, StorageError
 from .metrics import cell_metrics, facts_from_record, split_cell, write_metric_tables
 from .presets import PRESETS, SCALES, describe, run_preset
@@ -65,12 +65,7 @@ from .sweep_results import SweepResults
 
 __all__ = ["main", "BUDGETS"]
 
-# supervisor (the default): the budget setter's F_max from the object's identity, asked once per
-# class before the shards run; class_table: the paper's class budgets (forgeplus_control.budgets),
-# a labelled baseline like the others
-BUDGETS = ("supervisor", "class_table", *BUDGET_BASELINES)
 PRESET_SEED = 7200  # a preset's first seed: no training run used it (training seeds start at 100000)
-RECOVERY_BASELINES = SELECTOR_BASELINES  # served by the supervisor node, labelled ("none" is a recovery of its own here)
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
          "recovery": ["supervisor"], "budget": ["supervisor"], "episodes": 2}
 
@@ -91,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="; ".join(f"{task}: {', '.join(names)}" for task, names in DISTURBANCES.items()))
     p.add_argument("--recovery", nargs="+", default=None,
                    help=f"supervisor (its --backend decides), none, a fixed menu action ({', '.join(MENU)}), or a "
-                        f"baseline: {', '.join(RECOVERY_BASELINES)}")
+                        f"baseline: {', '.join(SELECTOR_BASELINES)}")
     p.add_argument("--budget", nargs="+", default=None,
                    help=f"budget setters: {', '.join(BUDGETS)} (supervisor, the default: the budget setter from the "
                         "object's identity, once per class; the others are labelled baselines)")
@@ -177,11 +172,11 @@ def _check(args: argparse.Namespace) -> str:
     from forgeplus_sim import default_config
     from forgeplus_sim.errors import ForgeplusError
 
-    recoveries = (*GRAPH_RECOVERIES, *RECOVERY_BASELINES)
+    recoveries = (*GRAPH_RECOVERIES, *SELECTOR_BASELINES)
     bad = [r for r in args.recovery if r not in recoveries]
     if bad:
         return f"unknown recovery {bad[0]!r}; valid: {', '.join(recoveries)}"
-    if "supervisor" in args.budget and args.backend in RECOVERY_BASELINES:
+    if "supervisor" in args.budget and args.backend in SELECTOR_BASELINES:
         return f"--budget supervisor needs an LLM backend ({', '.join(BACKENDS)}), not {args.backend!r}"
     for gripper, object_class, disturbance in itertools.product(args.gripper, args.object_class, args.disturbance):
         try:
@@ -311,7 +306,7 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
                      step_cap_s=args.step_cap_s, decision_timeout_s=args.decision_timeout_s,
                      llm_timeout_s=args.llm_timeout_s, seed=args.seed, graph=args.graph, restarts=args.restarts,
                      policy=args.policy if args.policy in ("expert", "learned") else str(Path(args.policy).resolve()),
-                     recovery_baselines=tuple(RECOVERY_BASELINES))
+                     recovery_baselines=tuple(SELECTOR_BASELINES))
     classes = sorted({c.object_class for c in cells if c.budget == "supervisor"} - set(results.budgets))
     if classes and shards:
         results.budgets.update(ask_budgets(spec, next(c for c in cells if c.budget == "supervisor"), classes,

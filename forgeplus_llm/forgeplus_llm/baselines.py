@@ -21,12 +21,14 @@ from .backends import BACKENDS
 from .errors import LlmError
 from .recovery import RecoveryOutcome, RecoveryRequest
 
-__all__ = ["RECOVERY_BASELINES", "SELECTOR_BASELINES", "SUPERVISOR_BACKENDS", "PRESS_HARDER_FACTOR", "VisionProxy", "Rules",
-           "PressHarder", "make_baseline"]
+__all__ = ["RECOVERY_BASELINES", "SELECTORS", "SELECTOR_BASELINES", "SUPERVISOR_BACKENDS", "PRESS_HARDER_FACTOR",
+           "VisionProxy", "Rules", "PressHarder", "make_baseline"]
 
 RECOVERY_BASELINES: tuple[str, ...] = ("vision_proxy", "rules", "press_harder", "none")
 # the baselines that select a recovery (make_baseline); "none" is no recovery at all
 SELECTOR_BASELINES: tuple[str, ...] = tuple(b for b in RECOVERY_BASELINES if b != "none")
+# who chooses the recoveries of a recovery sweep's cells, in the tables' order: the supervisor, then the baselines
+SELECTORS: tuple[str, ...] = ("supervisor", *RECOVERY_BASELINES)
 # what the supervisor node serves: a slow-layer backend, or a selector baseline (labelled)
 SUPERVISOR_BACKENDS: tuple[str, ...] = (*BACKENDS, *SELECTOR_BASELINES)
 PRESS_HARDER_FACTOR = 1.25
