@@ -30,8 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from forgeplus_eval.gate import _parser as gate_parser
-from forgeplus_eval.gate import run_gate
+from forgeplus_eval.gate import parse_request, run_gate
 from forgeplus_sim.config import GRIPPERS
 
 CLASSES = ("abs_gear", "steel_gear")
@@ -129,7 +128,7 @@ def main() -> int:
     t0 = time.perf_counter()
     for k, (section, name, gate_args) in enumerate(cells):
         path = args.out / section / (name.replace("/", "-") + ".json")
-        report = run_gate(gate_parser().parse_args([*gate_args, "--json", str(path)]), progress=False)
+        report = run_gate(parse_request([*gate_args, "--json", str(path)]), progress=False)
         rows.append(_row(section, name, report))
         (args.out / "report.json").write_text(json.dumps(rows, indent=1))
         (args.out / "report.md").write_text(_markdown(rows))

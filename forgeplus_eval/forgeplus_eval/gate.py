@@ -19,13 +19,15 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from forgeplus_sim import DISTURBANCES, FLOWS, GRIPPERS, TASKS, ForgeplusError, World, default_config
 
 from forgeplus_control.budgets import default_budget_n
+from forgeplus_control.clamp import GLOBAL_CAP_N
 from forgeplus_control.episode import EpisodeSettings, RecoveryHook, episode_default, fixed_decision, run_episode
 from forgeplus_control.policy import POLICY_CHOICES, load_skill
 from forgeplus_control.primitives import MENU
@@ -38,7 +40,36 @@ from .errors import EvalError
 from .judge import judge_episode
 from .provenance import code_version, machine
 
-__all__ = ["main", "release_totals", "run_gate"]
+__all__ = ["GateRequest", "main", "parse_request", "release_totals", "run_gate"]
+
+
+class GateRequest(BaseModel):
+    """What a gate runs (the command line fills it; a script builds it). Counts, seeds, the
+    budget and the fixed choices are checked when it is made; the other names (recovery,
+    disturbance, class, policy) when the gate starts, against the task."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    policy: str = "learned"
+    task: Literal[TASKS] = "gear"  # type: ignore[valid-type]
+    gripper: Literal[GRIPPERS] = "franka_hand"  # type: ignore[valid-type]
+    object_class: str | None = None  # the task's fragile class
+    episodes: int = Field(default=8, ge=1)
+    seed: int = Field(default=0, ge=0)  # episode i has seed + i
+    f_max: float | None = Field(default=None, gt=0.0, le=GLOBAL_CAP_N)  # None: the class budget [N]
+    disturbance: str = "none"
+    recovery: str = "none"
+    base_url: str | None = None
+    model: str | None = None
+    flow: Literal[FLOWS] = "pinned"  # type: ignore[valid-type]
+    k_max: int = Field(default=episode_default("k_max"), ge=0)
+    step_cap_s: float = Field(default=episode_default("step_cap_s"), gt=0.0)
+    kill_switch: float | None = Field(default=None, gt=0.0)  # None: off
+    json_path: Path | None = Field(default=None, alias="json")  # the report, rewritten after every episode
+
+    def record(self) -> dict[str, Any]:
+        """The request as the report's config (the command line's names)."""
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in self.model_dump(by_alias=True).items()}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -74,7 +105,17 @@ LLM_RECOVERY = BACKENDS
 BASELINE_RECOVERY = SELECTOR_BASELINES
 
 
-def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: object | None) -> RecoveryHook | None:
+def parse_request(argv: list[str] | None = None) -> GateRequest:
+    """The gate's command line as a request; an invalid value is an EvalError naming the option."""
+    args = vars(_parser().parse_args(argv))
+    try:
+        return GateRequest(**args)
+    except ValidationError as err:
+        raise EvalError("; ".join(f"--{'-'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']} (got {e.get('input')!r})"
+                                  for e in err.errors())) from err
+
+
+def _recovery_hook(args: GateRequest, task: str, seed: int, selector: object | None) -> RecoveryHook | None:
     """The episode's decision hook for ``--recovery`` (a new one per episode: seeded)."""
     if args.recovery == "none":
         return None
@@ -84,7 +125,7 @@ def _recovery_hook(args: argparse.Namespace, task: str, seed: int, selector: obj
     return selector_hook(chosen, task, args.k_max)  # type: ignore[arg-type]
 
 
-def _llm_selector(args: argparse.Namespace) -> object | None:
+def _llm_selector(args: GateRequest) -> object | None:
     """One selector (one backend client) for the whole gate, if ``--recovery`` names a backend."""
     if args.recovery not in LLM_RECOVERY:
         return None
@@ -126,16 +167,14 @@ def release_totals(records: list[dict[str, Any]]) -> dict[str, object]:
     }
 
 
-def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, object]:
-    """Run the gate described by parsed ``args``; returns (and writes) the report."""
+def run_gate(args: GateRequest, progress: bool = True) -> dict[str, object]:
+    """Run the gate ``args`` asks for; returns (and writes) the report."""
     skill, note = load_skill(str(args.policy), args.task, args.gripper)
     valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
     if args.recovery not in valid:
         raise EvalError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
     if args.disturbance not in DISTURBANCES[args.task]:
         raise EvalError(f"disturbance {args.disturbance!r} is not one of {', '.join(DISTURBANCES[args.task])} for {args.task}")
-    if args.episodes < 1:
-        raise EvalError(f"--episodes must be at least 1, got {args.episodes}")
     cfg = default_config(args.task, args.gripper, args.object_class, flow=args.flow, disturbance=args.disturbance)
     f_max = args.f_max if args.f_max is not None else default_budget_n(cfg.object_class)
     world = World(cfg)
@@ -143,7 +182,7 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
     kill = {} if args.kill_switch is None else {"kill_switch_fraction": args.kill_switch}
     settings = EpisodeSettings(k_max=args.k_max, step_cap_s=args.step_cap_s, **kill,
                                allow_force_escalation=args.recovery == "press_harder")
-    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    config = args.record()
     config.update({"object_class": cfg.object_class, "f_max_n": f_max, "code_version": code_version(),
                    "machine": machine(), "policy_note": note})
     records: list[dict[str, Any]] = []
@@ -169,16 +208,15 @@ def run_gate(args: argparse.Namespace, progress: bool = True) -> dict[str, objec
                   f"{' BAD-RELEASE' if result.bad_release else ''} "
                   f"attempts {result.attempts} peak {result.peak_contact_n:.1f} N "
                   f"decisions {[d['action'] for d in result.decisions]}", file=sys.stderr, flush=True)
-        if args.json is not None:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(report, indent=1))
+        if args.json_path is not None:
+            args.json_path.parent.mkdir(parents=True, exist_ok=True)
+            args.json_path.write_text(json.dumps(report, indent=1))
     return report
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
     try:
-        report = run_gate(args)
+        report = run_gate(parse_request(argv))
     except ForgeplusError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -41,6 +41,7 @@ import shlex
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +71,24 @@ QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance"
          "recovery": ["supervisor"], "budget": ["supervisor"], "episodes": 2}
 
 
+def _at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer of at least ``minimum``."""
+    def parse(text: str) -> int:
+        value = int(text)
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+    return parse
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a number above 0."""
+    value = float(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m forgeplus_eval.sweep", description=__doc__, epilog=describe(),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -93,18 +112,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", default="reasoned", help=f"the supervisor's backend: {', '.join(BACKENDS)}")
     p.add_argument("--base-url", default=None)
     p.add_argument("--model", default=None)
-    p.add_argument("--episodes", type=int, default=None, help="per cell (default 4; a preset's come from --scale)")
-    p.add_argument("--seed", type=int, default=None, help="episode i of a cell has seed --seed + i (default 0; "
+    p.add_argument("--episodes", type=_at_least(1), default=None, help="per cell (default 4; a preset's come from --scale)")
+    p.add_argument("--seed", type=_at_least(0), default=None, help="episode i of a cell has seed --seed + i (default 0; "
                                                           f"{PRESET_SEED} with a preset: seeds no training used)")
     p.add_argument("--flow", default=None, help="pinned, table_pick (default pinned)")
     p.add_argument("--policy", default="learned",
                    help="learned (the default: each gripper's registered checkpoint), expert (the training-only "
                         "scripted expert) or the path of a learned-policy checkpoint")
-    p.add_argument("--step-cap-s", type=float, default=None,
+    p.add_argument("--step-cap-s", type=_positive, default=None,
                    help=f"simulated seconds after staging (default {episode_default('step_cap_s'):g})")
-    p.add_argument("--decision-timeout-s", type=float, default=episode_default("decision_timeout_s"),
+    p.add_argument("--decision-timeout-s", type=_positive, default=episode_default("decision_timeout_s"),
                    help="how long the control node waits for a recovery decision before its safe default [s]")
-    p.add_argument("--llm-timeout-s", type=float, default=None,
+    p.add_argument("--llm-timeout-s", type=_positive, default=None,
                    help="the HTTP backend's per-request timeout [s] (default: the backend's, 10 s)")
     p.add_argument("--strict-backend", action="store_true",
                    help="exit 1 when any backend call failed (a decision or a budget taken from the fallback for want "
@@ -118,17 +137,17 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--graph", default="composed", choices=GRAPH_MODES,
                      help="composed: sim, control and evaluator in one process (the bulk runner); split: a process "
                           "per node")
-    run.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+    run.add_argument("--workers", type=_at_least(1), default=os.cpu_count() or 1,
                      help="worker processes on this machine, or Ray CPUs for --ray local (default: one per core; "
                           "1: the shards one after another in this process)")
     run.add_argument("--ray", default=None, metavar="ADDRESS",
                      help="run the shards as Ray tasks: 'local' starts a Ray head on 127.0.0.1 for the run, or the "
                           "address of a running cluster")
     run.add_argument("--ray-node-ip", default="127.0.0.1", help="this node's address for Ray (loopback by default)")
-    run.add_argument("--shard-size", type=int, default=0,
+    run.add_argument("--shard-size", type=_at_least(0), default=0,
                      help="episodes per shard (0: a cell per shard when serial, else up to 8, enough for every worker)")
-    run.add_argument("--retries", type=int, default=2, help="tries again of a shard whose worker process died")
-    run.add_argument("--restarts", type=int, default=2,
+    run.add_argument("--retries", type=_at_least(0), default=2, help="tries again of a shard whose worker process died")
+    run.add_argument("--restarts", type=_at_least(0), default=2,
                      help="graph restarts within a shard after one of its nodes died (the episode rerun); a graph "
                           f"that does not come up is started again up to {START_ATTEMPTS} times in a row regardless")
     run.add_argument("--resume", action="store_true",
