@@ -1,5 +1,5 @@
 """Every package's core imports with rclpy and every message package made unimportable
-(DESIGN.md: ROS-free cores, thin nodes); only the nodes, the ROS transport, the composed
+(docs/ARCHITECTURE.md: ROS-free cores, thin nodes); only the nodes, the ROS transport, the composed
 process, the process orchestration and the sweep over graphs need them."""
 from __future__ import annotations
 

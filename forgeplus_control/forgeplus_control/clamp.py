@@ -1,4 +1,4 @@
-"""ForceClamp: force authority of the fast loop (invariants 2-4 of DESIGN.md).
+"""ForceClamp: the force authority of the fast loop.
 
 Every commanded wrench is saturated to the episode's ``F_max`` (optionally per axis)
 and then to the fixed 120 N global cap, before every physics step, whatever the input:

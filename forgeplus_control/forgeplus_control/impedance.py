@@ -3,7 +3,7 @@
 The commanded Cartesian force is the spring-damper toward the target plus the skill's
 force command ``F_cmd``; the clamp saturates that whole force to ``F_max`` (and 120 N)
 and the resulting torques are held over the tick's physics steps. Diagonal Cartesian stiffness (about 300/300/1500 N/m and
-30 N m/rad inserted the held gear cleanly on these machines, DESIGN.md); a
+30 N m/rad inserted the held gear cleanly when this world was first measured); a
 mass-matrix-weighted law coupled the push sideways, so this law is J^T-based with
 gravity and Coriolis compensation from the model and a null-space posture term.
 The skill moves the target by bounded deltas per control tick, and the target's stretch

@@ -87,7 +87,7 @@ class WorldConfig:
 
     Noise values are standard deviations of Gaussian noise on what the fast loop sees;
     the privileged truth (for the evaluator and the scripted expert) stays noise-free.
-    Defaults follow FORGE / Isaac Lab Forge (DESIGN.md): fingertip pose noise 0.25 mm /
+    Defaults follow FORGE / Isaac Lab Forge's observation noise: fingertip pose noise 0.25 mm /
     0.1 deg, target position noise 1 mm; the F/T noise here is the sensor's own.
     """
 

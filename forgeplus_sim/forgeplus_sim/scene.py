@@ -1,7 +1,7 @@
 """Compose the MJCF of one scene: Panda arm + gripper + task fixtures + free part.
 
 The physics options are the ones measured to hold 0.4 mm clearances and friction grips
-on MuJoCo 4.0 (DESIGN.md): Newton solver, elliptic cone with impratio 10, noslip
+on MuJoCo 4.0 when this world was built: Newton solver, elliptic cone with impratio 10, noslip
 iterations for zero grip creep, 1/960 s timestep (8 substeps per 120 Hz control tick).
 """
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """Gear insertion: the Factory/FORGE GearMesh scene with a 0.4 mm diametral clearance.
 
-Geometry (FORGE / Isaac Lab Factory GearMesh, see DESIGN.md): a 5 mm base plate with
+Geometry (the dimensions of Isaac Lab Factory's GearMesh, which FORGE uses): a 5 mm base plate with
 three shafts along its x axis at +50.75 mm (small gear), +20.25 mm (medium, the target)
 and -30.25 mm (large); shafts 20 mm tall with radius 4.95 mm and a chamfered tip; the
 medium gear has a 35.5 mm hub and a 5.15 mm bore radius: 0.4 mm diametral clearance.
 
 The bore is a ring of boxes (exact flats at the bore radius, no convex decomposition
 that would close the gap), the shaft a cylinder with a convex frustum tip. Bore and
-shaft use margin 0 and the stiff contact of DESIGN.md (solref 0.004 1, solimp
+shaft use margin 0 and a stiff contact (solref 0.004 1, solimp
 0.95 0.99 0.001).
 
 The gripper does not touch the bore's boxes either: their outer faces make the hub a
