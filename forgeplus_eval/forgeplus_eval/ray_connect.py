@@ -109,7 +109,7 @@ def cluster_problem(address: str, node_ip: str = "127.0.0.1", timeout_s: float =
         socket.create_connection((host, int(port)), timeout=timeout_s).close()
     except OSError as err:
         return (f"no Ray cluster answers at {address} ({err.strerror or err}): start its head with "
-                f"`ray start --head --port {port} ...` (README, Ray), or give --ray the address it printed")
+                f"`ray start --head --port {port} ...` (docs/guide.md, Ray), or give --ray the address it printed")
     problem = prepare_driver()
     if problem:
         return problem

@@ -128,7 +128,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--strict-backend", action="store_true",
                    help="exit 1 when any backend call failed (a decision or a budget taken from the fallback for want "
                         "of a usable reply; counted per cell as backend_failures)")
-    p.add_argument("--quick", action="store_true", help="the README's small sweep (2 cells x 2 episodes)")
+    p.add_argument("--quick", action="store_true", help="the small sweep of ./dev main (2 cells x 2 episodes)")
     p.add_argument("--oracle", action="store_true",
                    help="then branch every decision point of the sweep into each menu action, by simulation "
                         "(forgeplus_eval.oracle: regret and confusion matrices in --out/oracle/)")
