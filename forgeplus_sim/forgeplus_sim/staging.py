@@ -52,6 +52,7 @@ PLACE_DROP_M = 0.0008  # a placed part is let go this far above the table
 TOUCH_GRIP_N = 4.0  # the grip closes with this force until both pads touch the part
 TOUCH_ZONE_M = 0.006  # ...from this far outside the part's width on
 GRIP_RAMP_S = 0.15  # then ramps to the configured grip force over this time
+OPENING_STILL_M = 2e-5  # the gripper opening moved less than this in a tick: still (closing or opening)
 # The Panda's published joint speed limits [rad/s] (Franka Emika, "Robot and interface
 # specifications": 2.175 for joints 1-4, 2.61 for joints 5-7). The sim enforces torque
 # limits only, so a paced move keeps its own peak under a share of these.
@@ -246,7 +247,7 @@ def _grip_until_closed(
         both = world.last_contact.pads_touching >= 2
         touched = touched + 1 if (both or touched) else 0
         now = world.gripper_opening_m()
-        stable = stable + 1 if abs(now - last) < 2e-5 and both and touched >= ramp else 0
+        stable = stable + 1 if abs(now - last) < OPENING_STILL_M and both and touched >= ramp else 0
         last = now
         if stable >= 6:
             return k
@@ -443,7 +444,7 @@ def _open_wait(drive: JointDrive, wait_s: float) -> int:
         drive.tick()
         if drive.pace is not None:
             now = world.gripper_opening_m()
-            moving = abs(now - last) >= 2e-5 or world.last_contact.pads_touching > 0
+            moving = abs(now - last) >= OPENING_STILL_M or world.last_contact.pads_touching > 0
             still, last = (0 if moving else still + 1), now
             if still >= drive.pace.still_ticks:
                 return k
