@@ -25,6 +25,7 @@ import math
 import sys
 from typing import Any
 
+from forgeplus_control.episode import episode_default
 from forgeplus_sim.catalog import ObjectIdentity, load_catalog, object_identity
 from forgeplus_sim.config import TASKS
 from forgeplus_sim.errors import ForgeplusError
@@ -64,7 +65,7 @@ def _parser() -> argparse.ArgumentParser:
             s.add_argument("--attempt", type=int, required=True)
             s.add_argument("--failure", choices=("jam", "hover"), default="jam")
             s.add_argument("--task", default="gear")
-            s.add_argument("--k-max", type=int, default=5)
+            s.add_argument("--k-max", type=int, default=episode_default("k_max"))
             s.add_argument("--previous-json", default="[]", help='earlier attempts: [["hover", "wiggle_search"], ...]')
     return p
 

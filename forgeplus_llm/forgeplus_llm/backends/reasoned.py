@@ -26,6 +26,7 @@ import json
 from typing import Any
 
 from forgeplus_control.budgets import BRITTLE_BUDGET_N, FRAGILE_BUDGET_N, MOST_FRAGILE_BUDGET_N, ROBUST_BUDGET_N
+from forgeplus_control.episode import episode_default
 
 from ..errors import BackendError
 from ..judgement import judge_identity
@@ -94,7 +95,7 @@ def recovery_v1(request: dict[str, Any]) -> dict[str, Any]:
     sig = ForceSignature.from_token(str(request.get("signature", "")))
     f_max = float(request.get("F_max_N", 0.0))
     attempt = int(request.get("attempt", 1))
-    k_max = int(request.get("max_attempts", 5))
+    k_max = int(request.get("max_attempts", episode_default("k_max")))
     previous = [(str(p.get("failure")), str(p.get("action"))) for p in request.get("previous_attempts", [])]
     peak, bias, slips = sig.peak_axial_N, sig.lateral_bias, sig.slip_events
     last = previous[-1] if previous else None
