@@ -32,6 +32,7 @@ from forgeplus_sim.config import GRIPPERS
 
 from .errors import EvalError
 from .files import write_atomic
+from .sweep_request import LIST_OPTIONS, SweepRequest
 
 __all__ = ["PRESETS", "SCALES", "Group", "RECOVERY_STEP_CAP_S", "LOCAL_MODEL", "describe", "run_preset"]
 
@@ -71,11 +72,17 @@ class Group:
     def count(self, scale: str) -> int:
         return self.episodes[SCALES.index(scale)]
 
-    def argv(self, scale: str) -> list[str]:
-        out: list[str] = []
-        for key, values in self.options.items():
-            out += [f"--{key}", *values]
-        return [*out, "--episodes", str(self.count(scale))]
+    def request(self, scale: str, passed: dict[str, Any], out: Path, base_url: str | None = None,
+                resume: bool = False) -> SweepRequest:
+        """This group's sweep at ``scale`` into ``out``: its cells, the options every group takes
+        from the command line (``passed``), and for a local-model group its server at ``base_url``."""
+        cells = {key.replace("-", "_"): values if key.replace("-", "_") in LIST_OPTIONS else values[0]
+                 for key, values in self.options.items()}
+        local = ({"backend": "openai", "base_url": base_url, "model": LOCAL_MODEL,
+                  "decision_timeout_s": LOCAL_DECISION_TIMEOUT_S, "llm_timeout_s": LOCAL_LLM_TIMEOUT_S}
+                 if self.local_model else {})
+        return SweepRequest(**{**passed, **cells, "episodes": self.count(scale), "out": out, **local,
+                               **({"resume": True} if resume else {})})
 
     def n_cells(self) -> int:
         n = 1
@@ -233,16 +240,17 @@ def _local_model(needed: bool) -> Iterator[str | None]:
         yield server.base_url
 
 
-SweepMain = Callable[[list[str]], int]
+SweepMain = Callable[[SweepRequest], int]
 IdentityRun = Callable[[Path, str | None], dict[str, Any]]
 
 
-def run_preset(preset: str, scale: str, out: Path, runner_argv: list[str], resume: bool, sweep: SweepMain,
+def run_preset(preset: str, scale: str, out: Path, passed: dict[str, Any], resume: bool, sweep: SweepMain,
                identity: IdentityRun) -> int:
     """Run every group of ``preset`` at ``scale`` into ``out/<group>/``; 1 if any group failed.
 
-    ``runner_argv``: the sweep options every group shares (how it runs, the policy, seeds);
-    ``sweep`` runs one group's sweep from its argv, ``identity`` the identity table."""
+    ``passed``: the sweep options every group shares (how it runs, the policy, seeds: fields of
+    :class:`.sweep_request.SweepRequest`); ``sweep`` runs one group's request, ``identity`` the
+    identity table."""
     groups = groups_of(preset)
     if scale not in SCALES:
         raise EvalError(f"unknown scale {scale!r}; valid: {', '.join(SCALES)}")
@@ -256,14 +264,10 @@ def run_preset(preset: str, scale: str, out: Path, runner_argv: list[str], resum
                 identity(out / g.name, base_url)
                 rc, argv = 0, ["identity_robustness", "--backend", "reasoned", "--local-model"]
             else:
-                argv = [*g.argv(scale), *runner_argv, "--out", str(out / g.name)]
-                if g.local_model:
-                    argv += ["--backend", "openai", "--base-url", str(base_url), "--model", LOCAL_MODEL,
-                             "--decision-timeout-s", f"{LOCAL_DECISION_TIMEOUT_S:g}",
-                             "--llm-timeout-s", f"{LOCAL_LLM_TIMEOUT_S:g}"]
-                if resume and (out / g.name / "sweep.json").exists():
-                    argv.append("--resume")
-                rc = sweep(argv)
+                request = g.request(scale, passed, out / g.name, base_url,
+                                    resume=resume and (out / g.name / "sweep.json").exists())
+                argv = request.command()
+                rc = sweep(request)
             state.finished(g, argv, rc, time.perf_counter() - t0)
     failed = [name for name, entry in state.groups.items() if entry.get("rc")]
     print(f"preset {preset} at scale {scale}: {len(groups)} group(s) in {state.wall_s():.0f} s"

@@ -45,6 +45,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
 
 from forgeplus_control.episode import episode_default
 from forgeplus_control.primitives import MENU
@@ -54,17 +55,18 @@ from forgeplus_llm.budget import budget_backend_failed
 from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGETS
+from .cells import Cell
 from .errors import EvalError, StorageError
 from .metrics import cell_metrics, facts_from_record, split_cell, write_metric_tables
 from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
 from .provenance import append_run
 from .runners import PoolRunner, Runner, SerialRunner
-from .cells import Cell
 from .shards import GRAPH_MODES, START_ATTEMPTS, Shard, SweepSpec, ask_budgets, plan_shards
+from .sweep_request import CELL_OPTIONS, SweepRequest
 from .sweep_results import SweepResults
 
-__all__ = ["main", "BUDGETS"]
+__all__ = ["BUDGETS", "main", "request_of", "run_sweep"]
 
 PRESET_SEED = 7200  # a preset's first seed: no training run used it (training seeds start at 100000)
 QUICK = {"gripper": ["franka_hand"], "object_class": ["abs_gear"], "disturbance": ["none", "slip_tilt"],
@@ -185,7 +187,7 @@ def _warn_backend_failures(rows: list[dict[str, Any]]) -> int:
     return total
 
 
-def _check(args: argparse.Namespace) -> str:
+def _check(args: SweepRequest) -> str:
     """What is wrong with the requested cells ("" if nothing), naming the valid choices."""
     from forgeplus_bringup.config import GRAPH_RECOVERIES
     from forgeplus_sim import default_config
@@ -205,10 +207,6 @@ def _check(args: argparse.Namespace) -> str:
     return ""
 
 
-# the options that say which cells a sweep runs (a preset sets them) and their defaults
-CELL_DEFAULTS: dict[str, Any] = {"task": "gear", "gripper": ["franka_hand"], "object_class": ["abs_gear"],
-                                 "disturbance": ["slip"], "recovery": ["supervisor"], "budget": ["supervisor"],
-                                 "episodes": 4, "flow": "pinned", "step_cap_s": episode_default("step_cap_s")}
 # what every group of a preset takes from the command line: how it runs, the policy, the seeds, the backend
 PRESET_PASSED = ("graph", "workers", "ray", "ray_node_ip", "shard_size", "retries", "restarts", "overwrite", "seed",
                  "policy", "backend", "base_url", "model", "strict_backend")
@@ -222,13 +220,13 @@ def main(argv: list[str] | None = None) -> int:
     request refused, :data:`STORAGE_EXIT_CODE` stopped for storage (the one line on stderr says
     what to free and the command that continues it)."""
     args = _parser().parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
     try:
-        return _sweep(args, argv)
+        return _sweep(args, given)
     except Exception as err:
         storage = StorageError.from_os_error(err)
         if storage is None:
             raise
-        given = list(sys.argv[1:] if argv is None else argv)
         resumable = (args.out / "sweep.json").exists() or (args.out / "preset.json").exists()
         print(storage.stop_line(args.out, _command(given, resumable)), file=sys.stderr, flush=True)
         return STORAGE_EXIT_CODE
@@ -242,38 +240,62 @@ def _command(given: list[str], resume: bool) -> str:
     return shlex.join([*words, "--resume"] if resume else words)
 
 
-def _sweep(args: argparse.Namespace, argv: list[str] | None) -> int:
-    rc = _run_preset(args) if args.preset else _sweep_cells(args, argv)
-    if args.preset in ("recovery-suite", "step-caps") and rc in (0, 1):
-        from .suite_table import write_suite
+def _sweep(args: argparse.Namespace, given: list[str]) -> int:
+    """The command line's sweep or preset."""
+    if args.preset:
+        rc = _run_preset(args)
+        if args.preset in ("recovery-suite", "step-caps") and rc in (0, 1):
+            from .suite_table import write_suite
 
-        write_suite(args.out)  # fault family x selector: suite.md
-        print(f"suite: the table in {args.out}/suite.md", file=sys.stderr)
-    if args.oracle and rc in (0, 1):
-        rc = max(rc, _oracle(args))
+            write_suite(args.out)  # fault family x selector: suite.md
+            print(f"suite: the table in {args.out}/suite.md", file=sys.stderr)
+        if args.oracle and rc in (0, 1):
+            rc = max(rc, _oracle(args.out, args.resume, args.overwrite, args.workers))
+        return rc
+    try:
+        request = request_of(args)
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return run_sweep(request, given)
+
+
+def request_of(args: argparse.Namespace) -> SweepRequest:
+    """The sweep the command line (not a preset) asks for: the options given, the defaults for
+    the rest, and ``--quick``'s cells."""
+    values = {k: v for k, v in vars(args).items() if v is not None and k in SweepRequest.model_fields}
+    if args.quick:
+        values.update(QUICK)
+    try:
+        return SweepRequest(**values)
+    except ValidationError as err:
+        raise EvalError("; ".join(f"--{'-'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']} "
+                                  f"(got {e.get('input')!r})" for e in err.errors())) from err
+
+
+def run_sweep(request: SweepRequest, argv: list[str] | None = None) -> int:
+    """Run ``request`` (``argv``: the command line recorded with it; default, its own); then,
+    with ``request.oracle``, the oracle on its decision points. Its exit code: 0 done, 1 a
+    shard failed for good, 2 the request refused."""
+    rc = _sweep_cells(request, request.command() if argv is None else argv)
+    if request.oracle and rc in (0, 1):
+        rc = max(rc, _oracle(request.out, request.resume, request.overwrite, request.workers))
     return rc
 
 
-def _oracle(args: argparse.Namespace) -> int:
-    """``--oracle``: the best action of every decision point of the sweep, into ``--out/oracle``."""
+def _oracle(results: Path, resume: bool, overwrite: bool, workers: int) -> int:
+    """``--oracle``: the best action of every decision point of the sweep, into ``results/oracle``."""
     from .oracle import main as oracle_main
 
-    out = args.out / "oracle"
-    resume = args.resume and (out / "oracle_episodes.jsonl").exists()
-    if args.overwrite and (out / "oracle_episodes.jsonl").exists():
+    out = results / "oracle"
+    again = resume and (out / "oracle_episodes.jsonl").exists()
+    if overwrite and (out / "oracle_episodes.jsonl").exists():
         shutil.rmtree(out)  # a preset's oracle: the groups' sweeps were replaced
-    return oracle_main([str(args.out), "--out", str(out), "--workers", str(max(1, args.workers)),
-                        *(["--resume"] if resume else [])])
+    return oracle_main([str(results), "--out", str(out), "--workers", str(max(1, workers)),
+                        *(["--resume"] if again else [])])
 
 
-def _sweep_cells(args: argparse.Namespace, argv: list[str] | None) -> int:
-    for key, value in CELL_DEFAULTS.items():
-        if getattr(args, key) is None:
-            setattr(args, key, value)
-    args.seed = 0 if args.seed is None else args.seed
-    if args.quick:
-        for key, value in QUICK.items():
-            setattr(args, key, value)
+def _sweep_cells(args: SweepRequest, argv: list[str]) -> int:
     if args.task not in TASKS:
         print(f"error: unknown task {args.task!r}; valid: {', '.join(TASKS)}", file=sys.stderr)
         return 2
@@ -297,7 +319,7 @@ def _sweep_cells(args: argparse.Namespace, argv: list[str] | None) -> int:
     except PolicyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    config = args.record()
     config["policy_note"] = note
     for key in ("strict_backend", "oracle"):  # how the sweep ends, not what it measures (--resume may differ)
         del config[key]
@@ -311,11 +333,11 @@ def _sweep_cells(args: argparse.Namespace, argv: list[str] | None) -> int:
     except EvalError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    append_run(args.out, list(sys.argv[1:] if argv is None else argv))
+    append_run(args.out, argv)
     return _run(args, cells, results, already)
 
 
-def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, already: int) -> int:
+def _run(args: SweepRequest, cells: list[Cell], results: SweepResults, already: int) -> int:
     """Plan the shards still to run, run them on the chosen runner, merge as they finish."""
     seeds = [args.seed + i for i in range(args.episodes)]
     runner = _runner(args)
@@ -361,21 +383,13 @@ def _run(args: argparse.Namespace, cells: list[Cell], results: SweepResults, alr
 
 def _run_preset(args: argparse.Namespace) -> int:
     """``--preset``: each of its groups a sweep of its own into ``--out/<group>/`` (:mod:`.presets`)."""
-    given = [k for k in CELL_DEFAULTS if getattr(args, k) is not None] + (["quick"] if args.quick else [])
+    given = [k for k in CELL_OPTIONS if getattr(args, k) is not None] + (["quick"] if args.quick else [])
     if given:
         print(f"error: --preset {args.preset} sets the cells itself; drop --{given[0].replace('_', '-')} "
               "(--scale sets the episodes)", file=sys.stderr)
         return 2
-    if args.seed is None:
-        args.seed = PRESET_SEED
-    runner_argv: list[str] = []
-    for key in PRESET_PASSED:
-        value = getattr(args, key)
-        flag = "--" + key.replace("_", "-")
-        if isinstance(value, bool):
-            runner_argv += [flag] if value else []
-        elif value is not None:
-            runner_argv += [flag, str(value)]
+    passed = {key: getattr(args, key) for key in PRESET_PASSED if getattr(args, key) is not None}
+    passed.setdefault("seed", PRESET_SEED)
 
     def identity(out: Path, base_url: str | None) -> dict[str, Any]:
         from .identity_robustness import run_for_preset
@@ -383,8 +397,7 @@ def _run_preset(args: argparse.Namespace) -> int:
         return run_for_preset(out, base_url)
 
     try:
-        return run_preset(args.preset, args.scale, args.out, runner_argv, args.resume,
-                          lambda group: _sweep(_parser().parse_args(group), group), identity)
+        return run_preset(args.preset, args.scale, args.out, passed, args.resume, run_sweep, identity)
     except StorageError:
         raise  # the preset stops: main says how to continue it
     except EvalError as err:
@@ -392,7 +405,7 @@ def _run_preset(args: argparse.Namespace) -> int:
         return 2
 
 
-def _runner(args: argparse.Namespace) -> Runner:
+def _runner(args: SweepRequest) -> Runner:
     if args.ray:
         from .ray_runner import RayRunner
 
@@ -400,7 +413,7 @@ def _runner(args: argparse.Namespace) -> Runner:
     return SerialRunner() if args.workers == 1 else PoolRunner(args.workers, args.retries)
 
 
-def _auto_shard_size(args: argparse.Namespace, n_cells: int, runner: Runner) -> int:
+def _auto_shard_size(args: SweepRequest, n_cells: int, runner: Runner) -> int:
     """Serial: a cell per shard (one graph). Else about four shards per worker, so that a
     worker done with a short cell helps with a long one: up to 4 episodes on a local pool
     (its workers keep their graph from one shard of a cell to the next) and up to 8 on Ray
