@@ -171,7 +171,7 @@ def _suite(task: str, local: bool) -> Group:
 _SUITE = (_suite("gear", False), _suite("bottle", False), _suite("gear", True), _suite("bottle", True))
 
 # The step budget in regrasp cycles (issue 25). The cycle measured here with the paced regrasp
-# (docs/findings-recovery.md section 2b: benchmarks/probe_regrasp_cycle.py, slip_tilt, seeds
+# (docs/findings-recovery.md section 2b: benchmarks/probes/probe_regrasp_cycle.py, slip_tilt, seeds
 # 920000-920011): detection 3.6-3.9 s + regrasp 9.66 s (Franka hand) / 9.42 s (2F-140) = 13.3 s on
 # both, then 2.6-2.9 s of skill to the seat. A cap of n cycles: n x 13.3 s + 3 s, the same on both
 # grippers (the paper sized its cap to about three of its own cycles of ~450 steps).

@@ -41,7 +41,7 @@ def apply_slip(world: World, rng: np.random.Generator) -> SlipEvent:
 
     The part's free joint is moved relative to the fingers, out of the palm, keeping
     its velocity (it moves on with the grip): no rotation is set. Whatever the pads do
-    with it then is physics (measured by benchmarks/probe_slip.py: with these pads and
+    with it then is physics (measured by benchmarks/probes/probe_slip.py: with these pads and
     noslip the displacement stays and the part does not tilt, under 0.25 deg).
 
     ``slip_mode="hand_set_tilt"`` (a labelled, non-physical option) also rotates the

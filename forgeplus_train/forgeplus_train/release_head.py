@@ -88,7 +88,7 @@ ORACLE_HOLD_TICKS = 10  # round 0: the label opens this many ticks after it turn
 FALLBACK_TICKS = 40  # later rounds: the label opens if the head has not by then
 HEAD_SEED = 500_000
 HEIGHT_INPUT = 32  # the feature of the part's height over its believed target [m]
-THRESHOLD_MARGIN_SIGMAS = 3.0  # benchmarks/probe_release_rule.py on seeds 600000 on (findings section 15)
+THRESHOLD_MARGIN_SIGMAS = 3.0  # benchmarks/probes/probe_release_rule.py on seeds 600000 on (findings section 15)
 
 
 def label_margin_m(config: WorldConfig, window_ticks: int, belief_ticks: int, sigmas: float) -> float:

@@ -1,14 +1,19 @@
 """Probe: a per-substep trace around the largest contact spike of one episode.
 
-    .venv/bin/python benchmarks/probe_spike_trace.py 100 steel_gear 7200 [expert|learned]
+    .venv/bin/python benchmarks/probes/probe_spike_trace.py 100 steel_gear 7200 [expert|learned]
 
 Arguments: the ceiling [N], the object class, the seed, the policy (default expert), the
 step cap [s] (default 8).
 Prints, for the 14 substeps before the spike and 6 after: the time [ms], the summed
 normal force on the part from everything but the pads [N], each pad's normal force on
 it [N], the two finger joints [mm], the finger equality's constraint force [N], the
-part's speed [m/s] and the arm's joint speed norm [rad/s]."""
-import sys, numpy as np, mujoco
+part's speed [m/s] and the arm's joint speed norm [rad/s].
+
+The finding it backs: docs/findings-skill.md, section 3; docs/findings-skill.md, section 6; docs/findings-skill.md, section 16.
+"""
+import sys
+import numpy as np
+import mujoco
 from forgeplus_sim import World, default_config, sensing
 from forgeplus_control.episode import run_episode, EpisodeSettings
 f, cls, seed = float(sys.argv[1]), sys.argv[2], int(sys.argv[3])
@@ -52,4 +57,6 @@ print("seated", r.seated, "peak", round(r.peak_contact_n, 1))
 k = int(np.argmax([x[1] for x in rows]))
 print("time_ms env_N pads_N finger_l_mm finger_r_mm eq_force part_v arm_qd")
 for row in rows[max(0, k - 14):k + 6]:
-    print(f"{row[0]*1000:9.2f} {row[1]:8.1f} {({n[-6:]: round(v,1) for n, v in row[2].items()})} {row[3]*1000:7.3f} {row[4]*1000:7.3f} {[round(e,1) for e in row[5]]} {row[6]:.3f} {row[7]:.3f}")
+    forces = {n[-6:]: round(v, 1) for n, v in row[2].items()}
+    print(f"{row[0]*1000:9.2f} {row[1]:8.1f} {forces} {row[3]*1000:7.3f} {row[4]*1000:7.3f} "
+          f"{[round(e, 1) for e in row[5]]} {row[6]:.3f} {row[7]:.3f}")

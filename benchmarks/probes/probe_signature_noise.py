@@ -1,12 +1,14 @@
 """Probe: how much of a hover signature's ``net_insert`` is the observation's noise.
 
-    .venv/bin/python benchmarks/probe_signature_noise.py --seeds 7200 7201 7202 7203
+    .venv/bin/python benchmarks/probes/probe_signature_noise.py --seeds 7200 7201 7202 7203
 
 Runs slip_tilt episodes of the learned skill in this process (Franka hand, fragile gear,
 10 N) and, at each recovery decision, compares the window the detector hands the encoder
 (the observed part height above the observed target, one sample per tick) with the true
 part height over the same ticks: the signature's ``net_insert`` (first sample minus last),
 the truth's, and the window's mean and spread. Prints one line per decision.
+
+The finding it backs: docs/findings-benchmark.md, section 5.
 """
 from __future__ import annotations
 
@@ -38,7 +40,8 @@ def main() -> int:
             z = np.asarray(true_z[-len(h):]) * 1e3
             print(f"seed {seed} attempt {req.attempt} {req.failure}: window {len(h)} ticks; net_insert observed "
                   f"{h[0] - h[-1]:+.2f} mm, true {z[0] - z[-1]:+.2f} mm; observed height sd {h.std():.2f} mm, "
-                  f"mean minus true mean {h.mean() - (z - float(world.data.site_xpos[world.target_site_id][2]) * 1e3).mean():+.2f} mm")
+                  f"mean minus true mean "
+                  f"{h.mean() - (z - float(world.data.site_xpos[world.target_site_id][2]) * 1e3).mean():+.2f} mm")
             return RecoveryDecision("regrasp")
         true_z.clear()
         run_episode(world, seed, 10.0, hook, EpisodeSettings(step_cap_s=25.0), skill=skill)

@@ -1,9 +1,9 @@
 """Probe: the threading limit, the grip tilt at which the registered skill stops seating (issue 25).
 
-    .venv/bin/python benchmarks/probe_threading_limit.py --out docs/results/threading-limit
-    .venv/bin/python benchmarks/probe_threading_limit.py --out /tmp/tl --seeds 1 --tilts 0 8   # a smoke
-    .venv/bin/python benchmarks/probe_threading_limit.py --out docs/results/threading-limit/tilt-only --slip-m 0
-    .venv/bin/python benchmarks/probe_threading_limit.py --out docs/results/threading-limit --report
+    .venv/bin/python benchmarks/probes/probe_threading_limit.py --out docs/results/threading-limit
+    .venv/bin/python benchmarks/probes/probe_threading_limit.py --out /tmp/tl --seeds 1 --tilts 0 8   # a smoke
+    .venv/bin/python benchmarks/probes/probe_threading_limit.py --out docs/results/threading-limit/tilt-only --slip-m 0
+    .venv/bin/python benchmarks/probes/probe_threading_limit.py --out docs/results/threading-limit --report
 
 For each gripper and each tilt magnitude t, the ``slip_tilt`` disturbance runs with the
 tilt fixed at t (``slip_tilt_range_rad=(t, t)``, a config override; the sign is still
@@ -31,6 +31,8 @@ over the skill's ticks (after staging):
 - ``touch``: not seated and neither of the two (brief contacts only).
 The failure detector's own verdicts (hover and jam detections, from the wrist F/T and the
 observed height) are recorded beside it as a cross-check.
+
+The finding it backs: docs/findings-recovery.md, section 1; docs/findings-recovery.md, section 5.
 """
 from __future__ import annotations
 
@@ -212,7 +214,7 @@ def build_table(out: Path) -> str:
     slips = sorted({float(r.get("slip_m", DEFAULT_SLIP_M)) for r in recs})
     lines = ["# Threading limit: the skill over a fixed grip tilt (issue 25)", "",
              *policy_lines(recs),
-             "`benchmarks/probe_threading_limit.py` (its docstring has the classification). slip_tilt with the tilt",
+             "`benchmarks/probes/probe_threading_limit.py` (its docstring has the classification). slip_tilt with the tilt",
              "fixed (`slip_tilt_range_rad=(t, t)`, random sign), the slip's displacement along the approach axis "
              f"`slip_m` = {', '.join(f'{v * 1000:g} mm' for v in slips)}, ABS gear at 10 N, recovery none,",
              "step cap 30 s, pinned flow. Counts are episodes; peaks are the episode's peak contact [N] (staging",

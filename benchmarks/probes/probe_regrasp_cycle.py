@@ -1,8 +1,8 @@
 """Probe: how long the regrasp cycle takes on each gripper, and where its time goes (issue 25).
 
-    .venv/bin/python benchmarks/probe_regrasp_cycle.py --out docs/results/regrasp-cycle
-    .venv/bin/python benchmarks/probe_regrasp_cycle.py --out /tmp/rc --seeds 1 --grippers franka_hand   # a smoke
-    .venv/bin/python benchmarks/probe_regrasp_cycle.py --out docs/results/regrasp-cycle --report
+    .venv/bin/python benchmarks/probes/probe_regrasp_cycle.py --out docs/results/regrasp-cycle
+    .venv/bin/python benchmarks/probes/probe_regrasp_cycle.py --out /tmp/rc --seeds 1 --grippers franka_hand   # a smoke
+    .venv/bin/python benchmarks/probes/probe_regrasp_cycle.py --out docs/results/regrasp-cycle --report
 
 Episodes as ``forgeplus_eval.gate --disturbance slip_tilt --recovery regrasp`` runs them
 (the registered learned skill, ABS gear at its 10 N budget, pinned flow, k_max 5), with the
@@ -27,6 +27,8 @@ position and the joint speeds. From these, per regrasp (a tick is 1/120 s):
   hover), the decision tick, the regrasp; and the re-seat after it.
 Each episode is written as ``<gripper>/seed<s>.json``; ``table.md`` and ``table.json``
 are rebuilt from those files alone (``--report`` rebuilds them without running).
+
+The finding it backs: docs/findings-recovery.md, section 2; docs/findings-recovery.md, section 2b.
 """
 from __future__ import annotations
 
@@ -302,7 +304,7 @@ def build_table(out: Path) -> str:
     """``table.md`` and ``table.json`` from the episode files under ``out``; the markdown."""
     recs = load_records(out)
     lines = ["# The regrasp cycle: where its time goes (issue 25)", "",
-             "`benchmarks/probe_regrasp_cycle.py` (its docstring says how it times). slip_tilt (7.5-9.5 deg), recovery",
+             "`benchmarks/probes/probe_regrasp_cycle.py` (its docstring says how it times). slip_tilt (7.5-9.5 deg), recovery",
              "regrasp (fixed), registered learned skill, ABS gear at 10 N, pinned flow, step cap 50 s. Ticks at 120 Hz;",
              "mean / min / max over the regrasps (or episodes) of a gripper.", ""]
     summary: dict[str, Any] = {}
@@ -319,7 +321,8 @@ def build_table(out: Path) -> str:
                   f"{sum(x['timed_out'] for x in e)} timed out; regrasps per episode "
                   f"{', '.join(str(len(r['regrasp_ticks'])) for r in rs)}.", "",
                   "| part of the cycle | ticks: mean / min / max (s) |", "|---|---|",
-                  f"| skill, hand-off to the first hover detection | {_stats([c['skill_ticks_to_detection'] for c in first], dt)} |",
+                  "| skill, hand-off to the first hover detection | "
+                  f"{_stats([c['skill_ticks_to_detection'] for c in first], dt)} |",
                   f"| of which: until the part is still (true height within 0.5 mm of its hover height) | "
                   f"{_stats([c['skill_ticks_until_still'] for c in first], dt)} |",
                   f"| of which: still, until the detector's window (300 ticks) fires | "
@@ -341,7 +344,8 @@ def build_table(out: Path) -> str:
             mean = sum(x["ticks"] for x in ls) / n_regrasps
             rows.append({"step": step, "what": what, "kind": kind, "ticks_mean": mean, "s": mean * dt,
                          "share": mean / total if total else 0.0, "measured": _measured(kind, ls)})
-            lines.append(f"| {step} | {what} | {kind} | {mean:.0f} | {mean * dt:.2f} | {mean / total:.0%} | {rows[-1]['measured']} |")
+            lines.append(f"| {step} | {what} | {kind} | {mean:.0f} | {mean * dt:.2f} | {mean / total:.0%} | "
+                         f"{rows[-1]['measured']} |")
         kinds = {k: sum(x["ticks_mean"] for x in rows if x["kind"] == k) for k in KINDS}
         lines += ["", "By kind (ticks per regrasp, mean): " + ", ".join(
             f"{k} {v:.0f} ({v * dt:.2f} s, {v / total:.0%})" for k, v in kinds.items() if v) + f"; total {total:.0f}.", ""]

@@ -1,6 +1,6 @@
 """Probe: how many of a DAgger round's labels come from the expert's own search state.
 
-    .venv/bin/python benchmarks/probe_dagger_labels.py --episodes 16
+    .venv/bin/python benchmarks/probes/probe_dagger_labels.py --episodes 16
 
 For each gripper, one round of training episodes (the training plan's, clean only, seed
 200000 on) is driven twice: by the expert alone, and by the registered learned checkpoint
@@ -8,6 +8,8 @@ with the expert's action on 30% of the ticks (a DAgger round). For every labelle
 records the expert's phase and whether its spiral search was running (its stall counter
 past ``stall_ticks``: a label the observation cannot predict). Prints, per gripper and
 driver, the share of labels in each phase and with the spiral on, and the seated episodes.
+
+The finding it backs: docs/findings-skill.md, section 6.
 """
 from __future__ import annotations
 

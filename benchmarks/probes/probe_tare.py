@@ -1,7 +1,7 @@
 """Probe: how much of the held part's weight the wrist F/T tare takes, and what the rest does.
 
-    .venv/bin/python benchmarks/probe_tare.py                       # the tare of every task, gripper and class
-    .venv/bin/python benchmarks/probe_tare.py --episodes robotiq_2f140 glass_bottle --seeds 7300 7301 7302 7303
+    .venv/bin/python benchmarks/probes/probe_tare.py                       # the tare of every task, gripper and class
+    .venv/bin/python benchmarks/probes/probe_tare.py --episodes robotiq_2f140 glass_bottle --seeds 7300 7301 7302 7303
 
 The tare (``forgeplus_sim.sensing.FtCompensator.tare``, called by the staging after the grip
 closes and settles) takes one sample of the external force as the payload's weight. The
@@ -13,7 +13,9 @@ first table gives, per task, gripper and class, that sample as a share of the pa
 registered learned skill, the gate's 30 s cap) twice per seed: with the tare as it is, and with
 the tare replaced by the part's true weight (a what-if, not the world), and prints the wrist
 force the detector saw in free space (the median over the skill's first 2 s) and its detections.
-Measurement, no tuning: docs/findings-recovery.md section 4e.
+Measurement, no tuning.
+
+The finding it backs: docs/findings-recovery.md, section 4e.
 """
 from __future__ import annotations
 

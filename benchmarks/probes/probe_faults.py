@@ -1,20 +1,22 @@
 """Probe: what the registered learned skill does under each recovery fault (measurement, no tuning).
 
-    .venv/bin/python benchmarks/probe_faults.py --out /tmp/faults-probe
-    .venv/bin/python benchmarks/probe_faults.py --out /tmp/fp --families stall --seeds 1   # a smoke
-    .venv/bin/python benchmarks/probe_faults.py --out /tmp/faults-probe --report
+    .venv/bin/python benchmarks/probes/probe_faults.py --out /tmp/faults-probe
+    .venv/bin/python benchmarks/probes/probe_faults.py --out /tmp/fp --families stall --seeds 1   # a smoke
+    .venv/bin/python benchmarks/probes/probe_faults.py --out /tmp/faults-probe --report
 
 For each fault family (forgeplus_sim.config.DISTURBANCES, the ones added with
 forgeplus_sim.faults) and each gripper: the task's fragile class at its class budget
 (ABS gear 10 N, glass bottle 8.8 N), the registered learned skill, recovery none, the
 gate's 30 s step cap, the pinned flow, seeds from 940000. Each episode runs as
-``benchmarks/probe_threading_limit.py`` runs it (its ``run_one``), and is classified by
+``benchmarks/probes/probe_threading_limit.py`` runs it (its ``run_one``), and is classified by
 its ``classify``: seated / hover / press / touch (see that docstring). The fault's record
 (``StagingResult.fault``: the drawn magnitudes) is taken from a staging of the same
 config and seed (staging is deterministic).
 
 Every episode is appended to ``episodes.jsonl`` when it ends (a rerun skips the ones
 there); ``table.md`` is rebuilt from that file alone after every episode.
+
+The finding it backs: docs/findings-recovery.md, section 3; docs/findings-recovery.md, section 5.
 """
 from __future__ import annotations
 
@@ -59,7 +61,7 @@ def build_table(out: Path) -> str:
     """``table.md`` from ``episodes.jsonl`` under ``out``; returns the markdown."""
     recs = load_records(out)
     lines = ["# Recovery faults: the learned skill under each family", "", *policy_lines(recs),
-             "`benchmarks/probe_faults.py` (its docstring). Fragile class at its class budget, recovery none, step cap",
+             "`benchmarks/probes/probe_faults.py` (its docstring). Fragile class at its class budget, recovery none, step cap",
              "30 s, pinned flow. Counts are episodes; 'peak' is the episode's peak contact [N] (staging included);",
              "'magnitude' is the fault record's drawn value (signed); 'grip tilt' is |grip tilt| at the skill's first",
              "tick [deg] (truth); 'unseated height' the final part height over its seat [mm] of the unseated ones.", "",

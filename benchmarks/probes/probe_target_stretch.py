@@ -1,7 +1,7 @@
 """Probe: how far the impedance target runs from the TCP in a skill's episodes, and at its peak contact.
 
-    .venv/bin/python benchmarks/probe_target_stretch.py robotiq_2f140 abs_gear --seed 7200 --episodes 8
-    .venv/bin/python benchmarks/probe_target_stretch.py robotiq_2f140 abs_gear --policy expert --episodes 4
+    .venv/bin/python benchmarks/probes/probe_target_stretch.py robotiq_2f140 abs_gear --seed 7200 --episodes 8
+    .venv/bin/python benchmarks/probes/probe_target_stretch.py robotiq_2f140 abs_gear --policy expert --episodes 4
 
 Per episode (clean, pinned, the class budget): seated, ticks, peak contact [N]; the target's
 lead below the TCP [mm] (median, 99th percentile, max; negative: above it), its largest
@@ -9,6 +9,8 @@ lateral stretch [mm]; at the tick of the peak contact, the lead then and 20 tick
 A learned skill acts by deltas on the target and (before the target was in its
 observation) could not see it; this is how a runaway target showed up
 (docs/findings-skill.md, section 8).
+
+The finding it backs: docs/findings-skill.md, section 8.
 """
 from __future__ import annotations
 

@@ -1,12 +1,14 @@
 """Probe: the peak contact of the scripted expert's press in the 0.4 mm bore, with the
 bore/shaft contact parameters edited in memory (nothing in the repo changes).
 
-    .venv/bin/python benchmarks/probe_contact.py --object-class steel_gear --f-max 100 \\
+    .venv/bin/python benchmarks/probes/probe_contact.py --object-class steel_gear --f-max 100 \\
         --variants base width_0p1mm impedance_0p99 --episodes 6
 
 Prints, per variant: seated and broken episodes (against the evaluator's per-episode
 F_break draw) and every episode's peak contact [N]; with --worst, the contacts of the
 substep with the largest summed normal force (geoms, normal force, penetration).
+
+The finding it backs: docs/findings-skill.md, section 3.
 """
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """Where would a release rule fire? The release head's logit on episodes held past the seat.
 
-    .venv/bin/python benchmarks/probe_release_rule.py --gripper franka_hand --object-class abs_gear \\
+    .venv/bin/python benchmarks/probes/probe_release_rule.py --gripper franka_hand --object-class abs_gear \\
         --episodes 128 --out /tmp/rule/franka_abs.npz
-    .venv/bin/python benchmarks/probe_release_rule.py --analyse /tmp/rule/franka_abs.npz
+    .venv/bin/python benchmarks/probes/probe_release_rule.py --analyse /tmp/rule/franka_abs.npz
 
 Until the gripper opens, the trunk moves the same whatever the release head says (the head
 reads the observation, it does not drive the arm), so one episode run with the head never
@@ -18,6 +18,8 @@ seated tick.
 Seeds start at 600000 by default: no training (100000), validation (300000), head
 (500000) or evaluation (below 100000) run uses them, so a rule read off here is not read
 off the gates it is tested on.
+
+The finding it backs: docs/findings-skill.md, section 15.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Probe: do PyTorch's CPU kernels give the same training bits whatever vector width they run at?
 
-    .venv/bin/python benchmarks/probe_kernel_bits.py
+    .venv/bin/python benchmarks/probes/probe_kernel_bits.py
 
 Trains one small MLP (the trunk's shape: 34 -> 256 -> 256 -> 8, Adam, 200 steps of 256
 samples, one thread, fixed seeds) in a fresh process for each setting below, and prints the
@@ -9,6 +9,8 @@ CPU: ATen's kernels at the machine's own capability or at ``default`` (no vector
 instructions), and MKL's code path as chosen, pinned to AVX2, or ``COMPATIBLE`` (MKL's
 conditional numerical reproducibility). Two settings that print the same hash computed the
 same bits. The machine's CPU and capability are printed first (findings-skill.md, sec. 16).
+
+The finding it backs: docs/findings-skill.md, section 16.
 """
 from __future__ import annotations
 

@@ -26,8 +26,10 @@ this process only, to explore what a displacement or a kick of the free joint do
 ``friction=<mu>`` (pad sliding friction), ``height=<scale>`` (pad half-height scale),
 ``noslip=<n>`` (noslip iterations), ``grip=<N>`` (grip force, a config field).
 
-    .venv/bin/python benchmarks/probe_slip.py [--seeds 64] [--seed 5000] [--out /tmp/probe_slip.json]
-    .venv/bin/python benchmarks/probe_slip.py --seeds 8 --variants teleport_approach kick_approach_0.6
+    .venv/bin/python benchmarks/probes/probe_slip.py [--seeds 64] [--seed 5000] [--out /tmp/probe_slip.json]
+    .venv/bin/python benchmarks/probes/probe_slip.py --seeds 8 --variants teleport_approach kick_approach_0.6
+
+The finding it backs: docs/findings-skill.md, section 1.
 """
 from __future__ import annotations
 
