@@ -19,9 +19,7 @@ from forgeplus_sim.transport.params import CellParameters, validation_errors
 
 from .errors import BringupError
 
-__all__ = ["GRAPH_RECOVERIES", "GraphConfig", "load_config"]
-
-GRAPH_RECOVERIES = RECOVERIES  # the control node's (forgeplus_control.primitives)
+__all__ = ["GraphConfig", "load_config"]
 
 
 class GraphConfig(CellParameters, EpisodeSettings):
@@ -33,7 +31,7 @@ class GraphConfig(CellParameters, EpisodeSettings):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
 
     policy: str = "learned"  # the registered checkpoint of the cell; expert; or a checkpoint path
-    recovery: Literal[GRAPH_RECOVERIES] = "supervisor"  # type: ignore[valid-type]
+    recovery: Literal[RECOVERIES] = "supervisor"  # type: ignore[valid-type]  # the control node's
     backend: Literal[SUPERVISOR_BACKENDS] = "reasoned"  # type: ignore[valid-type]
     backend_options: dict[str, Any] = Field(default_factory=dict)  # base_url, model, timeout_s, retries
     f_max: float = Field(default=0.0, ge=0.0, le=GLOBAL_CAP_N)  # 0: the class budget

@@ -32,7 +32,7 @@ from forgeplus_control.episode import EpisodeSettings, RecoveryHook, episode_def
 from forgeplus_control.policy import POLICY_CHOICES, load_skill
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS, make_backend
-from forgeplus_llm.baselines import SELECTOR_BASELINES, make_baseline
+from forgeplus_llm.baselines import IN_PROCESS_RECOVERIES, SELECTOR_BASELINES, make_baseline
 from forgeplus_llm.hook import selector_hook
 from forgeplus_llm.recovery import RecoverySelector
 
@@ -88,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
                           "tilt, a labelled option)")
     p.add_argument("--recovery", default="none",
                    help=f"none; a fixed menu action ({', '.join(MENU)}); a slow-layer backend "
-                        f"({', '.join(LLM_RECOVERY)}); or a baseline ({', '.join(BASELINE_RECOVERY)})")
+                        f"({', '.join(BACKENDS)}); or a baseline ({', '.join(SELECTOR_BASELINES)})")
     p.add_argument("--base-url", default=None, help="openai/ollama backends: server URL (or FORGEPLUS_LLM_BASE_URL)")
     p.add_argument("--model", default=None, help="openai/ollama backends: model name (or FORGEPLUS_LLM_MODEL)")
     p.add_argument("--flow", choices=FLOWS, default="pinned")
@@ -98,11 +98,6 @@ def _parser() -> argparse.ArgumentParser:
                    help="back off when contact passes FRACTION x F_max (off when not given)")
     p.add_argument("--json", type=Path, default=None, help="write the report here")
     return p
-
-
-# the slow layer's backends run in this process, the baselines beside them (forgeplus_llm owns both lists)
-LLM_RECOVERY = BACKENDS
-BASELINE_RECOVERY = SELECTOR_BASELINES
 
 
 def parse_request(argv: list[str] | None = None) -> GateRequest:
@@ -121,13 +116,13 @@ def _recovery_hook(args: GateRequest, task: str, seed: int, selector: object | N
         return None
     if args.recovery in MENU:
         return fixed_decision(args.recovery)
-    chosen = make_baseline(args.recovery, seed) if args.recovery in BASELINE_RECOVERY else selector
+    chosen = make_baseline(args.recovery, seed) if args.recovery in SELECTOR_BASELINES else selector
     return selector_hook(chosen, task, args.k_max)  # type: ignore[arg-type]
 
 
 def _llm_selector(args: GateRequest) -> object | None:
     """One selector (one backend client) for the whole gate, if ``--recovery`` names a backend."""
-    if args.recovery not in LLM_RECOVERY:
+    if args.recovery not in BACKENDS:
         return None
     options = {k: v for k, v in (("base_url", args.base_url), ("model", args.model)) if v is not None}
     return RecoverySelector(make_backend(args.recovery, **options))
@@ -170,9 +165,8 @@ def release_totals(records: list[dict[str, Any]]) -> dict[str, object]:
 def run_gate(args: GateRequest, progress: bool = True) -> dict[str, object]:
     """Run the gate ``args`` asks for; returns (and writes) the report."""
     skill, note = load_skill(str(args.policy), args.task, args.gripper)
-    valid = ("none", *MENU, *LLM_RECOVERY, *BASELINE_RECOVERY)
-    if args.recovery not in valid:
-        raise EvalError(f"unknown recovery {args.recovery!r}; valid: {', '.join(valid)}")
+    if args.recovery not in IN_PROCESS_RECOVERIES:
+        raise EvalError(f"unknown recovery {args.recovery!r}; valid: {', '.join(IN_PROCESS_RECOVERIES)}")
     if args.disturbance not in DISTURBANCES[args.task]:
         raise EvalError(f"disturbance {args.disturbance!r} is not one of {', '.join(DISTURBANCES[args.task])} for {args.task}")
     cfg = default_config(args.task, args.gripper, args.object_class, flow=args.flow, disturbance=args.disturbance)

@@ -50,7 +50,7 @@ from pydantic import ValidationError
 from forgeplus_control.episode import episode_default
 from forgeplus_control.primitives import MENU
 from forgeplus_llm.backends import BACKENDS
-from forgeplus_llm.baselines import SELECTOR_BASELINES
+from forgeplus_llm.baselines import CELL_RECOVERIES, SELECTOR_BASELINES
 from forgeplus_llm.budget import budget_backend_failed
 from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
@@ -189,14 +189,12 @@ def _warn_backend_failures(rows: list[dict[str, Any]]) -> int:
 
 def _check(args: SweepRequest) -> str:
     """What is wrong with the requested cells ("" if nothing), naming the valid choices."""
-    from forgeplus_bringup.config import GRAPH_RECOVERIES
     from forgeplus_sim import default_config
     from forgeplus_sim.errors import ForgeplusError
 
-    recoveries = (*GRAPH_RECOVERIES, *SELECTOR_BASELINES)
-    bad = [r for r in args.recovery if r not in recoveries]
+    bad = [r for r in args.recovery if r not in CELL_RECOVERIES]
     if bad:
-        return f"unknown recovery {bad[0]!r}; valid: {', '.join(recoveries)}"
+        return f"unknown recovery {bad[0]!r}; valid: {', '.join(CELL_RECOVERIES)}"
     if "supervisor" in args.budget and args.backend in SELECTOR_BASELINES:
         return f"--budget supervisor needs an LLM backend ({', '.join(BACKENDS)}), not {args.backend!r}"
     for gripper, object_class, disturbance in itertools.product(args.gripper, args.object_class, args.disturbance):

@@ -15,13 +15,14 @@ from __future__ import annotations
 import numpy as np
 
 from forgeplus_control.clamp import GLOBAL_CAP_N
-from forgeplus_control.primitives import MENU, bounded_params
+from forgeplus_control.primitives import MENU, RECOVERIES, bounded_params
 
 from .backends import BACKENDS
 from .errors import LlmError
 from .recovery import RecoveryOutcome, RecoveryRequest
 
-__all__ = ["RECOVERY_BASELINES", "SELECTORS", "SELECTOR_BASELINES", "SUPERVISOR_BACKENDS", "PRESS_HARDER_FACTOR",
+__all__ = ["CELL_RECOVERIES", "IN_PROCESS_RECOVERIES", "RECOVERY_BASELINES", "SELECTORS", "SELECTOR_BASELINES",
+           "SUPERVISOR_BACKENDS", "PRESS_HARDER_FACTOR",
            "VisionProxy", "Rules", "PressHarder", "make_baseline"]
 
 RECOVERY_BASELINES: tuple[str, ...] = ("vision_proxy", "rules", "press_harder", "none")
@@ -31,6 +32,12 @@ SELECTOR_BASELINES: tuple[str, ...] = tuple(b for b in RECOVERY_BASELINES if b !
 SELECTORS: tuple[str, ...] = ("supervisor", *RECOVERY_BASELINES)
 # what the supervisor node serves: a slow-layer backend, or a selector baseline (labelled)
 SUPERVISOR_BACKENDS: tuple[str, ...] = (*BACKENDS, *SELECTOR_BASELINES)
+# what a sweep's cell may recover with: the control node's own (the supervisor's decision, none,
+# a fixed menu action), or a selector baseline, which the supervisor node serves
+CELL_RECOVERIES: tuple[str, ...] = (*RECOVERIES, *SELECTOR_BASELINES)
+# what the in-process gate may recover with: none, a fixed menu action, a backend or a baseline
+# (both run in the gate's process)
+IN_PROCESS_RECOVERIES: tuple[str, ...] = ("none", *MENU, *BACKENDS, *SELECTOR_BASELINES)
 PRESS_HARDER_FACTOR = 1.25
 
 
