@@ -23,14 +23,14 @@ from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.sim_node import SimNode
 from forgeplus_sim.transport.intra import IntraProcessBus
 from forgeplus_sim.transport.lockstep import SharedWorldLink
-from forgeplus_sim.transport.node_main import run_node
+from forgeplus_sim.transport.node_main import Composes, run_node
 
 from .evaluator_node import EvaluatorNode, close_open_episode
 
 __all__ = ["FastNodes", "main"]
 
 
-class FastNodes(Node):
+class FastNodes(Node, Composes):
     """The composed process's nodes. It is a node itself (``fast``, with nothing of its
     own) so that the shared life cycle of :func:`~forgeplus_sim.transport.node_main.run_node` runs
     it with its ``members`` on the same executor."""

@@ -38,7 +38,7 @@ from forgeplus_sim.transport.cdr import contact_tick_and_peak, stamp_ns
 from forgeplus_sim.transport.intra import IntraProcessBus
 from forgeplus_sim.transport.qos import RECORDED_QOS
 from forgeplus_sim.transport.names import CLOCK, COMMAND, CONTACT, EPISODE_EVENTS, JOINT_STATES, PART_POSE, WRENCH
-from forgeplus_sim.transport.node_main import run_node
+from forgeplus_sim.transport.node_main import HighRate, run_node
 from forgeplus_sim.transport.params import declare_parameters
 
 from .fragility import draw_f_break
@@ -71,7 +71,7 @@ class EvaluatorParameters(BaseModel):
     graph_id: str = ""  # the graph this node judges: episode events of another graph's are not recorded
 
 
-class EvaluatorNode(Node):
+class EvaluatorNode(Node, HighRate):
     """``bus``: a composed process's intra-process bus; the recorded topics then come from
     it (all their publishers are co-located) instead of DDS subscriptions."""
 

@@ -48,7 +48,7 @@ from .models.panda import JOINT_NAMES
 from .transport.matching import wait_until
 from .transport.names import CLOCK, CONTACT, JOINT_STATES, PART_POSE, WRENCH
 from .transport.params import CellParameters, declare_parameters
-from .transport.node_main import pause_gc, resume_gc, run_node
+from .transport.node_main import HighRate, OwnLoop, pause_gc, resume_gc, run_node
 from .server import PhysicsServer
 from .realtime import Command, RealtimeServer
 from .sensing import ContactReport
@@ -69,7 +69,7 @@ class SimParameters(CellParameters):
     recorders: int = Field(default=0, ge=0)  # recorders to wait for before the first tick
 
 
-class SimNode(Node):
+class SimNode(Node, HighRate, OwnLoop):
     """``bus``: the intra-process bus of a composed process (topics to co-located nodes)."""
 
     def __init__(self, bus: IntraProcessBus | None = None) -> None:
@@ -87,6 +87,7 @@ class SimNode(Node):
         self._reply_pub = self.create_publisher(PhysicsReply, REPLY_TOPIC, LOCKSTEP_QOS)
         self.high_rate_subscriptions = [
             self.create_subscription(PhysicsRequest, REQUEST_TOPIC, self._on_request, LOCKSTEP_QOS, raw=True)]
+        self.high_rate_batch_s = 0.0  # its own loop takes the requests (run)
         self._wrench = self.create_publisher(WrenchStamped, WRENCH, RECORDED_QOS)
         self._contact = self.create_publisher(ContactReportMsg, CONTACT, RECORDED_QOS)
         self._joints = self.create_publisher(JointState, JOINT_STATES, RECORDED_QOS)

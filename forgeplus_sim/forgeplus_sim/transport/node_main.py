@@ -1,10 +1,11 @@
 """The life cycle every forgeplus node shares: init, build, spin until SIGINT/SIGTERM, shut down.
 
-A node with a ``high_rate_subscriptions`` list (the sim's lockstep requests, the
-evaluator's per-tick topics) is spun with :class:`~forgeplus_sim.transport.lean_spin.LeanSpin`
-over those, the executor doing the rest of its work between passes; one with a
-``run(executor, lean)`` method (the sim's real-time clock) runs its own loop on them.
-A node with ``members`` (a composed process) has them spun on the same executor.
+What a node asks of the loop beyond rclpy's, it declares by the protocols it implements:
+:class:`HighRate` (the sim's lockstep requests, the evaluator's per-tick topics) is spun with
+:class:`~forgeplus_sim.transport.lean_spin.LeanSpin` over its high-rate subscriptions, the
+executor doing the rest of its work between passes; :class:`OwnLoop` as well (the sim's
+real-time clock) runs its own loop on them; :class:`Composes` (a composed process) has its
+member nodes spun on the same executor.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -25,7 +27,30 @@ from rclpy.node import Node
 from .exit_codes import REFUSED_EXIT_CODE, find_storage_error, storage_exit_code, storage_line
 from .lean_spin import LeanSpin
 
-__all__ = ["pause_gc", "resume_gc", "run_node"]
+__all__ = ["Composes", "HighRate", "OwnLoop", "pause_gc", "resume_gc", "run_node"]
+
+
+@runtime_checkable
+class HighRate(Protocol):
+    """A node whose subscriptions in ``high_rate_subscriptions`` are spun with LeanSpin, taking
+    what is ready for up to ``high_rate_batch_s`` [s] a pass (0: one pass)."""
+
+    high_rate_subscriptions: list[Any]
+    high_rate_batch_s: float
+
+
+@runtime_checkable
+class OwnLoop(Protocol):
+    """A high-rate node that runs its own loop on the executor and the LeanSpin."""
+
+    def run(self, executor: Executor, lean: LeanSpin) -> None: ...
+
+
+@runtime_checkable
+class Composes(Protocol):
+    """A process of several nodes: its ``members`` are spun on its executor."""
+
+    members: list[Node]
 
 
 def pause_gc() -> None:
@@ -81,21 +106,21 @@ def _run_node(build: Callable[[], Node], argv: list[str] | None, refused: tuple[
     gc.freeze()  # what start-up built is never collected: no long collections mid-episode
     ex = executor()
     ex.add_node(node)
-    members: list[Node] = list(getattr(node, "members", ()))
+    members: list[Node] = list(node.members) if isinstance(node, Composes) else []
     for member in members:
         ex.add_node(member)
-    high_rate = getattr(node, "high_rate_subscriptions", None)
-    lean = LeanSpin(node, high_rate) if high_rate else None
+    # a high-rate node with no such subscription (intra-process delivery) is spun by the executor alone
+    lean = LeanSpin(node, node.high_rate_subscriptions) if isinstance(node, HighRate) and node.high_rate_subscriptions \
+        else None
     profile_dir = os.environ.get("FORGEPLUS_PROFILE_DIR")
     profiler = cProfile.Profile() if profile_dir else None
     if profiler is not None:
         profiler.enable()
     try:
-        run = getattr(node, "run", None)
-        if lean is not None and run is not None:
-            run(ex, lean)
-        elif lean is not None:
-            lean.spin(ex, float(getattr(node, "high_rate_batch_s", 0.0)))
+        if lean is not None and isinstance(node, OwnLoop):
+            node.run(ex, lean)
+        elif lean is not None and isinstance(node, HighRate):
+            lean.spin(ex, float(node.high_rate_batch_s))
         else:
             ex.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
