@@ -148,7 +148,7 @@ _STEAL_WINDOWS_S = (0.03, 0.1)  # how far before a missed deadline to look for s
 
 def _realtime(target_ticks: int, out: Path, latency_ticks: int) -> dict[str, Any]:
     config = GraphConfig(recovery="supervisor", disturbance="slip_tilt", clock="realtime", out_dir=str(out),
-                         backend="reasoned", backend_options={"delay_s": 3.0}, decision_timeout_s=10.0,
+                         backend="reasoned", backend_options={"delay_s": 3.0},
                          realtime_latency_ticks=latency_ticks)
     periods: list[float] = []
     physics: list[float] = []

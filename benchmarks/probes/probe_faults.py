@@ -31,7 +31,7 @@ import numpy as np
 from probe_threading_limit import CLASSES, POLICY_HELP, checkpoint_for, policy_lines, run_one
 
 from forgeplus_control.budgets import default_budget_n
-from forgeplus_control.episode import EpisodeSettings
+from forgeplus_control.episode import EpisodeSettings, episode_default
 from forgeplus_control.policy import load_skill
 from forgeplus_eval.files import write_atomic
 from forgeplus_eval.provenance import append_run, code_version
@@ -107,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--grippers", nargs="+", choices=GRIPPERS, default=list(GRIPPERS))
     p.add_argument("--seeds", type=int, default=6, help="episodes per cell")
     p.add_argument("--seed", type=int, default=SEED0, help="first seed")
-    p.add_argument("--step-cap-s", type=float, default=30.0, help="the gate's default")
+    p.add_argument("--step-cap-s", type=float, default=episode_default("step_cap_s"), help="the gate's default")
     p.add_argument("--policy", default="learned", help=POLICY_HELP)
     p.add_argument("--report", action="store_true", help="only rebuild the table from episodes.jsonl")
     return p

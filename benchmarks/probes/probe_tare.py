@@ -113,7 +113,7 @@ def _episode(gripper: str, cls: str, seed: int, true_tare: bool) -> tuple[float,
     taken: list[float] = []
     try:
         with _recording_tare(taken, _weight_n(world) if true_tare else None):
-            res = run_episode(world, seed, default_budget_n(cls), None, EpisodeSettings(step_cap_s=30.0), skill=skill)
+            res = run_episode(world, seed, default_budget_n(cls), None, EpisodeSettings(), skill=skill)
     finally:
         detector.FailureDetector.update = orig  # type: ignore[method-assign]
     return statistics.median(seen[:240]), [str(d["failure"]) for d in res.detections], res.seated

@@ -19,7 +19,7 @@ import argparse
 import numpy as np
 
 from forgeplus_control.budgets import default_budget_n
-from forgeplus_control.episode import EpisodeSettings, TickCommand, run_episode
+from forgeplus_control.episode import EpisodeSettings, TickCommand, episode_default, run_episode
 from forgeplus_control.impedance import ImpedanceController
 from forgeplus_control.policy import Skill, load_skill
 from forgeplus_sim import World, default_config
@@ -32,7 +32,7 @@ def main() -> None:
     p.add_argument("--policy", default="learned")
     p.add_argument("--seed", type=int, default=7200)
     p.add_argument("--episodes", type=int, default=8)
-    p.add_argument("--step-cap-s", type=float, default=30.0)
+    p.add_argument("--step-cap-s", type=float, default=episode_default("step_cap_s"))
     args = p.parse_args()
     factory, note = load_skill(args.policy, "gear", args.gripper)
     print(note)

@@ -49,7 +49,7 @@ import numpy as np
 
 from forgeplus_control.budgets import default_budget_n
 from forgeplus_control.detector import DetectorParams
-from forgeplus_control.episode import EpisodeSettings, TickCommand, run_episode
+from forgeplus_control.episode import EpisodeSettings, TickCommand, episode_default, run_episode
 from forgeplus_control.policy import load_skill
 from forgeplus_eval.files import write_atomic
 from forgeplus_eval.judge import judge_episode
@@ -269,7 +269,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tilts", nargs="+", type=float, default=list(TILTS_DEG), help="tilt magnitudes [deg]")
     p.add_argument("--seeds", type=int, default=6, help="episodes per cell")
     p.add_argument("--seed", type=int, default=SEED0, help="first seed")
-    p.add_argument("--step-cap-s", type=float, default=30.0, help="the gate's default")
+    p.add_argument("--step-cap-s", type=float, default=episode_default("step_cap_s"), help="the gate's default")
     p.add_argument("--slip-m", type=float, default=None,
                    help="override the slip's displacement slip_m [m] (default: the config's, 5 mm); 0: the tilt alone")
     p.add_argument("--report", action="store_true", help="only rebuild the table from the files under --out")
