@@ -130,9 +130,8 @@ def _rotate_align(ctx: PrimitiveContext, p: dict[str, float]) -> int:
 
 # The regrasp's moves are timed by distance under the Panda's joint speed limits and a TCP
 # speed no higher than the fixed-duration carry's own peak, and its holds end on convergence
-# (staging.Pace). With fixed durations it took 10.25 s (Franka hand) / 10.46 s (2F-140); paced,
-# 9.66 / 9.42 s (benchmarks/probes/probe_regrasp_cycle.py, seeds 920000-920011; docs/findings-recovery.md
-# section 2). Its first carry is now slower: it no longer outruns the joint speed limits.
+# (staging.Pace), so that it never outruns the joint speed limits; what that costs and saves is
+# measured in docs/findings-recovery.md, sections 2 and 2b.
 REGRASP_PACE = Pace()
 
 
