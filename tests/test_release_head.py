@@ -163,7 +163,7 @@ def test_every_episode_scores_its_release():
     # the first tick sees nothing yet; the window fills on the next ones, and the last opens
     assert r.release_tick == HEAD_WINDOW_TICKS + 1 and r.seated_at_release is False and r.bad_release
     assert r.release_contact_n == pytest.approx(0.0, abs=1e-9) and not r.seated
-    r = run_episode(world, 7200, 10.0, None, replace(settings, step_cap_s=15.0),
+    r = run_episode(world, 7200, 10.0, None, settings.model_copy(update={"step_cap_s": 15.0}),
                     skill=lambda w, c, f: LearnedSkill(policy, w, c, f))
     assert r.seated and r.release_tick is not None and r.seated_at_release and not r.bad_release
     assert r.release_height_m is not None and r.release_height_m <= 0.0006  # at or below the seat tolerance
