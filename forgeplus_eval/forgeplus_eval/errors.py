@@ -9,7 +9,14 @@ from typing import Any
 from forgeplus_sim.errors import ForgeplusError
 from forgeplus_sim.transport.exit_codes import STORAGE_EXIT_CODES, find_storage_error, parse_storage_line
 
-__all__ = ["EvalError", "StorageError"]
+__all__ = ["EvalError", "StorageError", "option_errors"]
+
+
+def option_errors(err: Any) -> EvalError:
+    """A pydantic ``ValidationError`` of a command line's request as one EvalError, each problem
+    named by its option (``--episodes: Input should be ... (got -3)``)."""
+    return EvalError("; ".join(f"--{'-'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']} (got {e.get('input')!r})"
+                               for e in err.errors()))
 
 
 class EvalError(ForgeplusError):

@@ -36,7 +36,7 @@ from forgeplus_llm.baselines import IN_PROCESS_RECOVERIES, SELECTOR_BASELINES, m
 from forgeplus_llm.hook import selector_hook
 from forgeplus_llm.recovery import RecoverySelector
 
-from .errors import EvalError
+from .errors import EvalError, option_errors
 from .judge import judge_episode
 from .provenance import code_version, machine
 
@@ -106,8 +106,7 @@ def parse_request(argv: list[str] | None = None) -> GateRequest:
     try:
         return GateRequest(**args)
     except ValidationError as err:
-        raise EvalError("; ".join(f"--{'-'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']} (got {e.get('input')!r})"
-                                  for e in err.errors())) from err
+        raise option_errors(err) from err
 
 
 def _recovery_hook(args: GateRequest, task: str, seed: int, selector: object | None) -> RecoveryHook | None:

@@ -56,7 +56,7 @@ from forgeplus_sim.config import DISTURBANCES, GRIPPERS, TASKS
 
 from .budget_baselines import BUDGETS
 from .cells import Cell
-from .errors import EvalError, StorageError
+from .errors import EvalError, StorageError, option_errors
 from .metrics import cell_metrics, facts_from_record, split_cell, write_metric_tables
 from .presets import PRESETS, SCALES, describe, run_preset
 from .progress import SweepProgress
@@ -267,8 +267,7 @@ def request_of(args: argparse.Namespace) -> SweepRequest:
     try:
         return SweepRequest(**values)
     except ValidationError as err:
-        raise EvalError("; ".join(f"--{'-'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']} "
-                                  f"(got {e.get('input')!r})" for e in err.errors())) from err
+        raise option_errors(err) from err
 
 
 def run_sweep(request: SweepRequest, argv: list[str] | None = None) -> int:
